@@ -1,0 +1,53 @@
+//! `cargo xtask`: the project's runner. Every subcommand is parsed here, in one place, and
+//! implemented in a module of its own. This binary owns the terminal; the library crates never
+//! print.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod sim;
+
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", about = "Train, compose, cross-validate and draw KNAF policies")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Draw a world (and optionally a policy's test drive) as SVG.
+    Render(sim::RenderArgs),
+    /// Print the lidar reading at a pose.
+    Scan(sim::ScanArgs),
+    /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
+    Ci,
+}
+
+/// The repository root, found from this crate's manifest directory.
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the repository root")
+        .to_path_buf()
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Render(args) => sim::render(args),
+        Command::Scan(args) => sim::scan(args),
+        Command::Ci => ci(),
+    }
+}
+
+fn ci() -> Result<()> {
+    let status = std::process::Command::new("bash")
+        .arg(repo_root().join(".ci/run"))
+        .current_dir(repo_root())
+        .status()?;
+    anyhow::ensure!(status.success(), ".ci/run failed ({status})");
+    Ok(())
+}
