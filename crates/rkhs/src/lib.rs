@@ -1,1 +1,58 @@
-//! TODO
+//! Sparse vector-valued kernel expansions in a reproducing kernel Hilbert space (RKHS), kept
+//! sparse by kernel orthogonal matching pursuit (KOMP).
+//!
+//! # The objects
+//!
+//! - A [`Kernel`] k(x, y) on R^d; the one provided is the [`Gaussian`] with one bandwidth per
+//!   dimension, k(x, y) = exp(-1/2 sum_i (x_i - y_i)^2 / sigma_i^2).
+//! - An [`Expansion`]: a dictionary of N atoms d_n in R^d with weights w_n in R^M, the function
+//!   f(x) = sum_n w_n k(d_n, x). It evaluates at a point without allocating
+//!   ([`Expansion::eval_into`]), at a batch of points ([`Expansion::eval_batch`], faer
+//!   matrices), gives the Jacobian ([`Expansion::gradient_into`]), the squared Hilbert norm
+//!   ||f||^2 = sum_m w_m^T K w_m ([`Expansion::norm_sq`]) and the density sum_n k(d_n, x)
+//!   ([`Expansion::density`]).
+//! - A [`SparseExpansion`]: an expansion plus the inverse V of its Gram matrix
+//!   G = K + jitter I, maintained on every append and removal in O(N^2). KOMP removes atom j at
+//!   a cost of ||w_j||^2 / V_jj in squared RKHS norm (re-projecting the others onto the rest of
+//!   the dictionary), greedily, cheapest first, while the summed cost stays within a budget eps.
+//!   The sum is exactly the squared RKHS distance between the function before and after
+//!   pruning, because each residual is orthogonal to the span that remains.
+//! - [`file`]: a versioned binary format (magic tag, format version, checksum) for expansions
+//!   and for anything else serde can describe; loading a bad file is an error, never a panic.
+//!
+//! # Online sparse regression in a few lines
+//!
+//! Functional stochastic gradient descent on the squared loss, pruned after each step (POLK):
+//!
+//! ```
+//! use rkhs::{Gaussian, KompParams, SparseExpansion};
+//!
+//! let kernel = Gaussian::new([0.3])?;
+//! let mut f = SparseExpansion::new(kernel, 1, KompParams::default())?;
+//! let (step, eps) = (0.5, 1e-4);
+//! for t in 0..2000 {
+//!     let x = [(t as f64 * 0.618_034) % 1.0 * 6.0 - 3.0];
+//!     let y = x[0].sin();
+//!     let residual = y - f.eval(&x)[0];
+//!     f.append_and_prune(&x, &[step * residual], eps);
+//! }
+//! let err = (f.eval(&[1.0])[0] - 1.0f64.sin()).abs();
+//! assert!(err < 0.05, "error {err}");
+//! assert!(f.len() < 60, "model order {}", f.len());
+//! Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![warn(missing_docs)]
+
+mod error;
+mod exp;
+mod expansion;
+pub mod file;
+mod gram;
+mod kernel;
+mod sparse;
+
+pub use error::{Error, FileProblem, Result};
+pub use exp::exp_nonpositive_in_place;
+pub use expansion::{Expansion, MAX_OUTPUTS};
+pub use kernel::{AtomColumns, Gaussian, Kernel};
+pub use sparse::{KompParams, PruneReport, SparseExpansion};

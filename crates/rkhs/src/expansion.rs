@@ -1,0 +1,474 @@
+//! `Expansion`: a dictionary of atoms carrying a vector-valued kernel expansion
+//! f(x) = sum_n w_n k(d_n, x) in R^M.
+
+use faer::{MatMut, MatRef};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::kernel::{AtomColumns, Gaussian, Kernel};
+
+/// The largest number of outputs M an expansion may have (a guard against hostile files).
+pub const MAX_OUTPUTS: usize = 1 << 16;
+
+/// A vector-valued function in the RKHS of a kernel, held as a kernel expansion over a
+/// dictionary of N atoms d_n in R^d with weights w_n in R^M:
+///
+/// f(x) = sum_n w_n k(d_n, x).
+///
+/// The atoms are stored twice, row by row (for [`Expansion::atom`]) and column by column (so
+/// evaluation runs over contiguous memory and vectorises). Removing an atom moves the last atom
+/// into its place, so indices are stable only until the next removal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(
+    try_from = "ExpansionRepr<K>",
+    into = "ExpansionRepr<K>",
+    bound(
+        serialize = "K: Serialize + Clone",
+        deserialize = "K: Deserialize<'de> + Kernel"
+    )
+)]
+pub struct Expansion<K = Gaussian> {
+    kernel: K,
+    outputs: usize,
+    /// N x d, row-major.
+    points: Vec<f64>,
+    /// d columns of N coordinates.
+    columns: Vec<Vec<f64>>,
+    /// N x M, row-major.
+    weights: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ExpansionRepr<K> {
+    kernel: K,
+    outputs: u64,
+    points: Vec<f64>,
+    weights: Vec<f64>,
+}
+
+impl<K: Kernel> TryFrom<ExpansionRepr<K>> for Expansion<K> {
+    type Error = Error;
+    fn try_from(r: ExpansionRepr<K>) -> Result<Self> {
+        let outputs = usize::try_from(r.outputs).map_err(|_| Error::InvalidParameter {
+            what: "outputs",
+            message: format!("{} does not fit in memory", r.outputs),
+        })?;
+        let mut e = Expansion::new(r.kernel, outputs)?;
+        let d = e.dim();
+        if !r.points.len().is_multiple_of(d) {
+            return Err(Error::DimensionMismatch {
+                what: "atom coordinates (a multiple of the dimension)",
+                expected: r.points.len() / d * d,
+                got: r.points.len(),
+            });
+        }
+        let n = r.points.len() / d;
+        if r.weights.len() != n * outputs {
+            return Err(Error::DimensionMismatch {
+                what: "weights (atoms x outputs)",
+                expected: n * outputs,
+                got: r.weights.len(),
+            });
+        }
+        e.reserve(n);
+        for i in 0..n {
+            e.try_push(
+                &r.points[i * d..(i + 1) * d],
+                &r.weights[i * outputs..(i + 1) * outputs],
+            )?;
+        }
+        Ok(e)
+    }
+}
+
+impl<K: Clone> From<Expansion<K>> for ExpansionRepr<K> {
+    fn from(e: Expansion<K>) -> Self {
+        ExpansionRepr {
+            kernel: e.kernel,
+            outputs: e.outputs as u64,
+            points: e.points,
+            weights: e.weights,
+        }
+    }
+}
+
+impl<K: Kernel> Expansion<K> {
+    /// The zero function with M = `outputs` outputs.
+    pub fn new(kernel: K, outputs: usize) -> Result<Self> {
+        if outputs == 0 || outputs > MAX_OUTPUTS {
+            return Err(Error::InvalidParameter {
+                what: "outputs",
+                message: format!("must be between 1 and {MAX_OUTPUTS}, got {outputs}"),
+            });
+        }
+        if kernel.dim() == 0 {
+            return Err(Error::ZeroDimension);
+        }
+        let columns = vec![Vec::new(); kernel.dim()];
+        Ok(Expansion {
+            kernel,
+            outputs,
+            points: Vec::new(),
+            columns,
+            weights: Vec::new(),
+        })
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &K {
+        &self.kernel
+    }
+
+    /// The input dimension d.
+    pub fn dim(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// The number of outputs M.
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// The number of atoms N (the model order).
+    pub fn len(&self) -> usize {
+        self.weights.len() / self.outputs
+    }
+
+    /// Whether there are no atoms (f = 0).
+    pub fn is_empty(&self) -> bool {
+        self.weights.is_empty()
+    }
+
+    /// Reserves room for `additional` more atoms.
+    pub fn reserve(&mut self, additional: usize) {
+        self.points.reserve(additional * self.dim());
+        self.weights.reserve(additional * self.outputs);
+        for c in &mut self.columns {
+            c.reserve(additional);
+        }
+    }
+
+    /// Atom n, a point in R^d.
+    #[track_caller]
+    pub fn atom(&self, n: usize) -> &[f64] {
+        let d = self.dim();
+        &self.points[n * d..(n + 1) * d]
+    }
+
+    /// The weights w_n in R^M of atom n.
+    #[track_caller]
+    pub fn weight(&self, n: usize) -> &[f64] {
+        &self.weights[n * self.outputs..(n + 1) * self.outputs]
+    }
+
+    /// Mutable weights of atom n.
+    #[track_caller]
+    pub fn weight_mut(&mut self, n: usize) -> &mut [f64] {
+        &mut self.weights[n * self.outputs..(n + 1) * self.outputs]
+    }
+
+    /// All weights, N x M row-major.
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// All weights, mutable, N x M row-major.
+    pub fn weights_mut(&mut self) -> &mut [f64] {
+        &mut self.weights
+    }
+
+    /// All atoms, N x d row-major.
+    pub fn atoms(&self) -> &[f64] {
+        &self.points
+    }
+
+    /// The atoms column by column (structure of arrays), as the kernel reads them.
+    pub fn atom_columns(&self) -> AtomColumns<'_> {
+        AtomColumns::new(&self.columns, 0, self.len())
+    }
+
+    /// Iterates over (atom, weights) pairs.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = (&[f64], &[f64])> + '_ {
+        self.points
+            .chunks_exact(self.dim())
+            .zip(self.weights.chunks_exact(self.outputs))
+    }
+
+    /// Appends atom `x` with weights `w`, checking sizes and finiteness.
+    pub fn try_push(&mut self, x: &[f64], w: &[f64]) -> Result<()> {
+        check_len("atom", self.dim(), x.len())?;
+        check_len("weights", self.outputs, w.len())?;
+        check_finite("atom coordinate", x)?;
+        check_finite("weight", w)?;
+        self.push(x, w);
+        Ok(())
+    }
+
+    /// Appends atom `x` with weights `w`. Panics on a size mismatch (a caller's bug).
+    #[track_caller]
+    pub fn push(&mut self, x: &[f64], w: &[f64]) {
+        assert_eq!(x.len(), self.dim(), "atom has the wrong dimension");
+        assert_eq!(w.len(), self.outputs, "weights have the wrong length");
+        self.points.extend_from_slice(x);
+        for (c, &v) in self.columns.iter_mut().zip(x) {
+            c.push(v);
+        }
+        self.weights.extend_from_slice(w);
+    }
+
+    /// Removes atom n, moving the last atom into its place.
+    #[track_caller]
+    pub fn swap_remove(&mut self, n: usize) {
+        let len = self.len();
+        assert!(n < len, "atom {n} out of range (len {len})");
+        let last = len - 1;
+        let (d, m) = (self.dim(), self.outputs);
+        if n != last {
+            self.points.copy_within(last * d..(last + 1) * d, n * d);
+            self.weights.copy_within(last * m..(last + 1) * m, n * m);
+        }
+        self.points.truncate(last * d);
+        self.weights.truncate(last * m);
+        for c in &mut self.columns {
+            c.swap_remove(n);
+        }
+    }
+
+    /// Removes every atom.
+    pub fn clear(&mut self) {
+        self.points.clear();
+        self.weights.clear();
+        for c in &mut self.columns {
+            c.clear();
+        }
+    }
+
+    /// Multiplies every weight by `factor` (the (1 - lambda) shrink of functional SGD).
+    pub fn scale_weights(&mut self, factor: f64) {
+        for w in &mut self.weights {
+            *w *= factor;
+        }
+    }
+
+    /// Writes k(d_n, x) for every atom into `out` (length N), without allocating.
+    #[track_caller]
+    pub fn similarities_into(&self, x: &[f64], out: &mut [f64]) {
+        assert_eq!(
+            out.len(),
+            self.len(),
+            "similarity output has the wrong length"
+        );
+        self.kernel.similarities_into(x, self.atom_columns(), out);
+    }
+
+    /// f(x) from precomputed similarities `sims[n] = k(d_n, x)`: out = sum_n sims[n] w_n.
+    #[track_caller]
+    pub fn eval_from_similarities(&self, sims: &[f64], out: &mut [f64]) {
+        assert_eq!(sims.len(), self.len(), "similarities have the wrong length");
+        assert_eq!(out.len(), self.outputs, "output has the wrong length");
+        weighted_sum(sims, &self.weights, out);
+    }
+
+    /// Writes f(x) into `out` (length M) without allocating.
+    #[track_caller]
+    pub fn eval_into(&self, x: &[f64], out: &mut [f64]) {
+        assert_eq!(out.len(), self.outputs, "output has the wrong length");
+        assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
+        out.fill(0.0);
+        const CHUNK: usize = 128;
+        let mut sims = [0.0; CHUNK];
+        let n = self.len();
+        let m = self.outputs;
+        let mut start = 0;
+        while start < n {
+            let end = (start + CHUNK).min(n);
+            let s = &mut sims[..end - start];
+            // Chunk of the columns: evaluate the kernel on atoms start..end.
+            self.kernel
+                .similarities_into(x, self.atom_columns().slice(start, end), s);
+            accumulate(s, &self.weights[start * m..end * m], out);
+            start = end;
+        }
+    }
+
+    /// f(x) as a new vector.
+    #[track_caller]
+    pub fn eval(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.outputs];
+        self.eval_into(x, &mut out);
+        out
+    }
+
+    /// Evaluates f at every row of `queries` (Q x d) into `out` (Q x M).
+    #[track_caller]
+    pub fn eval_batch_into(&self, queries: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
+        assert_eq!(
+            queries.ncols(),
+            self.dim(),
+            "queries have the wrong dimension"
+        );
+        assert_eq!(
+            out.nrows(),
+            queries.nrows(),
+            "output has the wrong number of rows"
+        );
+        assert_eq!(
+            out.ncols(),
+            self.outputs,
+            "output has the wrong number of columns"
+        );
+        let mut x = vec![0.0; self.dim()];
+        let mut sims = vec![0.0; self.len()];
+        let mut f = vec![0.0; self.outputs];
+        for q in 0..queries.nrows() {
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi = queries[(q, i)];
+            }
+            self.similarities_into(&x, &mut sims);
+            weighted_sum(&sims, &self.weights, &mut f);
+            for (j, &v) in f.iter().enumerate() {
+                out[(q, j)] = v;
+            }
+        }
+    }
+
+    /// Evaluates f at every row of `queries` (Q x d), returning a Q x M matrix.
+    #[track_caller]
+    pub fn eval_batch(&self, queries: MatRef<'_, f64>) -> faer::Mat<f64> {
+        let mut out = faer::Mat::zeros(queries.nrows(), self.outputs);
+        self.eval_batch_into(queries, out.as_mut());
+        out
+    }
+
+    /// Writes the Jacobian of f at `x` into `out` (M x d, row-major: `out[m * d + i]` is
+    /// d f_m / d x_i), without allocating.
+    #[track_caller]
+    pub fn gradient_into(&self, x: &[f64], out: &mut [f64]) {
+        let (d, m) = (self.dim(), self.outputs);
+        assert_eq!(out.len(), d * m, "gradient output must have M * d entries");
+        assert_eq!(x.len(), d, "query has the wrong dimension");
+        out.fill(0.0);
+        const MAX_D: usize = 64;
+        let mut g_heap;
+        let mut g_stack = [0.0; MAX_D];
+        let g: &mut [f64] = if d <= MAX_D {
+            &mut g_stack[..d]
+        } else {
+            g_heap = vec![0.0; d];
+            &mut g_heap
+        };
+        for (atom, w) in self.iter() {
+            self.kernel.gradient_into(x, atom, g);
+            for (j, &wj) in w.iter().enumerate() {
+                let row = &mut out[j * d..(j + 1) * d];
+                for (o, &gi) in row.iter_mut().zip(g.iter()) {
+                    *o += wj * gi;
+                }
+            }
+        }
+    }
+
+    /// The density sum_n k(d_n, x): how many atoms are near x, in kernel units.
+    #[track_caller]
+    pub fn density(&self, x: &[f64]) -> f64 {
+        assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
+        const CHUNK: usize = 128;
+        let mut sims = [0.0; CHUNK];
+        let mut total = 0.0;
+        let n = self.len();
+        let mut start = 0;
+        while start < n {
+            let end = (start + CHUNK).min(n);
+            let s = &mut sims[..end - start];
+            self.kernel
+                .similarities_into(x, self.atom_columns().slice(start, end), s);
+            total += s.iter().sum::<f64>();
+            start = end;
+        }
+        total
+    }
+
+    /// The Gram matrix K_ij = k(d_i, d_j) (N x N). O(N^2 d).
+    pub fn gram(&self) -> faer::Mat<f64> {
+        let n = self.len();
+        let mut sims = vec![0.0; n];
+        let mut k = faer::Mat::zeros(n, n);
+        for i in 0..n {
+            self.similarities_into(self.atom(i), &mut sims);
+            for (j, &s) in sims.iter().enumerate() {
+                k[(i, j)] = s;
+            }
+        }
+        // Exact symmetry, whatever the rounding of the two evaluation orders.
+        for i in 0..n {
+            for j in 0..i {
+                let v = k[(i, j)];
+                k[(j, i)] = v;
+            }
+        }
+        k
+    }
+
+    /// The squared Hilbert norm ||f||^2 = sum_m w_m^T K w_m, summed over outputs. O(N^2 (d + M)).
+    pub fn norm_sq(&self) -> f64 {
+        let n = self.len();
+        let m = self.outputs;
+        let mut sims = vec![0.0; n];
+        let mut f = vec![0.0; m];
+        let mut total = 0.0;
+        for i in 0..n {
+            self.similarities_into(self.atom(i), &mut sims);
+            weighted_sum(&sims, &self.weights, &mut f);
+            total += f
+                .iter()
+                .zip(self.weight(i))
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        }
+        total.max(0.0)
+    }
+}
+
+/// out += sum_n sims[n] * w[n*M..(n+1)*M].
+#[inline]
+fn accumulate(sims: &[f64], w: &[f64], out: &mut [f64]) {
+    let m = out.len();
+    match m {
+        1 => {
+            out[0] += sims.iter().zip(w).map(|(s, w)| s * w).sum::<f64>();
+        }
+        _ => {
+            for (s, wn) in sims.iter().zip(w.chunks_exact(m)) {
+                for (o, &wj) in out.iter_mut().zip(wn) {
+                    *o += s * wj;
+                }
+            }
+        }
+    }
+}
+
+/// out = sum_n sims[n] * w[n*M..(n+1)*M].
+#[inline]
+fn weighted_sum(sims: &[f64], w: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    accumulate(sims, w, out);
+}
+
+fn check_len(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+fn check_finite(what: &'static str, values: &[f64]) -> Result<()> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(&value) => Err(Error::NonFinite { what, value }),
+        None => Ok(()),
+    }
+}

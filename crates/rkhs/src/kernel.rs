@@ -1,0 +1,281 @@
+//! Kernels: the `Kernel` trait and the Gaussian kernel with one bandwidth per input dimension.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::exp::{EXP_CUTOFF, exp_nonpos, multiversion};
+
+/// A positive-definite kernel k(x, y) on R^d.
+///
+/// One method is required, [`Kernel::similarity`]; the others have provided implementations
+/// that a kernel may override with faster ones (the Gaussian kernel does).
+pub trait Kernel: Clone + Send + Sync + std::fmt::Debug {
+    /// The input dimension d.
+    fn dim(&self) -> usize;
+
+    /// The similarity k(x, y). `x` and `y` have length [`Kernel::dim`].
+    fn similarity(&self, x: &[f64], y: &[f64]) -> f64;
+
+    /// k(x, x); 1 for normalised kernels such as the Gaussian.
+    fn self_similarity(&self, x: &[f64]) -> f64 {
+        self.similarity(x, x)
+    }
+
+    /// Writes the gradient of k(x, y) with respect to the query `x` into `out` (length d).
+    ///
+    /// The provided implementation uses central differences with a relative step of 1e-6.
+    fn gradient_into(&self, x: &[f64], y: &[f64], out: &mut [f64]) {
+        let mut probe = x.to_vec();
+        for (i, g) in out.iter_mut().enumerate() {
+            let h = 1e-6 * (1.0 + x[i].abs());
+            probe[i] = x[i] + h;
+            let up = self.similarity(&probe, y);
+            probe[i] = x[i] - h;
+            let down = self.similarity(&probe, y);
+            probe[i] = x[i];
+            *g = (up - down) / (2.0 * h);
+        }
+    }
+
+    /// Writes k(a_n, x) for every atom a_n of `atoms` into `out` (length `atoms.len()`).
+    ///
+    /// The provided implementation gathers each atom and calls [`Kernel::similarity`]; it
+    /// allocates one atom-sized buffer per call.
+    fn similarities_into(&self, x: &[f64], atoms: AtomColumns<'_>, out: &mut [f64]) {
+        let mut atom = vec![0.0; atoms.dim()];
+        for (n, o) in out.iter_mut().enumerate() {
+            atoms.gather(n, &mut atom);
+            *o = self.similarity(x, &atom);
+        }
+    }
+}
+
+/// A borrowed set of atoms stored column by column (structure of arrays):
+/// `column(i)[n]` is coordinate i of atom n.
+#[derive(Debug, Clone, Copy)]
+pub struct AtomColumns<'a> {
+    columns: &'a [Vec<f64>],
+    start: usize,
+    len: usize,
+}
+
+impl<'a> AtomColumns<'a> {
+    /// Views atoms `start..start + len` of `columns`.
+    #[track_caller]
+    pub(crate) fn new(columns: &'a [Vec<f64>], start: usize, len: usize) -> Self {
+        debug_assert!(columns.iter().all(|c| c.len() >= start + len));
+        AtomColumns {
+            columns,
+            start,
+            len,
+        }
+    }
+
+    /// The input dimension d.
+    pub fn dim(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// The number of atoms.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are no atoms.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Coordinate i of every atom.
+    pub fn column(&self, i: usize) -> &'a [f64] {
+        &self.columns[i][self.start..self.start + self.len]
+    }
+
+    /// The atoms `start..end` of this view.
+    #[track_caller]
+    pub fn slice(&self, start: usize, end: usize) -> AtomColumns<'a> {
+        assert!(start <= end && end <= self.len, "atom range out of bounds");
+        AtomColumns {
+            columns: self.columns,
+            start: self.start + start,
+            len: end - start,
+        }
+    }
+
+    /// Copies atom n into `out` (length d).
+    pub fn gather(&self, n: usize, out: &mut [f64]) {
+        for (o, c) in out.iter_mut().zip(self.columns) {
+            *o = c[self.start + n];
+        }
+    }
+}
+
+/// The Gaussian kernel with a diagonal bandwidth:
+///
+/// k(x, y) = exp(-1/2 * sum_i (x_i - y_i)^2 / sigma_i^2),
+///
+/// so sigma_i is a length scale in the units of input i (the paper's robot uses sigma_i = 0.75 m
+/// for all five laser ranges). k(x, x) = 1 and 0 < k <= 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GaussianRepr", into = "GaussianRepr")]
+pub struct Gaussian {
+    bandwidths: Vec<f64>,
+    /// 1 / sigma_i^2, cached.
+    precisions: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct GaussianRepr {
+    bandwidths: Vec<f64>,
+}
+
+impl TryFrom<GaussianRepr> for Gaussian {
+    type Error = Error;
+    fn try_from(repr: GaussianRepr) -> Result<Self> {
+        Gaussian::new(repr.bandwidths)
+    }
+}
+
+impl From<Gaussian> for GaussianRepr {
+    fn from(g: Gaussian) -> Self {
+        GaussianRepr {
+            bandwidths: g.bandwidths,
+        }
+    }
+}
+
+impl Gaussian {
+    /// A Gaussian kernel with one bandwidth sigma_i per input dimension.
+    ///
+    /// Errors if there are no dimensions or a bandwidth is not finite and positive.
+    pub fn new(bandwidths: impl Into<Vec<f64>>) -> Result<Self> {
+        let bandwidths = bandwidths.into();
+        if bandwidths.is_empty() {
+            return Err(Error::ZeroDimension);
+        }
+        for (index, &value) in bandwidths.iter().enumerate() {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(Error::InvalidBandwidth { index, value });
+            }
+        }
+        let precisions = bandwidths.iter().map(|s| 1.0 / (s * s)).collect::<Vec<_>>();
+        if let Some((index, _)) = precisions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+            return Err(Error::InvalidBandwidth {
+                index,
+                value: bandwidths[index],
+            });
+        }
+        Ok(Gaussian {
+            bandwidths,
+            precisions,
+        })
+    }
+
+    /// The same bandwidth in all `dim` dimensions.
+    pub fn isotropic(dim: usize, bandwidth: f64) -> Result<Self> {
+        Self::new(vec![bandwidth; dim])
+    }
+
+    /// The bandwidths sigma_i.
+    pub fn bandwidths(&self) -> &[f64] {
+        &self.bandwidths
+    }
+
+    /// The precisions 1 / sigma_i^2.
+    pub fn precisions(&self) -> &[f64] {
+        &self.precisions
+    }
+
+    /// -1/2 sum_i (x_i - y_i)^2 / sigma_i^2, the exponent of the kernel.
+    #[inline]
+    fn exponent(&self, x: &[f64], y: &[f64]) -> f64 {
+        // The same operations in the same order as the batched loop, so both give equal bits.
+        let mut acc = 0.0;
+        for ((&a, &b), &p) in x.iter().zip(y).zip(&self.precisions) {
+            let d = b - a;
+            acc += d * d * (-0.5 * p);
+        }
+        acc
+    }
+}
+
+impl Kernel for Gaussian {
+    fn dim(&self) -> usize {
+        self.bandwidths.len()
+    }
+
+    #[track_caller]
+    fn similarity(&self, x: &[f64], y: &[f64]) -> f64 {
+        assert_dims(self.dim(), x.len(), y.len());
+        let e = self.exponent(x, y);
+        if e < EXP_CUTOFF { 0.0 } else { exp_nonpos(e) }
+    }
+
+    fn self_similarity(&self, _x: &[f64]) -> f64 {
+        1.0
+    }
+
+    #[track_caller]
+    fn gradient_into(&self, x: &[f64], y: &[f64], out: &mut [f64]) {
+        assert_dims(self.dim(), x.len(), y.len());
+        assert_eq!(
+            out.len(),
+            self.dim(),
+            "gradient output has the wrong length"
+        );
+        let k = self.similarity(x, y);
+        for i in 0..x.len() {
+            out[i] = -k * (x[i] - y[i]) * self.precisions[i];
+        }
+    }
+
+    #[track_caller]
+    fn similarities_into(&self, x: &[f64], atoms: AtomColumns<'_>, out: &mut [f64]) {
+        assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
+        assert_eq!(atoms.dim(), self.dim(), "atoms have the wrong dimension");
+        assert_eq!(
+            out.len(),
+            atoms.len(),
+            "similarity output has the wrong length"
+        );
+        // Chunks keep the partial exponents in L1 between the passes.
+        const CHUNK: usize = 256;
+        let n = out.len();
+        let mut start = 0;
+        while start < n {
+            let end = (start + CHUNK).min(n);
+            gaussian_chunk(
+                x,
+                atoms.slice(start, end),
+                &self.precisions,
+                &mut out[start..end],
+            );
+            start = end;
+        }
+    }
+}
+
+multiversion! {
+    fn gaussian_chunk(x: &[f64], atoms: AtomColumns<'_>, precisions: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
+            let col = atoms.column(i);
+            let h = -0.5 * p;
+            for (o, &a) in out.iter_mut().zip(col) {
+                let d = a - xi;
+                *o += d * d * h;
+            }
+        }
+        for o in out.iter_mut() {
+            *o = exp_nonpos(*o);
+        }
+    }
+}
+
+#[track_caller]
+fn assert_dims(dim: usize, x: usize, y: usize) {
+    assert!(
+        x == dim && y == dim,
+        "kernel of dimension {dim} called on points of dimension {x} and {y}"
+    );
+}

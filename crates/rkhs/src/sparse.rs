@@ -1,0 +1,439 @@
+//! `SparseExpansion`: an expansion kept sparse by kernel orthogonal matching pursuit (KOMP),
+//! with the inverse Gram matrix maintained incrementally.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::expansion::Expansion;
+use crate::gram::GramInverse;
+use crate::kernel::{Gaussian, Kernel};
+
+/// Schur complements below this (relative to k(x, x) = 1) trigger a refresh after an append.
+const SMALL_SCHUR: f64 = 1e-6;
+
+/// Parameters of KOMP pruning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KompParams {
+    /// Added to the diagonal of the Gram matrix: projections are taken in the Gram matrix
+    /// G = K + jitter I, which keeps G invertible when atoms (nearly) coincide. Default 1e-9,
+    /// the authors' value.
+    pub jitter: f64,
+    /// Recompute the inverse Gram matrix from scratch after this many appends and removals per
+    /// atom of the current model order (so the O(N^3) refresh costs O(N^2 / interval) per
+    /// change, amortised). `None` never refreshes. Default `Some(64)`.
+    pub refresh_interval: Option<usize>,
+}
+
+impl Default for KompParams {
+    fn default() -> Self {
+        KompParams {
+            jitter: 1e-9,
+            refresh_interval: Some(64),
+        }
+    }
+}
+
+impl KompParams {
+    /// Sets the jitter.
+    #[must_use]
+    pub fn jitter(mut self, jitter: f64) -> Self {
+        self.jitter = jitter;
+        self
+    }
+
+    /// Sets the refresh interval (`None`: never).
+    #[must_use]
+    pub fn refresh_interval(mut self, interval: Option<usize>) -> Self {
+        self.refresh_interval = interval;
+        self
+    }
+
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.jitter.is_finite() && self.jitter > 0.0) {
+            return Err(Error::InvalidParameter {
+                what: "jitter",
+                message: format!("must be finite and > 0, got {}", self.jitter),
+            });
+        }
+        if self.refresh_interval == Some(0) {
+            return Err(Error::InvalidParameter {
+                what: "refresh_interval",
+                message: "must be at least 1 (or None)".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What one pruning pass did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PruneReport {
+    /// Atoms removed.
+    pub removed: usize,
+    /// The squared RKHS distance (in the jittered Gram norm) between the function before and
+    /// after pruning; at most the budget.
+    pub error_sq: f64,
+    /// For [`SparseExpansion::append_and_prune`]: whether the appended atom is still there.
+    pub kept_new: bool,
+}
+
+/// A vector-valued kernel expansion pruned by KOMP.
+///
+/// Holds an [`Expansion`] and the inverse V = G^{-1} of its jittered Gram matrix
+/// G = K + jitter I. Removing atom j and re-projecting the others costs
+/// ||w_j||^2 / V_jj in squared RKHS norm; [`SparseExpansion::prune`] removes the cheapest atom
+/// while the accumulated cost stays within the budget eps, and the remaining weights are then
+/// exactly the G-projection of the function before pruning.
+///
+/// Costs: [`SparseExpansion::append_and_prune`] is O(N^2 + N (d + M)) when it drops the atom it
+/// was given (the common case once the model has converged: V is only read), and O(N^2) plus
+/// O(N^2) per removed atom otherwise. V is recomputed from scratch (O(N^3)) only every
+/// `refresh_interval * N` structural changes.
+///
+/// Dereferences to the [`Expansion`] for evaluation.
+#[derive(Debug, Clone)]
+pub struct SparseExpansion<K = Gaussian> {
+    f: Expansion<K>,
+    inv: GramInverse,
+    params: KompParams,
+    changes_since_refresh: usize,
+    u: Vec<f64>,
+    sims: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl<K> std::ops::Deref for SparseExpansion<K> {
+    type Target = Expansion<K>;
+    fn deref(&self) -> &Expansion<K> {
+        &self.f
+    }
+}
+
+impl<K: Kernel> SparseExpansion<K> {
+    /// The zero function with `outputs` outputs.
+    pub fn new(kernel: K, outputs: usize, params: KompParams) -> Result<Self> {
+        params.validate()?;
+        let f = Expansion::new(kernel, outputs)?;
+        Ok(SparseExpansion {
+            f,
+            inv: GramInverse::default(),
+            params,
+            changes_since_refresh: 0,
+            u: Vec::new(),
+            sims: Vec::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Wraps an existing expansion, factorising its Gram matrix (O(N^3)).
+    pub fn from_expansion(f: Expansion<K>, params: KompParams) -> Result<Self> {
+        params.validate()?;
+        let mut s = SparseExpansion {
+            f,
+            inv: GramInverse::default(),
+            params,
+            changes_since_refresh: 0,
+            u: Vec::new(),
+            sims: Vec::new(),
+            scratch: Vec::new(),
+        };
+        s.refresh()?;
+        Ok(s)
+    }
+
+    /// The expansion.
+    pub fn expansion(&self) -> &Expansion<K> {
+        &self.f
+    }
+
+    /// Gives the expansion back.
+    pub fn into_expansion(self) -> Expansion<K> {
+        self.f
+    }
+
+    /// The pruning parameters.
+    pub fn params(&self) -> &KompParams {
+        &self.params
+    }
+
+    /// Mutable weights, N x M row-major. The inverse Gram matrix depends only on the atoms, so
+    /// weights may be changed freely.
+    pub fn weights_mut(&mut self) -> &mut [f64] {
+        self.f.weights_mut()
+    }
+
+    /// Multiplies every weight by `factor`.
+    pub fn scale_weights(&mut self, factor: f64) {
+        self.f.scale_weights(factor);
+    }
+
+    /// The maintained inverse Gram matrix as a dense matrix (for diagnostics).
+    pub fn inverse_gram(&self) -> faer::Mat<f64> {
+        self.inv.to_dense()
+    }
+
+    /// A fresh inverse of G = K + jitter I computed from the atoms by Cholesky (O(N^3)).
+    pub fn fresh_inverse_gram(&self) -> Result<faer::Mat<f64>> {
+        use faer::linalg::solvers::DenseSolveCore;
+        let n = self.f.len();
+        let mut g = self.f.gram();
+        for i in 0..n {
+            g[(i, i)] += self.params.jitter;
+        }
+        let llt = g
+            .as_ref()
+            .llt(faer::Side::Lower)
+            .map_err(|_| Error::InvalidParameter {
+                what: "jitter",
+                message: format!(
+                    "the jittered Gram matrix of {n} atoms is not numerically positive definite; \
+                 increase the jitter (now {})",
+                    self.params.jitter
+                ),
+            })?;
+        Ok(llt.inverse())
+    }
+
+    /// Recomputes the inverse Gram matrix from scratch.
+    pub fn refresh(&mut self) -> Result<()> {
+        let v = self.fresh_inverse_gram()?;
+        self.inv = GramInverse::from_dense(v.as_ref());
+        self.changes_since_refresh = 0;
+        Ok(())
+    }
+
+    fn note_change(&mut self) {
+        self.changes_since_refresh += 1;
+        if let Some(every) = self.params.refresh_interval {
+            let n = self.f.len().max(16);
+            if self.changes_since_refresh >= every.saturating_mul(n) {
+                // A failed refresh keeps the incrementally updated inverse, which is still
+                // usable; the next interval tries again.
+                if self.refresh().is_err() {
+                    self.changes_since_refresh = 0;
+                }
+            }
+        }
+    }
+
+    fn ensure_scratch(&mut self, n: usize) {
+        if self.u.len() < n {
+            self.u.resize(n, 0.0);
+            self.scratch.resize(n, 0.0);
+        }
+    }
+
+    /// Appends atom `x` with weights `w` without pruning. O(N^2).
+    #[track_caller]
+    pub fn push(&mut self, x: &[f64], w: &[f64]) {
+        let n = self.f.len();
+        let mut sims = std::mem::take(&mut self.sims);
+        sims.resize(n, 0.0);
+        self.f.similarities_into(x, &mut sims);
+        self.push_with_similarities(x, &sims, w);
+        self.sims = sims;
+    }
+
+    fn push_with_similarities(&mut self, x: &[f64], sims: &[f64], w: &[f64]) {
+        let n = self.f.len();
+        self.ensure_scratch(n + 1);
+        let u = &mut self.u[..n];
+        self.inv.mul_vec(sims, u);
+        let s = self.schur(x, sims);
+        self.inv.append(&self.u[..n], s);
+        self.f.push(x, w);
+        self.after_append(s);
+    }
+
+    /// Bookkeeping after an atom was kept. An atom with a tiny Schur complement lies almost in
+    /// the span of the others: the rank-one update of V then loses about log10(1/s) digits, and
+    /// repeated such updates compound. Refreshing right away keeps the error at the level of a
+    /// fresh factorisation instead (O(N^3), but only when near-duplicate atoms are kept, which
+    /// a positive budget rarely allows: their removal is nearly free).
+    fn after_append(&mut self, s: f64) {
+        if s < SMALL_SCHUR && self.refresh().is_ok() {
+            return;
+        }
+        self.note_change();
+    }
+
+    /// s = k(x, x) + jitter - k^T V k, floored at the jitter (its exact lower bound).
+    fn schur(&self, x: &[f64], sims: &[f64]) -> f64 {
+        let n = sims.len();
+        let q: f64 = sims.iter().zip(&self.u[..n]).map(|(a, b)| a * b).sum();
+        let s = self.f.kernel().self_similarity(x) + self.params.jitter - q;
+        s.max(self.params.jitter)
+    }
+
+    /// Appends atom `x` with weights `w`, then prunes with budget `eps`.
+    #[track_caller]
+    pub fn append_and_prune(&mut self, x: &[f64], w: &[f64], eps: f64) -> PruneReport {
+        let n = self.f.len();
+        let mut sims = std::mem::take(&mut self.sims);
+        sims.resize(n, 0.0);
+        self.f.similarities_into(x, &mut sims);
+        let report = self.append_and_prune_with_similarities(x, &sims, w, eps);
+        self.sims = sims;
+        report
+    }
+
+    /// [`SparseExpansion::append_and_prune`] with `sims[n] = k(d_n, x)` already computed (for
+    /// example by the evaluation of f at x that produced `w`), saving O(N d).
+    #[track_caller]
+    pub fn append_and_prune_with_similarities(
+        &mut self,
+        x: &[f64],
+        sims: &[f64],
+        w: &[f64],
+        eps: f64,
+    ) -> PruneReport {
+        let n = self.f.len();
+        let m = self.f.outputs();
+        assert_eq!(x.len(), self.f.dim(), "atom has the wrong dimension");
+        assert_eq!(w.len(), m, "weights have the wrong length");
+        assert_eq!(sims.len(), n, "similarities have the wrong length");
+        self.ensure_scratch(n + 1);
+        self.inv.mul_vec(sims, &mut self.u[..n]);
+        let s = self.schur(x, sims);
+        let c_new = norm_sq(w) * s;
+        // The cheapest old atom, with its diagonal of V as it would be after the append.
+        let mut best_old = f64::INFINITY;
+        for j in 0..n {
+            let uj = self.u[j];
+            let vjj = self.inv.diag(j) + uj * uj / s;
+            let c = norm_sq(self.f.weight(j)) / vjj;
+            if c < best_old {
+                best_old = c;
+            }
+        }
+        if c_new <= eps && c_new < best_old {
+            // Drop the new atom at once: project it onto the old ones, w_i += u_i w. V is
+            // unchanged, so this path only read it.
+            let weights = self.f.weights_mut();
+            for (wi, &ui) in weights.chunks_exact_mut(m).zip(&self.u[..n]) {
+                for (a, &b) in wi.iter_mut().zip(w) {
+                    *a += ui * b;
+                }
+            }
+            let mut report = self.prune_from(c_new, eps, None);
+            report.removed += 1;
+            return report;
+        }
+        self.inv.append(&self.u[..n], s);
+        self.f.push(x, w);
+        self.after_append(s);
+        self.prune_from(0.0, eps, Some(n))
+    }
+
+    /// Prunes with budget `eps`: removes the cheapest atom while the accumulated squared error
+    /// stays <= eps.
+    pub fn prune(&mut self, eps: f64) -> PruneReport {
+        self.prune_from(0.0, eps, None)
+    }
+
+    /// The greedy loop, starting with `spent` of the budget used. `tracked` follows one atom's
+    /// index through the swap-removals; the report says whether it survived.
+    fn prune_from(&mut self, spent: f64, eps: f64, mut tracked: Option<usize>) -> PruneReport {
+        let mut report = PruneReport {
+            removed: 0,
+            error_sq: spent,
+            kept_new: false,
+        };
+        let m = self.f.outputs();
+        loop {
+            let n = self.f.len();
+            if n == 0 {
+                break;
+            }
+            let mut best = 0;
+            let mut best_c = f64::INFINITY;
+            for j in 0..n {
+                let c = norm_sq(self.f.weight(j)) / self.inv.diag(j);
+                if c < best_c {
+                    best_c = c;
+                    best = j;
+                }
+            }
+            // Negated so that a NaN budget or cost stops pruning.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
+            if !(report.error_sq + best_c <= eps) {
+                break;
+            }
+            report.error_sq += best_c;
+            report.removed += 1;
+            // Re-project: w_i -= (V_ij / V_jj) w_j.
+            self.ensure_scratch(n);
+            let col = &mut self.u[..n];
+            self.inv.column(best, col);
+            let p = col[best];
+            let wj: [f64; 16];
+            let wj_heap: Vec<f64>;
+            let wj_ref: &[f64] = if m <= 16 {
+                let mut a = [0.0; 16];
+                a[..m].copy_from_slice(self.f.weight(best));
+                wj = a;
+                &wj[..m]
+            } else {
+                wj_heap = self.f.weight(best).to_vec();
+                &wj_heap
+            };
+            let weights = self.f.weights_mut();
+            for (i, wi) in weights.chunks_exact_mut(m).enumerate() {
+                if i == best {
+                    continue;
+                }
+                let c = col[i] / p;
+                for (a, &b) in wi.iter_mut().zip(wj_ref) {
+                    *a -= c * b;
+                }
+            }
+            self.inv.swap_remove(best, &mut self.scratch);
+            self.f.swap_remove(best);
+            tracked = match tracked {
+                Some(t) if t == best => None,
+                Some(t) if t == n - 1 => Some(best),
+                t => t,
+            };
+            self.note_change();
+        }
+        report.kept_new = tracked.is_some();
+        report
+    }
+}
+
+#[inline]
+fn norm_sq(w: &[f64]) -> f64 {
+    w.iter().map(|v| v * v).sum()
+}
+
+#[derive(Deserialize)]
+#[serde(bound(deserialize = "K: Deserialize<'de> + Kernel"))]
+struct SparseRepr<K> {
+    expansion: Expansion<K>,
+    params: KompParams,
+}
+
+#[derive(Serialize)]
+#[serde(bound(serialize = "K: Serialize + Clone"))]
+struct SparseReprRef<'a, K> {
+    expansion: &'a Expansion<K>,
+    params: KompParams,
+}
+
+impl<K: Kernel + Serialize> Serialize for SparseExpansion<K> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        SparseReprRef {
+            expansion: &self.f,
+            params: self.params,
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de, K: Kernel + Deserialize<'de>> Deserialize<'de> for SparseExpansion<K> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let r = SparseRepr::<K>::deserialize(d)?;
+        SparseExpansion::from_expansion(r.expansion, r.params).map_err(serde::de::Error::custom)
+    }
+}
