@@ -1,0 +1,629 @@
+//! The Gymnasium-style environment: parameters and their builder, `reset`/`step`, and the
+//! allocation-free `reset_into`/`step_into` tier for hot loops.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+
+use crate::error::{Error, ParamProblem, Result, WorldProblem};
+use crate::lidar::{Lidar, LidarParams, SensorProfile};
+use crate::pose::Pose;
+use crate::world::{SPAWN_REGION_TRIES, World};
+
+/// The robot: a unicycle with constant forward speed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotParams {
+    /// Forward speed, m/s (default 0.15).
+    pub speed: f64,
+    /// Turn-rate actions are clipped to `[-max_turn_rate, max_turn_rate]`, rad/s (default 0.3).
+    pub max_turn_rate: f64,
+    /// Simulated seconds per step (default 0.1: one 10 Hz scan).
+    pub dt: f64,
+    /// Body radius, metres (default 0.178, the Kobuki base); used for drawing. The crash test
+    /// uses [`CrashRule`]'s distance.
+    pub radius: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        Self {
+            speed: 0.15,
+            max_turn_rate: 0.3,
+            dt: 0.1,
+            radius: 0.178,
+        }
+    }
+}
+
+/// When a step counts as a crash.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CrashRule {
+    /// The distance from the robot's centre to the nearest obstacle surface, in any
+    /// direction, is below `distance` (default 0.2 m). The default rule.
+    Clearance {
+        /// Metres.
+        distance: f64,
+    },
+    /// Upstream gym-gazebo's rule: any range `r` of the full scan has `0 < r < distance`. It
+    /// misses walls behind the robot and between beams; meant for the `gym-gazebo` profile
+    /// (with noise, the noisy ranges are tested, as upstream reads the sensor).
+    ScanBelow {
+        /// Metres.
+        distance: f64,
+    },
+}
+
+impl CrashRule {
+    /// The rule's distance, metres.
+    #[must_use]
+    pub fn distance(self) -> f64 {
+        match self {
+            Self::Clearance { distance } | Self::ScanBelow { distance } => distance,
+        }
+    }
+}
+
+impl Default for CrashRule {
+    fn default() -> Self {
+        Self::Clearance {
+            distance: crate::world::DEFAULT_CRASH_DISTANCE,
+        }
+    }
+}
+
+/// Where `reset` puts the robot.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ResetMode {
+    /// The world's spawn pose (the paper's setup). The default.
+    #[default]
+    Spawn,
+    /// A uniformly random pose of the world's `[spawn_region]` that passes the crash check,
+    /// drawn from the reset generator (rejection sampling).
+    SpawnRegion,
+}
+
+/// Environment parameters, validated by [`EnvParamsBuilder::build`]. Defaults: the paper's
+/// task (see [`RobotParams`], [`SensorProfile::Paper`], [`CrashRule::Clearance`] at 0.2 m,
+/// reward +1 per step and -200 on a crash, no step limit, reset to spawn, seed 0).
+#[derive(Clone, Debug)]
+pub struct EnvParams {
+    robot: RobotParams,
+    lidar: Lidar,
+    crash: CrashRule,
+    step_reward: f64,
+    crash_reward: f64,
+    max_steps: Option<u64>,
+    reset: ResetMode,
+    seed: u64,
+}
+
+impl Default for EnvParams {
+    fn default() -> Self {
+        EnvParamsBuilder::default()
+            .build()
+            .expect("the defaults are valid")
+    }
+}
+
+impl EnvParams {
+    /// A builder starting from the defaults.
+    pub fn builder() -> EnvParamsBuilder {
+        EnvParamsBuilder::default()
+    }
+
+    /// The robot parameters.
+    #[must_use]
+    pub fn robot(&self) -> &RobotParams {
+        &self.robot
+    }
+
+    /// The validated lidar.
+    #[must_use]
+    pub fn lidar(&self) -> &Lidar {
+        &self.lidar
+    }
+
+    /// The crash rule.
+    #[must_use]
+    pub fn crash(&self) -> CrashRule {
+        self.crash
+    }
+
+    /// `(per step, on crash)` rewards.
+    #[must_use]
+    pub fn rewards(&self) -> (f64, f64) {
+        (self.step_reward, self.crash_reward)
+    }
+
+    /// The step limit after which an episode is truncated, if any.
+    #[must_use]
+    pub fn max_steps(&self) -> Option<u64> {
+        self.max_steps
+    }
+
+    /// The reset mode.
+    #[must_use]
+    pub fn reset_mode(&self) -> ResetMode {
+        self.reset
+    }
+
+    /// The seed of the reset generator used until `reset(Some(seed))` replaces it.
+    #[must_use]
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+}
+
+/// Builder for [`EnvParams`]; every setter has the documented default of [`EnvParams`].
+#[derive(Clone, Debug)]
+#[must_use]
+pub struct EnvParamsBuilder {
+    robot: RobotParams,
+    lidar: LidarParams,
+    crash: CrashRule,
+    step_reward: f64,
+    crash_reward: f64,
+    max_steps: Option<u64>,
+    reset: ResetMode,
+    seed: u64,
+}
+
+impl Default for EnvParamsBuilder {
+    fn default() -> Self {
+        Self {
+            robot: RobotParams::default(),
+            lidar: LidarParams::paper(),
+            crash: CrashRule::default(),
+            step_reward: 1.0,
+            crash_reward: -200.0,
+            max_steps: None,
+            reset: ResetMode::Spawn,
+            seed: 0,
+        }
+    }
+}
+
+impl EnvParamsBuilder {
+    /// All robot parameters at once.
+    pub fn robot(mut self, robot: RobotParams) -> Self {
+        self.robot = robot;
+        self
+    }
+    /// Forward speed, m/s.
+    pub fn speed(mut self, v: f64) -> Self {
+        self.robot.speed = v;
+        self
+    }
+    /// Turn-rate clip, rad/s.
+    pub fn max_turn_rate(mut self, w: f64) -> Self {
+        self.robot.max_turn_rate = w;
+        self
+    }
+    /// Seconds per step.
+    pub fn dt(mut self, dt: f64) -> Self {
+        self.robot.dt = dt;
+        self
+    }
+    /// Body radius, metres.
+    pub fn radius(mut self, r: f64) -> Self {
+        self.robot.radius = r;
+        self
+    }
+    /// Use a sensor profile (replaces any lidar settings made so far).
+    pub fn profile(mut self, profile: SensorProfile) -> Self {
+        self.lidar = LidarParams::profile(profile);
+        self
+    }
+    /// Use custom lidar parameters.
+    pub fn lidar(mut self, lidar: LidarParams) -> Self {
+        self.lidar = lidar;
+        self
+    }
+    /// Lidar maximum range, metres.
+    pub fn max_range(mut self, r: f64) -> Self {
+        self.lidar.max_range = r;
+        self
+    }
+    /// Gaussian range noise: standard deviation (metres) and seed.
+    pub fn range_noise(mut self, std: f64, seed: u64) -> Self {
+        self.lidar.noise_std = std;
+        self.lidar.noise_seed = seed;
+        self
+    }
+    /// The crash rule.
+    pub fn crash(mut self, rule: CrashRule) -> Self {
+        self.crash = rule;
+        self
+    }
+    /// Rewards per surviving step and on a crash.
+    pub fn rewards(mut self, step: f64, crash: f64) -> Self {
+        self.step_reward = step;
+        self.crash_reward = crash;
+        self
+    }
+    /// Truncate episodes after this many steps (`None`: never, the paper's setup).
+    pub fn max_steps(mut self, limit: Option<u64>) -> Self {
+        self.max_steps = limit;
+        self
+    }
+    /// Where `reset` puts the robot.
+    pub fn reset(mut self, mode: ResetMode) -> Self {
+        self.reset = mode;
+        self
+    }
+    /// Seed of the reset generator.
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    /// Validates and builds.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParam`] naming the first bad parameter.
+    pub fn build(self) -> Result<EnvParams> {
+        let positive = |name: &'static str, value: f64| -> Result<(), ParamProblem> {
+            if !value.is_finite() {
+                Err(ParamProblem::NonFinite { name, value })
+            } else if value <= 0.0 {
+                Err(ParamProblem::NonPositive { name, value })
+            } else {
+                Ok(())
+            }
+        };
+        let finite = |name: &'static str, value: f64| -> Result<(), ParamProblem> {
+            if value.is_finite() {
+                Ok(())
+            } else {
+                Err(ParamProblem::NonFinite { name, value })
+            }
+        };
+        finite("speed", self.robot.speed)?;
+        if self.robot.speed < 0.0 {
+            return Err(ParamProblem::Negative {
+                name: "speed",
+                value: self.robot.speed,
+            }
+            .into());
+        }
+        positive("max_turn_rate", self.robot.max_turn_rate)?;
+        positive("dt", self.robot.dt)?;
+        positive("radius", self.robot.radius)?;
+        positive("crash distance", self.crash.distance())?;
+        finite("step reward", self.step_reward)?;
+        finite("crash reward", self.crash_reward)?;
+        if self.max_steps == Some(0) {
+            return Err(ParamProblem::ZeroStepLimit.into());
+        }
+        Ok(EnvParams {
+            robot: self.robot,
+            lidar: Lidar::new(self.lidar)?,
+            crash: self.crash,
+            step_reward: self.step_reward,
+            crash_reward: self.crash_reward,
+            max_steps: self.max_steps,
+            reset: self.reset,
+            seed: self.seed,
+        })
+    }
+}
+
+/// A box `[low, high]` per dimension (Gymnasium's `Box` space).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bounds {
+    /// Lower bounds.
+    pub low: Vec<f64>,
+    /// Upper bounds.
+    pub high: Vec<f64>,
+}
+
+/// What [`Env::step`] returns.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// The observation after the step.
+    pub observation: Vec<f64>,
+    /// +1 (default) for a safe step, -200 (default) for a crash.
+    pub reward: f64,
+    /// The robot crashed; the episode is over.
+    pub terminated: bool,
+    /// The step limit was reached without a crash; the episode is over.
+    pub truncated: bool,
+}
+
+/// What [`Env::step_into`] returns: a [`Step`] without the observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepOutcome {
+    /// The reward.
+    pub reward: f64,
+    /// The robot crashed.
+    pub terminated: bool,
+    /// The step limit was reached.
+    pub truncated: bool,
+}
+
+impl StepOutcome {
+    /// `terminated || truncated`: call `reset` before stepping again.
+    #[must_use]
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// The lidar robot task in one world.
+///
+/// Action: the turn rate `w` (rad/s), clipped to `[-max_turn_rate, max_turn_rate]`; the robot
+/// drives at the constant forward speed along the exact arc for `dt`. Observation: the lidar's
+/// observed beams (5 for both profiles). Deterministic given the seeds; `Send + Sync`, and
+/// cheap to `clone` (the world is shared through an [`Arc`]), so many copies run in parallel.
+#[derive(Clone, Debug)]
+pub struct Env {
+    world: Arc<World>,
+    params: EnvParams,
+    pose: Pose,
+    scratch: Vec<f64>,
+    scan: Vec<f64>,
+    steps: u64,
+    done: bool,
+    reset_rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
+}
+
+fn noise_rng(noise_seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+    rng.set_stream(stream);
+    rng
+}
+
+impl Env {
+    /// An environment in `world`, placed at the spawn pose (call [`Env::reset`] to start).
+    ///
+    /// # Errors
+    /// [`Error::InvalidWorld`] when the spawn pose is closer to an obstacle than the crash
+    /// distance, or random resets are asked for and the world has no usable spawn region.
+    pub fn new(world: impl Into<Arc<World>>, params: EnvParams) -> Result<Self> {
+        let world = world.into();
+        let invalid = |problem| Error::InvalidWorld {
+            path: world.origin().to_owned(),
+            problem,
+        };
+        if params.reset == ResetMode::SpawnRegion && world.spawn_region().is_none() {
+            return Err(invalid(WorldProblem::NoSpawnRegion));
+        }
+        world
+            .check_clearance(params.crash.distance())
+            .map_err(invalid)?;
+        let lidar = params.lidar();
+        let mut env = Self {
+            pose: world.spawn(),
+            scratch: vec![0.0; lidar.scratch_len()],
+            scan: vec![0.0; lidar.scan_len()],
+            steps: 0,
+            done: false,
+            reset_rng: ChaCha8Rng::seed_from_u64(params.seed),
+            noise_rng: noise_rng(lidar.params().noise_seed, params.seed),
+            world,
+            params,
+        };
+        env.update_scan();
+        Ok(env)
+    }
+
+    /// Loads a world file and builds an environment in it.
+    ///
+    /// # Errors
+    /// As [`World::load`] and [`Env::new`].
+    pub fn from_file(path: impl AsRef<Path>, params: EnvParams) -> Result<Self> {
+        Self::new(World::load(path)?, params)
+    }
+
+    /// The world.
+    #[must_use]
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The shared world, for building more environments in it.
+    #[must_use]
+    pub fn world_arc(&self) -> &Arc<World> {
+        &self.world
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &EnvParams {
+        &self.params
+    }
+
+    /// Length of an observation.
+    #[must_use]
+    pub fn observation_dim(&self) -> usize {
+        self.params.lidar.observation_len()
+    }
+
+    /// Length of an action (1: the turn rate).
+    #[must_use]
+    pub fn action_dim(&self) -> usize {
+        1
+    }
+
+    /// Observation bounds: each beam in `[0, max_range]` (or up to `inf_value` with
+    /// [`crate::MissReading::Infinity`]).
+    #[must_use]
+    pub fn observation_bounds(&self) -> Bounds {
+        let n = self.observation_dim();
+        Bounds {
+            low: vec![0.0; n],
+            high: vec![self.params.lidar.observation_high(); n],
+        }
+    }
+
+    /// Action bounds: `[-max_turn_rate, max_turn_rate]`.
+    #[must_use]
+    pub fn action_bounds(&self) -> Bounds {
+        let w = self.params.robot.max_turn_rate;
+        Bounds {
+            low: vec![-w],
+            high: vec![w],
+        }
+    }
+
+    /// The robot's pose.
+    #[must_use]
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// The full scan at the current pose (all ranges, with noise if configured).
+    #[must_use]
+    pub fn scan(&self) -> &[f64] {
+        &self.scan
+    }
+
+    /// The current observation (allocating).
+    #[must_use]
+    pub fn observation(&self) -> Vec<f64> {
+        let mut obs = vec![0.0; self.observation_dim()];
+        self.observe_into(&mut obs);
+        obs
+    }
+
+    /// The current observation into `obs` (length [`Env::observation_dim`]).
+    #[track_caller]
+    pub fn observe_into(&self, obs: &mut [f64]) {
+        self.params.lidar.observe_into(&self.scan, obs);
+    }
+
+    /// Steps taken in the current episode.
+    #[must_use]
+    pub fn episode_steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// `true` once the episode has terminated or been truncated.
+    #[must_use]
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Distance from the robot's centre to the nearest obstacle surface.
+    #[must_use]
+    pub fn clearance(&self) -> f64 {
+        self.world.clearance(self.pose.x, self.pose.y)
+    }
+
+    /// Whether the crash rule fires at the current pose and scan.
+    #[must_use]
+    pub fn is_crashed(&self) -> bool {
+        match self.params.crash {
+            CrashRule::Clearance { distance } => {
+                self.world.is_within(self.pose.x, self.pose.y, distance)
+            }
+            CrashRule::ScanBelow { distance } => self.scan.iter().any(|&r| r > 0.0 && r < distance),
+        }
+    }
+
+    /// Moves the robot to `pose` and rescans, without touching the episode state (for
+    /// inspecting a world by hand, and tests).
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = pose;
+        self.update_scan();
+    }
+
+    fn update_scan(&mut self) {
+        let lidar = &self.params.lidar;
+        lidar.scan_into(&self.world, self.pose, &mut self.scratch, &mut self.scan);
+        lidar.add_noise(&mut self.noise_rng, &mut self.scan);
+    }
+
+    /// Starts an episode and returns its first observation.
+    ///
+    /// `seed: Some(s)` reseeds the reset generator with `s` and restarts the noise generator
+    /// on stream `s` of its own seed, so the same `s` gives the same episode; `None` continues
+    /// the generators. With [`ResetMode::SpawnRegion`] the pose is drawn from the region (at
+    /// most 10,000 draws; if none passes the crash check, which validation makes practically
+    /// impossible, the spawn pose is used).
+    pub fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        let mut obs = vec![0.0; self.observation_dim()];
+        self.reset_into(seed, &mut obs);
+        obs
+    }
+
+    /// [`Env::reset`] writing the observation into `obs` (no allocation).
+    #[track_caller]
+    pub fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f64]) {
+        if let Some(s) = seed {
+            self.reset_rng = ChaCha8Rng::seed_from_u64(s);
+            self.noise_rng = noise_rng(self.params.lidar.params().noise_seed, s);
+        }
+        self.pose = match self.params.reset {
+            ResetMode::Spawn => self.world.spawn(),
+            ResetMode::SpawnRegion => self
+                .world
+                .sample_free_pose(
+                    &mut self.reset_rng,
+                    self.params.crash.distance(),
+                    SPAWN_REGION_TRIES,
+                )
+                .unwrap_or_else(|| self.world.spawn()),
+        };
+        self.steps = 0;
+        self.done = false;
+        self.update_scan();
+        self.observe_into(obs);
+    }
+
+    /// One control step with turn rate `action` (rad/s, clipped).
+    ///
+    /// # Panics
+    /// If the episode is over (call [`Env::reset`]) or `action` is NaN.
+    #[track_caller]
+    pub fn step(&mut self, action: f64) -> Step {
+        let mut observation = vec![0.0; self.observation_dim()];
+        let StepOutcome {
+            reward,
+            terminated,
+            truncated,
+        } = self.step_into(action, &mut observation);
+        Step {
+            observation,
+            reward,
+            terminated,
+            truncated,
+        }
+    }
+
+    /// [`Env::step`] writing the observation into `obs` (length [`Env::observation_dim`]):
+    /// no allocation, for hot loops.
+    ///
+    /// # Panics
+    /// If the episode is over, `action` is NaN or `obs` has the wrong length.
+    #[track_caller]
+    #[inline]
+    pub fn step_into(&mut self, action: f64, obs: &mut [f64]) -> StepOutcome {
+        assert!(
+            !self.done,
+            "Env::step after the episode ended; call reset first"
+        );
+        assert!(!action.is_nan(), "Env::step: action is NaN");
+        let robot = &self.params.robot;
+        let w = action.clamp(-robot.max_turn_rate, robot.max_turn_rate);
+        self.pose = self.pose.advance(robot.speed, w, robot.dt);
+        self.update_scan();
+        self.observe_into(obs);
+        self.steps += 1;
+        let terminated = self.is_crashed();
+        let truncated = !terminated && self.params.max_steps.is_some_and(|m| self.steps >= m);
+        self.done = terminated || truncated;
+        StepOutcome {
+            reward: if terminated {
+                self.params.crash_reward
+            } else {
+                self.params.step_reward
+            },
+            terminated,
+            truncated,
+        }
+    }
+}

@@ -1,0 +1,268 @@
+//! The crate's error type: what was wrong with a world file or a parameter, and where.
+
+use std::fmt;
+
+/// The crate's `Result`, with [`Error`] as the default error.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong when loading a world, building parameters or writing a picture.
+///
+/// Messages start with the file (or the world's origin label) they are about, e.g.
+/// `worlds/x.toml: box 3 ("Wall_7"): thickness must be > 0, got -1`.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the operating system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A world file is not valid TOML, or has a field of the wrong type or an unknown field.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file (or origin label).
+        path: String,
+        /// The TOML parser's message, with line and column.
+        message: String,
+    },
+    /// A world parsed but its contents are invalid.
+    #[error("{path}: {problem}")]
+    InvalidWorld {
+        /// The file (or origin label).
+        path: String,
+        /// What was wrong.
+        problem: WorldProblem,
+    },
+    /// A simulation parameter is invalid.
+    #[error("invalid parameter: {0}")]
+    InvalidParam(#[from] ParamProblem),
+}
+
+impl Error {
+    /// The world problem, if this is an [`Error::InvalidWorld`].
+    #[must_use]
+    pub fn world_problem(&self) -> Option<&WorldProblem> {
+        match self {
+            Self::InvalidWorld { problem, .. } => Some(problem),
+            _ => None,
+        }
+    }
+}
+
+/// The kind of a world item, as the world file spells its table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ObstacleKind {
+    /// A `[[box]]`.
+    Box,
+    /// A `[[segment]]`.
+    Segment,
+    /// A `[[circle]]`.
+    Circle,
+    /// A `[[polygon]]`.
+    Polygon,
+}
+
+impl ObstacleKind {
+    /// The table name in the world file.
+    #[must_use]
+    pub fn table(self) -> &'static str {
+        match self {
+            Self::Box => "box",
+            Self::Segment => "segment",
+            Self::Circle => "circle",
+            Self::Polygon => "polygon",
+        }
+    }
+}
+
+/// Which obstacle of a world file: its table, its 1-based position among the tables of that
+/// kind, and its optional name. Displays as `box 3 ("Wall_7")`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct ObstacleId {
+    /// The table kind.
+    pub kind: ObstacleKind,
+    /// 1-based position among the obstacles of the same kind, in file order.
+    pub index: usize,
+    /// The obstacle's `name`, if it has one.
+    pub name: Option<String>,
+}
+
+impl fmt::Display for ObstacleId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.kind.table(), self.index)?;
+        if let Some(name) = &self.name {
+            write!(f, " ({name:?})")?;
+        }
+        Ok(())
+    }
+}
+
+/// The part of a world file a problem is in.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Item {
+    /// The `[spawn]` table.
+    Spawn,
+    /// The `[spawn_region]` table.
+    SpawnRegion,
+    /// One obstacle.
+    Obstacle(ObstacleId),
+}
+
+impl fmt::Display for Item {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Spawn => f.write_str("spawn"),
+            Self::SpawnRegion => f.write_str("spawn_region"),
+            Self::Obstacle(id) => id.fmt(f),
+        }
+    }
+}
+
+/// What is wrong with a world.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WorldProblem {
+    /// A number is NaN or infinite.
+    #[error("{item}: {field} must be finite, got {value}")]
+    NonFinite {
+        /// Where.
+        item: Item,
+        /// The field name as in the file.
+        field: &'static str,
+        /// The value read.
+        value: f64,
+    },
+    /// A size (length, thickness, radius) is zero or negative.
+    #[error("{item}: {field} must be > 0, got {value}")]
+    NonPositive {
+        /// Where.
+        item: Item,
+        /// The field name (for a segment, `length` is the distance between its end points).
+        field: &'static str,
+        /// The value read or computed.
+        value: f64,
+    },
+    /// The world has no obstacle at all.
+    #[error("the world has no obstacle (add a [[box]], [[segment]], [[circle]] or [[polygon]])")]
+    NoObstacles,
+    /// A polygon has fewer than 3 distinct points.
+    #[error("{item}: a polygon needs at least 3 distinct points, got {count}")]
+    TooFewPoints {
+        /// Where.
+        item: Item,
+        /// Distinct points found.
+        count: usize,
+    },
+    /// A polygon's outline crosses itself, or it has no area.
+    #[error("{item}: the outline must be a simple polygon (edges {first} and {second} cross)")]
+    SelfIntersecting {
+        /// Where.
+        item: Item,
+        /// 1-based index of one crossing edge (edge k joins point k to point k+1).
+        first: usize,
+        /// 1-based index of the other.
+        second: usize,
+    },
+    /// A polygon has zero area (all points on a line).
+    #[error("{item}: the polygon has zero area")]
+    ZeroArea {
+        /// Where.
+        item: Item,
+    },
+    /// The spawn pose is inside an obstacle or closer to one than the crash distance.
+    #[error(
+        "spawn pose ({x}, {y}) is {clearance:.4} m from {nearest}, which is less than the crash distance {crash_distance} m"
+    )]
+    SpawnTooClose {
+        /// Spawn x.
+        x: f64,
+        /// Spawn y.
+        y: f64,
+        /// Distance to the nearest obstacle surface (0 inside it).
+        clearance: f64,
+        /// The crash distance it was checked against.
+        crash_distance: f64,
+        /// The obstacle that is too close.
+        nearest: ObstacleId,
+    },
+    /// `[spawn_region]` has neither or both of `rect` and `disc`.
+    #[error("spawn_region: give exactly one of `rect` or `disc`")]
+    SpawnRegionShape,
+    /// A range in `[spawn_region]` is empty (`xmin >= xmax`, `yaw_range` reversed).
+    #[error("spawn_region: {field} is empty: min {min} is not below max {max}")]
+    EmptyRange {
+        /// `x`, `y` or `yaw_range`.
+        field: &'static str,
+        /// The lower end.
+        min: f64,
+        /// The upper end.
+        max: f64,
+    },
+    /// Rejection sampling found no pose in the spawn region that passes the crash check.
+    #[error(
+        "spawn_region: no pose clear of obstacles by {crash_distance} m found in {tries} random tries"
+    )]
+    SpawnRegionBlocked {
+        /// The crash distance.
+        crash_distance: f64,
+        /// How many samples were tried.
+        tries: usize,
+    },
+    /// The environment asks for random resets but the world has no `[spawn_region]`.
+    #[error("random resets need a [spawn_region] table in the world file")]
+    NoSpawnRegion,
+}
+
+/// What is wrong with a simulation parameter.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ParamProblem {
+    /// A number that must be finite is not.
+    #[error("{name} must be finite, got {value}")]
+    NonFinite {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A number that must be positive is not.
+    #[error("{name} must be > 0, got {value}")]
+    NonPositive {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A number that must be zero or positive is negative.
+    #[error("{name} must be >= 0, got {value}")]
+    Negative {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The lidar has no ray, or the observation no beam.
+    #[error("{name} must not be empty")]
+    Empty {
+        /// The parameter.
+        name: &'static str,
+    },
+    /// An observation index points past the end of the scan.
+    #[error("observation index {index} is out of range for a scan of {len} ranges")]
+    ObservationIndex {
+        /// The bad index.
+        index: usize,
+        /// The scan length.
+        len: usize,
+    },
+    /// Interpolating the scan needs at least two rays in increasing angle order.
+    #[error("interpolated scans need >= 2 rays with strictly increasing angles and >= 2 ranges")]
+    Interpolation,
+    /// The step limit is zero.
+    #[error("max_steps must be >= 1 when set")]
+    ZeroStepLimit,
+}

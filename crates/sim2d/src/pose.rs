@@ -1,0 +1,104 @@
+//! The robot's pose and its unicycle motion: the exact arc of constant (v, w) over one step.
+
+use std::f64::consts::{PI, TAU};
+
+/// A planar pose: position in metres and heading in radians, counter-clockwise from +x.
+///
+/// The frame is the world file's (Gazebo's): x forward at spawn, y to the left.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose {
+    /// x position, metres.
+    pub x: f64,
+    /// y position, metres.
+    pub y: f64,
+    /// Heading, radians, counter-clockwise from +x.
+    pub yaw: f64,
+}
+
+impl Pose {
+    /// A pose from its three coordinates.
+    #[must_use]
+    pub const fn new(x: f64, y: f64, yaw: f64) -> Self {
+        Self { x, y, yaw }
+    }
+
+    /// `true` when all three coordinates are finite.
+    #[must_use]
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.yaw.is_finite()
+    }
+
+    /// The pose after driving at forward speed `v` (m/s) and turn rate `w` (rad/s) for `dt`
+    /// seconds, both held constant: the exact unicycle arc, not an Euler step.
+    ///
+    /// With `h = w dt / 2` the closed form is
+    ///
+    /// ```text
+    /// x'   = x + v dt sinc(h) cos(yaw + h)
+    /// y'   = y + v dt sinc(h) sin(yaw + h)
+    /// yaw' = yaw + w dt            (wrapped into (-pi, pi])
+    /// ```
+    ///
+    /// which equals `x + v/w (sin(yaw + w dt) - sin yaw)` etc. but stays accurate as `w -> 0`
+    /// (`sinc` uses its Taylor series near 0, so a straight line is exact).
+    #[must_use]
+    #[inline]
+    pub fn advance(self, v: f64, w: f64, dt: f64) -> Self {
+        let h = 0.5 * w * dt;
+        let chord = v * dt * sinc(h);
+        let (s, c) = (self.yaw + h).sin_cos();
+        Self {
+            x: self.x + chord * c,
+            y: self.y + chord * s,
+            yaw: wrap_angle(self.yaw + w * dt),
+        }
+    }
+}
+
+/// `sin(h) / h`, with its Taylor series `1 - h^2/6 + h^4/120` for `|h| < 1e-3` (error below
+/// 1e-19 there), so it is smooth and exact at 0.
+#[inline]
+#[must_use]
+pub fn sinc(h: f64) -> f64 {
+    if h.abs() < 1e-3 {
+        let h2 = h * h;
+        1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)
+    } else {
+        h.sin() / h
+    }
+}
+
+/// An angle wrapped into `(-pi, pi]`.
+#[inline]
+#[must_use]
+pub fn wrap_angle(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let r = a.rem_euclid(TAU); // [0, 2pi)
+    if r > PI { r - TAU } else { r }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_lands_in_half_open_interval() {
+        for k in -5..=5 {
+            let base = 0.3 + f64::from(k) * TAU;
+            assert!((wrap_angle(base) - 0.3).abs() < 1e-12);
+        }
+        assert_eq!(wrap_angle(PI), PI);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sinc_series_meets_direct_formula() {
+        for h in [1e-3_f64, 1.1e-3, 0.999e-3] {
+            assert!((sinc(h) - h.sin() / h).abs() < 1e-15);
+        }
+        assert_eq!(sinc(0.0), 1.0);
+    }
+}
