@@ -7,10 +7,15 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod plot;
 mod sim;
+mod train;
 
 #[derive(Debug, Parser)]
-#[command(name = "cargo xtask", about = "Train, compose, cross-validate and draw KNAF policies")]
+#[command(
+    name = "cargo xtask",
+    about = "Train, compose, cross-validate and draw KNAF policies"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -22,6 +27,12 @@ enum Command {
     Render(sim::RenderArgs),
     /// Print the lidar reading at a pose.
     Scan(sim::ScanArgs),
+    /// Train one policy in one world.
+    Train(train::TrainArgs),
+    /// Train the paper's four worlds in parallel and write Table I.
+    TrainAll(train::TrainAllArgs),
+    /// Test a policy with the paper's 1,000-step protocol.
+    Eval(train::EvalArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -39,6 +50,9 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Render(args) => sim::render(args),
         Command::Scan(args) => sim::scan(args),
+        Command::Train(args) => train::train(args),
+        Command::TrainAll(args) => train::train_all(args),
+        Command::Eval(args) => train::eval(args),
         Command::Ci => ci(),
     }
 }

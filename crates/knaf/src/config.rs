@@ -1,0 +1,139 @@
+//! `TrainConfig`: every hyper-parameter of a training run, loadable from a TOML file.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::model::Rates;
+use crate::schedule::Schedule;
+
+/// The hyper-parameters of a KNAF training run. Defaults are the paper's robot values
+/// (Fig. 3 caption and the authors' robot config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Gaussian bandwidth sigma per state dimension (one value: the same for all). Default 0.75.
+    pub bandwidth: Vec<f64>,
+    /// Discount. Default 0.99.
+    pub gamma: f64,
+    /// Hilbert-norm regulariser (shrink (1 - lambda) per step). Default 1e-6.
+    pub lambda: f64,
+    /// L(s) = L_raw(s) + l0 I. Default 0.01.
+    pub l0: f64,
+    /// V step size. Default 0.25.
+    pub alpha: Schedule,
+    /// pi step size. Default 0.25.
+    pub beta: Schedule,
+    /// L step size. Default 0.001.
+    pub zeta: Schedule,
+    /// KOMP budget for [V, pi, L]. Default 3.0.
+    pub eps: Schedule,
+    /// Standard deviation of the Gaussian exploration noise added to pi(s). Default 0.2.
+    pub noise: Schedule,
+    /// Tolerance of the learned density rho (see `Density`). Default 0.7.
+    pub density_tolerance: f64,
+    /// Step cap. Default 700,000.
+    pub max_steps: u64,
+    /// Steps between periodic deterministic tests. Default 10,000.
+    pub test_interval: u64,
+    /// Steps of each test (the paper's protocol: 1,000).
+    pub test_steps: u64,
+    /// Stop after this many consecutive perfect tests (reward = test_steps). Default 3; 0 never
+    /// stops early.
+    pub tests_to_pass: u32,
+    /// Steps between checkpoints. Default 50,000.
+    pub checkpoint_interval: u64,
+    /// Window (in steps) of the Bellman-error average. Default 1,000.
+    pub bellman_window: u64,
+    /// Seed of the run. Default 0.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            bandwidth: vec![0.75],
+            gamma: 0.99,
+            lambda: 1e-6,
+            l0: 0.01,
+            alpha: 0.25.into(),
+            beta: 0.25.into(),
+            zeta: 0.001.into(),
+            eps: 3.0.into(),
+            noise: 0.2.into(),
+            density_tolerance: 0.7,
+            max_steps: 700_000,
+            test_interval: 10_000,
+            test_steps: 1_000,
+            tests_to_pass: 3,
+            checkpoint_interval: 50_000,
+            bellman_window: 1_000,
+            seed: 0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reads a TOML config file; missing keys take their defaults, unknown keys are errors.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        let cfg: TrainConfig = toml::from_str(&text)
+            .map_err(|e| Error::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        cfg.validate().map_err(|e| Error::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        Ok(cfg)
+    }
+
+    /// The config as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// Checks every value.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what, message: String| Err(Error::Config { what, message });
+        if self.bandwidth.is_empty() || self.bandwidth.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return bad("bandwidth", format!("need finite values > 0, got {:?}", self.bandwidth));
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return bad("gamma", format!("must be in [0, 1), got {}", self.gamma));
+        }
+        if !(0.0..1.0).contains(&self.lambda) {
+            return bad("lambda", format!("must be in [0, 1), got {}", self.lambda));
+        }
+        if !self.l0.is_finite() {
+            return bad("l0", format!("must be finite, got {}", self.l0));
+        }
+        for (what, s) in [("alpha", &self.alpha), ("beta", &self.beta), ("zeta", &self.zeta), ("eps", &self.eps), ("noise", &self.noise)] {
+            s.validate(what)?;
+        }
+        if self.test_steps == 0 || self.test_interval == 0 || self.bellman_window == 0 || self.checkpoint_interval == 0 {
+            return bad("intervals", "test_steps, test_interval, bellman_window and checkpoint_interval must be > 0".into());
+        }
+        if !(self.density_tolerance > 0.0 && self.density_tolerance <= 1.0) {
+            return bad("density_tolerance", format!("must be in (0, 1], got {}", self.density_tolerance));
+        }
+        Ok(())
+    }
+
+    /// The bandwidths for a state of dimension `p` (a single value is repeated).
+    pub fn bandwidths(&self, p: usize) -> Result<Vec<f64>> {
+        match self.bandwidth.len() {
+            1 => Ok(vec![self.bandwidth[0]; p]),
+            n if n == p => Ok(self.bandwidth.clone()),
+            n => Err(Error::Mismatch { what: "bandwidth entries (state dimension)", expected: p.to_string(), got: n.to_string() }),
+        }
+    }
+
+    /// The rates at step `t`.
+    pub fn rates(&self, t: u64) -> Rates {
+        Rates {
+            gamma: self.gamma,
+            lambda: self.lambda,
+            alpha: self.alpha.at(t),
+            beta: self.beta.at(t),
+            zeta: self.zeta.at(t),
+            eps: self.eps.at(t),
+        }
+    }
+}

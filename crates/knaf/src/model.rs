@@ -1,0 +1,360 @@
+//! `Knaf`: V, pi and L in one vector-valued sparse kernel expansion, the advantage
+//! A(s, a) = -1/2 (a - pi(s))^T L(s) L(s)^T (a - pi(s)), and one step of Algorithm 1.
+
+use rkhs::{Gaussian, KompParams, SparseExpansion};
+use serde::{Deserialize, Serialize};
+
+use crate::density::Density;
+use crate::error::{Error, Result};
+
+/// The rates of one update (the schedules' values at the current step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rates {
+    /// Discount gamma.
+    pub gamma: f64,
+    /// Hilbert-norm regulariser lambda: every weight is shrunk by (1 - lambda) per step.
+    pub lambda: f64,
+    /// Step size of V.
+    pub alpha: f64,
+    /// Step size of pi.
+    pub beta: f64,
+    /// Step size of L.
+    pub zeta: f64,
+    /// KOMP budget eps (summed squared RKHS error over all outputs).
+    pub eps: f64,
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateInfo {
+    /// The temporal difference delta = y - Q(s, a).
+    pub delta: f64,
+    /// Atoms removed by KOMP.
+    pub removed: usize,
+    /// Whether the new atom was kept.
+    pub kept: bool,
+}
+
+/// A KNAF model: V, pi and L over one shared dictionary, plus the density of visited states.
+///
+/// Outputs of the expansion, in order: V, pi_1..pi_q, then L's lower triangle row by row
+/// (L_00, L_10, L_11, L_20, ...), q(q+1)/2 entries. L(s) = L_raw(s) + l0 I.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "KnafRepr", into = "KnafRepr")]
+pub struct Knaf {
+    f: SparseExpansion<Gaussian>,
+    q: usize,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    l0: f64,
+    density: Density,
+    scratch: Scratch,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    sims: Vec<f64>,
+    out: Vec<f64>,
+    out_next: Vec<f64>,
+    w: Vec<f64>,
+    x: Vec<f64>,
+    l: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct KnafRepr {
+    expansion: SparseExpansion<Gaussian>,
+    action_dim: u64,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    l0: f64,
+    density: Density,
+}
+
+impl TryFrom<KnafRepr> for Knaf {
+    type Error = Error;
+    fn try_from(r: KnafRepr) -> Result<Self> {
+        let q = usize::try_from(r.action_dim).unwrap_or(usize::MAX);
+        if q == 0 || q > 64 {
+            return Err(Error::Config { what: "action_dim", message: format!("{q} is not in 1..=64") });
+        }
+        let m = outputs_for(q);
+        if r.expansion.outputs() != m {
+            return Err(Error::Mismatch {
+                what: "policy outputs (1 + q + q(q+1)/2)",
+                expected: m.to_string(),
+                got: r.expansion.outputs().to_string(),
+            });
+        }
+        check_bounds(q, &r.low, &r.high)?;
+        if !r.l0.is_finite() {
+            return Err(Error::Config { what: "l0", message: format!("must be finite, got {}", r.l0) });
+        }
+        if r.density.dim() != r.expansion.dim() {
+            return Err(Error::Mismatch {
+                what: "density dimension",
+                expected: r.expansion.dim().to_string(),
+                got: r.density.dim().to_string(),
+            });
+        }
+        Ok(Knaf { f: r.expansion, q, low: r.low, high: r.high, l0: r.l0, density: r.density, scratch: Scratch::default() })
+    }
+}
+
+impl From<Knaf> for KnafRepr {
+    fn from(k: Knaf) -> Self {
+        KnafRepr { expansion: k.f, action_dim: k.q as u64, low: k.low, high: k.high, l0: k.l0, density: k.density }
+    }
+}
+
+/// 1 + q + q(q+1)/2.
+pub fn outputs_for(q: usize) -> usize {
+    1 + q + q * (q + 1) / 2
+}
+
+fn check_bounds(q: usize, low: &[f64], high: &[f64]) -> Result<()> {
+    if low.len() != q || high.len() != q {
+        return Err(Error::Mismatch {
+            what: "action bounds",
+            expected: format!("{q} lower and upper bounds"),
+            got: format!("{} and {}", low.len(), high.len()),
+        });
+    }
+    for (l, h) in low.iter().zip(high) {
+        if !(l.is_finite() && h.is_finite() && l < h) {
+            return Err(Error::Config { what: "action bounds", message: format!("need finite low < high, got [{l}, {h}]") });
+        }
+    }
+    Ok(())
+}
+
+impl Knaf {
+    /// The zero model (V = 0, pi = 0, L = l0 I, rho = 0) for states in R^p (p = bandwidths'
+    /// length) and actions in the box [low, high].
+    pub fn new(kernel: Gaussian, low: Vec<f64>, high: Vec<f64>, l0: f64, density_tolerance: f64) -> Result<Self> {
+        let q = low.len();
+        if q == 0 {
+            return Err(Error::Config { what: "action bounds", message: "need at least one action dimension".into() });
+        }
+        check_bounds(q, &low, &high)?;
+        if !l0.is_finite() {
+            return Err(Error::Config { what: "l0", message: format!("must be finite, got {l0}") });
+        }
+        let f = SparseExpansion::new(kernel.clone(), outputs_for(q), KompParams::default())?;
+        let density = Density::new(kernel, density_tolerance)?;
+        Ok(Knaf { f, q, low, high, l0, density, scratch: Scratch::default() })
+    }
+
+    /// The expansion holding [V, pi, L].
+    pub fn expansion(&self) -> &SparseExpansion<Gaussian> {
+        &self.f
+    }
+
+    /// Replaces the expansion (for composition); it must have the same kernel and outputs.
+    pub fn with_expansion(mut self, f: SparseExpansion<Gaussian>) -> Result<Self> {
+        if f.outputs() != self.f.outputs() || f.kernel() != self.f.kernel() {
+            return Err(Error::Mismatch {
+                what: "expansion",
+                expected: format!("{} outputs, kernel {:?}", self.f.outputs(), self.f.kernel().bandwidths()),
+                got: format!("{} outputs, kernel {:?}", f.outputs(), f.kernel().bandwidths()),
+            });
+        }
+        self.f = f;
+        Ok(self)
+    }
+
+    /// Replaces the density (for composition).
+    pub fn with_density(mut self, density: Density) -> Self {
+        self.density = density;
+        self
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &Gaussian {
+        self.f.kernel()
+    }
+
+    /// The state dimension p.
+    pub fn state_dim(&self) -> usize {
+        self.f.dim()
+    }
+
+    /// The action dimension q.
+    pub fn action_dim(&self) -> usize {
+        self.q
+    }
+
+    /// The action bounds.
+    pub fn action_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.low, &self.high)
+    }
+
+    /// l0, the constant added to L's diagonal.
+    pub fn l0(&self) -> f64 {
+        self.l0
+    }
+
+    /// The model order (dictionary size) of [V, pi, L].
+    pub fn model_order(&self) -> usize {
+        self.f.len()
+    }
+
+    /// The learned density of visited states.
+    pub fn density(&self) -> &Density {
+        &self.density
+    }
+
+    /// The paper's density proxy: sum of kernels over this model's own dictionary.
+    pub fn proxy_density(&self, s: &[f64]) -> f64 {
+        self.f.density(s)
+    }
+
+    /// V(s).
+    pub fn value(&self, s: &[f64]) -> f64 {
+        self.f.eval(s)[0]
+    }
+
+    /// pi(s), clipped to the action bounds, written into `out` (length q).
+    pub fn policy_into(&self, s: &[f64], out: &mut [f64]) {
+        let m = self.f.outputs();
+        let mut buf = [0.0; 64];
+        let mut heap;
+        let f: &mut [f64] = if m <= 64 {
+            &mut buf[..m]
+        } else {
+            heap = vec![0.0; m];
+            &mut heap
+        };
+        self.f.eval_into(s, f);
+        for i in 0..self.q {
+            out[i] = f[1 + i].clamp(self.low[i], self.high[i]);
+        }
+    }
+
+    /// pi(s), clipped.
+    pub fn policy(&self, s: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.q];
+        self.policy_into(s, &mut out);
+        out
+    }
+
+    /// L(s) = L_raw(s) + l0 I as a dense row-major q x q lower-triangular matrix.
+    pub fn l_matrix(&self, s: &[f64]) -> Vec<f64> {
+        let f = self.f.eval(s);
+        let mut l = vec![0.0; self.q * self.q];
+        self.fill_l(&f, &mut l);
+        l
+    }
+
+    fn fill_l(&self, f: &[f64], l: &mut [f64]) {
+        let q = self.q;
+        l.fill(0.0);
+        let mut k = 1 + q;
+        for i in 0..q {
+            for j in 0..=i {
+                l[i * q + j] = f[k] + if i == j { self.l0 } else { 0.0 };
+                k += 1;
+            }
+        }
+    }
+
+    /// Q(s, a) = V(s) - 1/2 (a - pi(s))^T L L^T (a - pi(s)).
+    pub fn q_value(&self, s: &[f64], a: &[f64]) -> f64 {
+        let f = self.f.eval(s);
+        let mut l = vec![0.0; self.q * self.q];
+        let mut x = vec![0.0; self.q];
+        let mut t = vec![0.0; self.q];
+        self.q_from_outputs(&f, a, &mut l, &mut x, &mut t)
+    }
+
+    /// Q from evaluated outputs `f`; leaves L in `l`, x = a - pi in `x` and L^T x in `t`.
+    fn q_from_outputs(&self, f: &[f64], a: &[f64], l: &mut [f64], x: &mut [f64], t: &mut [f64]) -> f64 {
+        let q = self.q;
+        self.fill_l(f, l);
+        for i in 0..q {
+            x[i] = a[i] - f[1 + i].clamp(self.low[i], self.high[i]);
+        }
+        // t = L^T x; A = -1/2 |t|^2.
+        for j in 0..q {
+            let mut acc = 0.0;
+            for i in j..q {
+                acc += l[i * q + j] * x[i];
+            }
+            t[j] = acc;
+        }
+        f[0] - 0.5 * t.iter().map(|v| v * v).sum::<f64>()
+    }
+
+    /// One step of Algorithm 1 on the sample (s, a, r, s'), `terminal` when s' ended the episode
+    /// in a terminal state (then y = r). Then rho += k(s, .), pruned with its own budget.
+    ///
+    /// delta is computed from the model before the (1 - lambda) shrink; pi(s) and L(s) in the
+    /// new coefficients are read after it; the new atom is not shrunk:
+    /// V: alpha delta; pi: beta delta L L^T x; L: -zeta delta (x x^T L), lower triangle,
+    /// with x = a - pi(s). For q = 1 the last is the paper's -zeta delta L x^2; for q > 1 it is
+    /// the exact semi-gradient of the advantage under the L L^T convention used in Q.
+    pub fn update(&mut self, s: &[f64], a: &[f64], r: f64, s_next: &[f64], terminal: bool, rates: &Rates) -> Result<UpdateInfo> {
+        let q = self.q;
+        let m = self.f.outputs();
+        let n = self.f.len();
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.sims.resize(n, 0.0);
+        sc.out.resize(m, 0.0);
+        sc.out_next.resize(m, 0.0);
+        sc.w.resize(m, 0.0);
+        sc.x.resize(q, 0.0);
+        sc.l.resize(q * q, 0.0);
+        sc.tmp.resize(q, 0.0);
+
+        self.f.similarities_into(s, &mut sc.sims);
+        self.f.eval_from_similarities(&sc.sims, &mut sc.out);
+        let q_sa = self.q_from_outputs(&sc.out, a, &mut sc.l, &mut sc.x, &mut sc.tmp);
+        let v_next = if terminal {
+            0.0
+        } else {
+            self.f.eval_into(s_next, &mut sc.out_next);
+            sc.out_next[0]
+        };
+        let y = r + rates.gamma * v_next;
+        let delta = y - q_sa;
+        if !delta.is_finite() {
+            self.scratch = sc;
+            let what = if !q_sa.is_finite() { "Q(s, a)" } else if !y.is_finite() { "the target y" } else { "the TD error" };
+            return Err(Error::Diverged { step: 0, what, value: delta });
+        }
+
+        let shrink = 1.0 - rates.lambda;
+        self.f.scale_weights(shrink);
+        for v in sc.out.iter_mut() {
+            *v *= shrink;
+        }
+        self.q_from_outputs(&sc.out, a, &mut sc.l, &mut sc.x, &mut sc.tmp);
+        // sc.tmp = L^T x; L L^T x = L tmp.
+        sc.w[0] = rates.alpha * delta;
+        for i in 0..q {
+            let mut acc = 0.0;
+            for j in 0..=i {
+                acc += sc.l[i * q + j] * sc.tmp[j];
+            }
+            sc.w[1 + i] = rates.beta * delta * acc;
+        }
+        // x x^T L: entry (i, j) = x_i * (L^T x)_j = x_i tmp_j.
+        let mut k = 1 + q;
+        for i in 0..q {
+            for j in 0..=i {
+                sc.w[k] = -rates.zeta * delta * sc.x[i] * sc.tmp[j];
+                k += 1;
+            }
+        }
+        if let Some(bad) = sc.w.iter().find(|v| !v.is_finite()) {
+            let value = *bad;
+            self.scratch = sc;
+            return Err(Error::Diverged { step: 0, what: "a new weight", value });
+        }
+        let report = self.f.append_and_prune_with_similarities(s, &sc.sims, &sc.w, rates.eps);
+        self.density.visit(s);
+        self.scratch = sc;
+        Ok(UpdateInfo { delta, removed: report.removed, kept: report.kept_new })
+    }
+}

@@ -1,0 +1,112 @@
+//! Minimal SVG line charts for training curves (hand-written SVG, no dependency).
+
+use std::fmt::Write;
+
+/// One series of (x, y) points.
+pub struct Series<'a> {
+    pub points: Vec<(f64, f64)>,
+    pub color: &'a str,
+    pub width: f64,
+    pub opacity: f64,
+}
+
+/// One panel: a title, axis labels and series.
+pub struct Panel<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub series: Vec<Series<'a>>,
+    pub log_y: bool,
+}
+
+/// Panels stacked side by side in one SVG.
+pub fn panels_svg(panels: &[Panel<'_>]) -> String {
+    let (w, h) = (420.0, 300.0);
+    let total_w = w * panels.len() as f64;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w}" height="{h}" viewBox="0 0 {total_w} {h}" font-family="sans-serif" font-size="11">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    for (i, p) in panels.iter().enumerate() {
+        let ox = i as f64 * w;
+        draw_panel(&mut s, p, ox, w, h);
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if !(hi > lo) {
+        return vec![lo];
+    }
+    let raw = (hi - lo) / n as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + 1e-9 * step {
+        out.push(t);
+        t += step;
+    }
+    out
+}
+
+fn fmt_tick(v: f64) -> String {
+    let a = v.abs();
+    if a >= 1e4 {
+        format!("{:.0}K", v / 1e3)
+    } else if a >= 10.0 || v == 0.0 {
+        format!("{v:.0}")
+    } else if a >= 0.1 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
+    let (ml, mr, mt, mb) = (55.0, 15.0, 25.0, 35.0);
+    let (pw, ph) = (w - ml - mr, h - mt - mb);
+    let tr = |v: f64| if p.log_y { v.max(1e-12).log10() } else { v };
+    let pts = p.series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(tr(y));
+        y1 = y1.max(tr(y));
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
+    let pad = 0.05 * (y1 - y0);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    let sx = |x: f64| ox + ml + (x - x0) / (x1 - x0) * pw;
+    let sy = |y: f64| mt + ph - (tr(y) - y0) / (y1 - y0) * ph;
+    let _ = writeln!(s, r#"<text x="{}" y="16" text-anchor="middle" font-size="13">{}</text>"#, ox + ml + pw / 2.0, p.title);
+    let _ = writeln!(s, r##"<rect x="{}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>"##, ox + ml);
+    for t in nice_ticks(x0, x1, 5) {
+        let x = sx(t);
+        let _ = writeln!(s, r##"<line x1="{x}" y1="{}" x2="{x}" y2="{}" stroke="#ddd"/><text x="{x}" y="{}" text-anchor="middle">{}</text>"##, mt, mt + ph, mt + ph + 14.0, fmt_tick(t));
+    }
+    for t in nice_ticks(y0, y1, 5) {
+        let yv = if p.log_y { 10f64.powf(t) } else { t };
+        let y = sy(yv);
+        let _ = writeln!(s, r##"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{}</text>"##, ox + ml, ox + ml + pw, ox + ml - 4.0, y + 4.0, fmt_tick(yv));
+    }
+    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, ox + ml + pw / 2.0, h - 5.0, p.x_label);
+    for ser in &p.series {
+        let mut d = String::new();
+        for (k, &(x, y)) in ser.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).enumerate() {
+            let _ = write!(d, "{}{:.1},{:.1} ", if k == 0 { "M" } else { "L" }, sx(x), sy(y));
+        }
+        let _ = writeln!(s, r#"<path d="{d}" fill="none" stroke="{}" stroke-width="{}" stroke-opacity="{}"/>"#, ser.color, ser.width, ser.opacity);
+    }
+}
