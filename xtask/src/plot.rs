@@ -42,7 +42,11 @@ fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     }
     let raw = (hi - lo) / n as f64;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
     let mut t = (lo / step).ceil() * step;
     let mut out = Vec::new();
     while t <= hi + 1e-9 * step {
@@ -69,8 +73,17 @@ fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
     let (ml, mr, mt, mb) = (55.0, 15.0, 25.0, 35.0);
     let (pw, ph) = (w - ml - mr, h - mt - mb);
     let tr = |v: f64| if p.log_y { v.max(1e-12).log10() } else { v };
-    let pts = p.series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let pts = p
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|(x, y)| x.is_finite() && y.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -90,23 +103,68 @@ fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
     let (y0, y1) = (y0 - pad, y1 + pad);
     let sx = |x: f64| ox + ml + (x - x0) / (x1 - x0) * pw;
     let sy = |y: f64| mt + ph - (tr(y) - y0) / (y1 - y0) * ph;
-    let _ = writeln!(s, r#"<text x="{}" y="16" text-anchor="middle" font-size="13">{}</text>"#, ox + ml + pw / 2.0, p.title);
-    let _ = writeln!(s, r##"<rect x="{}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>"##, ox + ml);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="16" text-anchor="middle" font-size="13">{}</text>"#,
+        ox + ml + pw / 2.0,
+        p.title
+    );
+    let _ = writeln!(
+        s,
+        r##"<rect x="{}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>"##,
+        ox + ml
+    );
     for t in nice_ticks(x0, x1, 5) {
         let x = sx(t);
-        let _ = writeln!(s, r##"<line x1="{x}" y1="{}" x2="{x}" y2="{}" stroke="#ddd"/><text x="{x}" y="{}" text-anchor="middle">{}</text>"##, mt, mt + ph, mt + ph + 14.0, fmt_tick(t));
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x}" y1="{}" x2="{x}" y2="{}" stroke="#ddd"/><text x="{x}" y="{}" text-anchor="middle">{}</text>"##,
+            mt,
+            mt + ph,
+            mt + ph + 14.0,
+            fmt_tick(t)
+        );
     }
     for t in nice_ticks(y0, y1, 5) {
         let yv = if p.log_y { 10f64.powf(t) } else { t };
         let y = sy(yv);
-        let _ = writeln!(s, r##"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{}</text>"##, ox + ml, ox + ml + pw, ox + ml - 4.0, y + 4.0, fmt_tick(yv));
+        let _ = writeln!(
+            s,
+            r##"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{}</text>"##,
+            ox + ml,
+            ox + ml + pw,
+            ox + ml - 4.0,
+            y + 4.0,
+            fmt_tick(yv)
+        );
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, ox + ml + pw / 2.0, h - 5.0, p.x_label);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+        ox + ml + pw / 2.0,
+        h - 5.0,
+        p.x_label
+    );
     for ser in &p.series {
         let mut d = String::new();
-        for (k, &(x, y)) in ser.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).enumerate() {
-            let _ = write!(d, "{}{:.1},{:.1} ", if k == 0 { "M" } else { "L" }, sx(x), sy(y));
+        for (k, &(x, y)) in ser
+            .points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .enumerate()
+        {
+            let _ = write!(
+                d,
+                "{}{:.1},{:.1} ",
+                if k == 0 { "M" } else { "L" },
+                sx(x),
+                sy(y)
+            );
         }
-        let _ = writeln!(s, r#"<path d="{d}" fill="none" stroke="{}" stroke-width="{}" stroke-opacity="{}"/>"#, ser.color, ser.width, ser.opacity);
+        let _ = writeln!(
+            s,
+            r#"<path d="{d}" fill="none" stroke="{}" stroke-width="{}" stroke-opacity="{}"/>"#,
+            ser.color, ser.width, ser.opacity
+        );
     }
 }

@@ -8,7 +8,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use knaf::{Checkpoint, EpisodeRecord, Finish, Knaf, Observer, PolicyFile, Progress, Provenance, TestRecord, TrainConfig, Trainer};
+use knaf::{
+    Checkpoint, EpisodeRecord, Finish, Knaf, Observer, PolicyFile, Progress, Provenance,
+    TestRecord, TrainConfig, Trainer,
+};
 use rayon::prelude::*;
 
 use crate::plot::{Panel, Series, panels_svg};
@@ -90,8 +93,11 @@ pub struct EvalArgs {
 
 /// The environment for a world file, with the paper's robot and sensor.
 pub fn make_env(world: &Path) -> Result<sim2d::Env> {
-    let params = sim2d::EnvParams::builder().build().context("environment parameters")?;
-    sim2d::Env::from_file(world, params).with_context(|| format!("loading world {}", world.display()))
+    let params = sim2d::EnvParams::builder()
+        .build()
+        .context("environment parameters")?;
+    sim2d::Env::from_file(world, params)
+        .with_context(|| format!("loading world {}", world.display()))
 }
 
 /// The world file of one of the paper's worlds.
@@ -158,7 +164,8 @@ pub fn run_one(
     let env = make_env(world_path)?;
     let ckpt_path = out.join("checkpoint.knaf");
     let mut trainer = if resume {
-        let ck = Checkpoint::load(&ckpt_path).with_context(|| "--resume needs a checkpoint".to_string())?;
+        let ck = Checkpoint::load(&ckpt_path)
+            .with_context(|| "--resume needs a checkpoint".to_string())?;
         Trainer::resume(ck, env)?
     } else {
         Trainer::new(cfg.clone(), env, init)?
@@ -167,7 +174,12 @@ pub fn run_one(
     bar.set_style(bar_style());
     bar.set_prefix(format!("{world_name}/{}", trainer.config().seed));
     let start = Instant::now();
-    let mut obs = BarObserver { bar: bar.clone(), ckpt_path, start, start_step: trainer.step() };
+    let mut obs = BarObserver {
+        bar: bar.clone(),
+        ckpt_path,
+        start,
+        start_step: trainer.step(),
+    };
     let finish = match trainer.run(&mut obs) {
         Ok(f) => f,
         Err(e) => {
@@ -201,9 +213,17 @@ pub fn run_one(
         finish,
     };
     write_metrics(out, trainer.episodes(), trainer.tests())?;
-    write_curves(&out.join("curves.svg"), world_name, &[(trainer.episodes(), trainer.tests())])?;
+    write_curves(
+        &out.join("curves.svg"),
+        world_name,
+        &[(trainer.episodes(), trainer.tests())],
+    )?;
     let world = sim2d::World::load(world_path)?;
-    let poses: Vec<sim2d::Pose> = final_test.trajectory.iter().map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 }).collect();
+    let poses: Vec<sim2d::Pose> = final_test
+        .trajectory
+        .iter()
+        .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
+        .collect();
     sim2d::Picture::new(&world)
         .title(format!(
             "{world_name}: final 1,000-step test, reward {:.0}, {} crashes",
@@ -219,61 +239,144 @@ pub fn run_one(
         crate_version: env!("CARGO_PKG_VERSION").to_string(),
         config: cfg.to_toml(),
     };
-    PolicyFile { model: trainer.into_model(), provenance }.save(&out.join("policy.knaf"))?;
+    PolicyFile {
+        model: trainer.into_model(),
+        provenance,
+    }
+    .save(&out.join("policy.knaf"))?;
     Ok(summary)
 }
 
 fn write_metrics(out: &Path, episodes: &[EpisodeRecord], tests: &[TestRecord]) -> Result<()> {
-    let mut s = String::from("step,episode,reward,length,bellman_error,model_order,density_order\n");
+    let mut s =
+        String::from("step,episode,reward,length,bellman_error,model_order,density_order\n");
     for e in episodes {
-        let _ = writeln!(s, "{},{},{},{},{:.6},{},{}", e.step, e.episode, e.reward, e.length, e.bellman_error, e.model_order, e.density_order);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{:.6},{},{}",
+            e.step, e.episode, e.reward, e.length, e.bellman_error, e.model_order, e.density_order
+        );
     }
     sim2d::write_atomic(out.join("metrics.csv"), s.as_bytes())?;
     let mut t = String::from("step,test_reward,crashes,model_order,bellman_error\n");
     for r in tests {
-        let _ = writeln!(t, "{},{},{},{},{:.6}", r.step, r.reward, r.crashes, r.model_order, r.bellman_error);
+        let _ = writeln!(
+            t,
+            "{},{},{},{},{:.6}",
+            r.step, r.reward, r.crashes, r.model_order, r.bellman_error
+        );
     }
     sim2d::write_atomic(out.join("tests.csv"), t.as_bytes())?;
     Ok(())
 }
 
-const PALETTE: [&str; 10] = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+const PALETTE: [&str; 10] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+];
 
 /// Reward, Bellman error and model order against steps, one line per run (and their mean when
 /// there are several).
-pub fn write_curves(path: &Path, title: &str, runs: &[(&[EpisodeRecord], &[TestRecord])]) -> Result<()> {
+pub fn write_curves(
+    path: &Path,
+    title: &str,
+    runs: &[(&[EpisodeRecord], &[TestRecord])],
+) -> Result<()> {
     let many = runs.len() > 1;
     let mut rew = Vec::new();
     let mut bel = Vec::new();
     let mut ord = Vec::new();
     for (i, (eps, _)) in runs.iter().enumerate() {
-        let color = if many { "#888" } else { PALETTE[i % PALETTE.len()] };
+        let color = if many {
+            "#888"
+        } else {
+            PALETTE[i % PALETTE.len()]
+        };
         let (w, o) = if many { (1.0, 0.5) } else { (1.5, 1.0) };
-        rew.push(Series { points: eps.iter().map(|e| (e.step as f64, e.reward)).collect(), color, width: w, opacity: o });
-        bel.push(Series { points: eps.iter().map(|e| (e.step as f64, e.bellman_error)).collect(), color, width: w, opacity: o });
-        ord.push(Series { points: eps.iter().map(|e| (e.step as f64, e.model_order as f64)).collect(), color, width: w, opacity: o });
+        rew.push(Series {
+            points: eps.iter().map(|e| (e.step as f64, e.reward)).collect(),
+            color,
+            width: w,
+            opacity: o,
+        });
+        bel.push(Series {
+            points: eps
+                .iter()
+                .map(|e| (e.step as f64, e.bellman_error))
+                .collect(),
+            color,
+            width: w,
+            opacity: o,
+        });
+        ord.push(Series {
+            points: eps
+                .iter()
+                .map(|e| (e.step as f64, e.model_order as f64))
+                .collect(),
+            color,
+            width: w,
+            opacity: o,
+        });
     }
     if many {
         // Means on a common grid of steps (last value of each run at or before the grid point).
-        let max_step = runs.iter().filter_map(|(e, _)| e.last().map(|r| r.step)).max().unwrap_or(1);
+        let max_step = runs
+            .iter()
+            .filter_map(|(e, _)| e.last().map(|r| r.step))
+            .max()
+            .unwrap_or(1);
         let grid: Vec<u64> = (1..=100).map(|k| max_step * k / 100).collect();
         let mean_of = |f: &dyn Fn(&EpisodeRecord) -> f64| -> Vec<(f64, f64)> {
             grid.iter()
                 .filter_map(|&g| {
-                    let vals: Vec<f64> = runs.iter().filter_map(|(e, _)| e.iter().rev().find(|r| r.step <= g).map(f)).collect();
-                    (!vals.is_empty()).then(|| (g as f64, vals.iter().sum::<f64>() / vals.len() as f64))
+                    let vals: Vec<f64> = runs
+                        .iter()
+                        .filter_map(|(e, _)| e.iter().rev().find(|r| r.step <= g).map(f))
+                        .collect();
+                    (!vals.is_empty())
+                        .then(|| (g as f64, vals.iter().sum::<f64>() / vals.len() as f64))
                 })
                 .collect()
         };
-        rew.push(Series { points: mean_of(&|e| e.reward), color: "black", width: 2.5, opacity: 1.0 });
-        bel.push(Series { points: mean_of(&|e| e.bellman_error), color: "black", width: 2.5, opacity: 1.0 });
-        ord.push(Series { points: mean_of(&|e| e.model_order as f64), color: "black", width: 2.5, opacity: 1.0 });
+        rew.push(Series {
+            points: mean_of(&|e| e.reward),
+            color: "black",
+            width: 2.5,
+            opacity: 1.0,
+        });
+        bel.push(Series {
+            points: mean_of(&|e| e.bellman_error),
+            color: "black",
+            width: 2.5,
+            opacity: 1.0,
+        });
+        ord.push(Series {
+            points: mean_of(&|e| e.model_order as f64),
+            color: "black",
+            width: 2.5,
+            opacity: 1.0,
+        });
     }
     let t1 = format!("{title}: episode reward");
     let panels = [
-        Panel { title: &t1, x_label: "training steps", series: rew, log_y: false },
-        Panel { title: "Bellman error (windowed)", x_label: "training steps", series: bel, log_y: true },
-        Panel { title: "model order", x_label: "training steps", series: ord, log_y: false },
+        Panel {
+            title: &t1,
+            x_label: "training steps",
+            series: rew,
+            log_y: false,
+        },
+        Panel {
+            title: "Bellman error (windowed)",
+            x_label: "training steps",
+            series: bel,
+            log_y: true,
+        },
+        Panel {
+            title: "model order",
+            x_label: "training steps",
+            series: ord,
+            log_y: false,
+        },
     ];
     sim2d::write_atomic(path, panels_svg(&panels).as_bytes())?;
     Ok(())
@@ -294,12 +397,22 @@ pub fn train(args: TrainArgs) -> Result<()> {
         Some(p) => Some(PolicyFile::load(p)?.model),
         None => None,
     };
-    let name = args.world.file_stem().map_or("world".into(), |s| s.to_string_lossy().into_owned());
+    let name = args
+        .world
+        .file_stem()
+        .map_or("world".into(), |s| s.to_string_lossy().into_owned());
     let bars = MultiProgress::new();
     let s = run_one(&args.world, &name, cfg, &args.out, args.resume, init, &bars)?;
     println!(
         "{}: {} steps ({:?}), model order {}, loss {:.2}, test reward {:.0}, {:.1} s; files in {}",
-        s.world, s.steps, s.finish, s.model_order, s.loss, s.test_reward, s.wall_s, args.out.display()
+        s.world,
+        s.steps,
+        s.finish,
+        s.model_order,
+        s.loss,
+        s.test_reward,
+        s.wall_s,
+        args.out.display()
     );
     Ok(())
 }
@@ -309,7 +422,10 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
         bail!("--seeds must be at least 1");
     }
     let bars = MultiProgress::new();
-    let jobs: Vec<(&str, u64)> = WORLDS.iter().flat_map(|w| (0..args.seeds).map(move |s| (*w, s))).collect();
+    let jobs: Vec<(&str, u64)> = WORLDS
+        .iter()
+        .flat_map(|w| (0..args.seeds).map(move |s| (*w, s)))
+        .collect();
     let start = Instant::now();
     let results: Vec<Result<RunSummary>> = jobs
         .par_iter()
@@ -320,7 +436,11 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
             if let Some(m) = args.max_steps {
                 cfg.max_steps = m;
             }
-            let out = if args.seeds == 1 { args.out.join(world) } else { args.out.join(world).join(format!("seed{seed}")) };
+            let out = if args.seeds == 1 {
+                args.out.join(world)
+            } else {
+                args.out.join(world).join(format!("seed{seed}"))
+            };
             run_one(&world_file(world), world, cfg, &out, false, None, &bars)
         })
         .collect();
@@ -329,7 +449,10 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
         summaries.push(r?);
     }
     write_table1(&args.out, &summaries, start.elapsed().as_secs_f64())?;
-    println!("{}", std::fs::read_to_string(args.out.join("train-all.md"))?);
+    println!(
+        "{}",
+        std::fs::read_to_string(args.out.join("train-all.md"))?
+    );
     Ok(())
 }
 
@@ -339,7 +462,11 @@ fn write_table1(out: &Path, runs: &[RunSummary], total_s: f64) -> Result<()> {
     md.push_str("| world | seed | steps | model order | loss | test reward | wall time | paper: steps | model order | loss | test reward |\n");
     md.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in runs {
-        let _ = writeln!(csv, "{},{},{},{},{:.4},{},{:.2}", r.world, r.seed, r.steps, r.model_order, r.loss, r.test_reward, r.wall_s);
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{:.4},{},{:.2}",
+            r.world, r.seed, r.steps, r.model_order, r.loss, r.test_reward, r.wall_s
+        );
         let (ps, po, pl) = paper_table1(&r.world);
         let _ = writeln!(
             md,
@@ -347,7 +474,11 @@ fn write_table1(out: &Path, runs: &[RunSummary], total_s: f64) -> Result<()> {
             r.world,
             r.seed,
             r.steps / 1000,
-            if r.finish == Finish::StepCap { " (cap)" } else { "" },
+            if r.finish == Finish::StepCap {
+                " (cap)"
+            } else {
+                ""
+            },
             r.model_order,
             r.loss,
             r.test_reward,
@@ -357,7 +488,11 @@ fn write_table1(out: &Path, runs: &[RunSummary], total_s: f64) -> Result<()> {
             pl
         );
     }
-    let _ = writeln!(md, "\nAll runs together: {total_s:.1} s of wall time on {} threads.", rayon::current_num_threads());
+    let _ = writeln!(
+        md,
+        "\nAll runs together: {total_s:.1} s of wall time on {} threads.",
+        rayon::current_num_threads()
+    );
     sim2d::write_atomic(out.join("train-all.csv"), csv.as_bytes())?;
     sim2d::write_atomic(out.join("train-all.md"), md.as_bytes())?;
     Ok(())
@@ -368,9 +503,15 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let mut env = make_env(&args.world)?;
     let r = knaf::evaluate(&policy.model, &mut env, args.steps, args.seed)?;
     if args.json {
-        println!("{}", serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps }));
+        println!(
+            "{}",
+            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps })
+        );
     } else {
-        println!("reward {:.0}, crashes {}, over {} steps", r.reward, r.crashes, r.steps);
+        println!(
+            "reward {:.0}, crashes {}, over {} steps",
+            r.reward, r.crashes, r.steps
+        );
     }
     Ok(())
 }

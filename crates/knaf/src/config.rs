@@ -77,10 +77,18 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Reads a TOML config file; missing keys take their defaults, unknown keys are errors.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
-        let cfg: TrainConfig = toml::from_str(&text)
-            .map_err(|e| Error::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
-        cfg.validate().map_err(|e| Error::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let cfg: TrainConfig = toml::from_str(&text).map_err(|e| Error::ConfigFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|e| Error::ConfigFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         Ok(cfg)
     }
 
@@ -92,8 +100,12 @@ impl TrainConfig {
     /// Checks every value.
     pub fn validate(&self) -> Result<()> {
         let bad = |what, message: String| Err(Error::Config { what, message });
-        if self.bandwidth.is_empty() || self.bandwidth.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-            return bad("bandwidth", format!("need finite values > 0, got {:?}", self.bandwidth));
+        if self.bandwidth.is_empty() || self.bandwidth.iter().any(|s| !(s.is_finite() && *s > 0.0))
+        {
+            return bad(
+                "bandwidth",
+                format!("need finite values > 0, got {:?}", self.bandwidth),
+            );
         }
         if !(0.0..1.0).contains(&self.gamma) {
             return bad("gamma", format!("must be in [0, 1), got {}", self.gamma));
@@ -104,14 +116,31 @@ impl TrainConfig {
         if !self.l0.is_finite() {
             return bad("l0", format!("must be finite, got {}", self.l0));
         }
-        for (what, s) in [("alpha", &self.alpha), ("beta", &self.beta), ("zeta", &self.zeta), ("eps", &self.eps), ("noise", &self.noise)] {
+        for (what, s) in [
+            ("alpha", &self.alpha),
+            ("beta", &self.beta),
+            ("zeta", &self.zeta),
+            ("eps", &self.eps),
+            ("noise", &self.noise),
+        ] {
             s.validate(what)?;
         }
-        if self.test_steps == 0 || self.test_interval == 0 || self.bellman_window == 0 || self.checkpoint_interval == 0 {
-            return bad("intervals", "test_steps, test_interval, bellman_window and checkpoint_interval must be > 0".into());
+        if self.test_steps == 0
+            || self.test_interval == 0
+            || self.bellman_window == 0
+            || self.checkpoint_interval == 0
+        {
+            return bad(
+                "intervals",
+                "test_steps, test_interval, bellman_window and checkpoint_interval must be > 0"
+                    .into(),
+            );
         }
         if !(self.density_tolerance > 0.0 && self.density_tolerance <= 1.0) {
-            return bad("density_tolerance", format!("must be in (0, 1], got {}", self.density_tolerance));
+            return bad(
+                "density_tolerance",
+                format!("must be in (0, 1], got {}", self.density_tolerance),
+            );
         }
         Ok(())
     }
@@ -121,7 +150,11 @@ impl TrainConfig {
         match self.bandwidth.len() {
             1 => Ok(vec![self.bandwidth[0]; p]),
             n if n == p => Ok(self.bandwidth.clone()),
-            n => Err(Error::Mismatch { what: "bandwidth entries (state dimension)", expected: p.to_string(), got: n.to_string() }),
+            n => Err(Error::Mismatch {
+                what: "bandwidth entries (state dimension)",
+                expected: p.to_string(),
+                got: n.to_string(),
+            }),
         }
     }
 

@@ -32,18 +32,33 @@ impl TryFrom<DensityRepr> for Density {
     fn try_from(r: DensityRepr) -> Result<Self> {
         check_tolerance(r.tolerance)?;
         if r.expansion.outputs() != 1 {
-            return Err(Error::Mismatch { what: "density outputs", expected: "1".into(), got: r.expansion.outputs().to_string() });
+            return Err(Error::Mismatch {
+                what: "density outputs",
+                expected: "1".into(),
+                got: r.expansion.outputs().to_string(),
+            });
         }
         if !(r.mass.is_finite() && r.mass >= 0.0) {
-            return Err(Error::Config { what: "density mass", message: format!("must be finite and >= 0, got {}", r.mass) });
+            return Err(Error::Config {
+                what: "density mass",
+                message: format!("must be finite and >= 0, got {}", r.mass),
+            });
         }
-        Ok(Density { f: r.expansion, tolerance: r.tolerance, mass: r.mass })
+        Ok(Density {
+            f: r.expansion,
+            tolerance: r.tolerance,
+            mass: r.mass,
+        })
     }
 }
 
 impl From<Density> for DensityRepr {
     fn from(d: Density) -> Self {
-        DensityRepr { expansion: d.f, tolerance: d.tolerance, mass: d.mass }
+        DensityRepr {
+            expansion: d.f,
+            tolerance: d.tolerance,
+            mass: d.mass,
+        }
     }
 }
 
@@ -51,7 +66,10 @@ fn check_tolerance(t: f64) -> Result<()> {
     if t.is_finite() && t > 0.0 && t <= 1.0 {
         Ok(())
     } else {
-        Err(Error::Config { what: "density tolerance", message: format!("must be in (0, 1], got {t}") })
+        Err(Error::Config {
+            what: "density tolerance",
+            message: format!("must be in (0, 1], got {t}"),
+        })
     }
 }
 
@@ -59,12 +77,20 @@ impl Density {
     /// rho = 0 over the kernel's space.
     pub fn new(kernel: Gaussian, tolerance: f64) -> Result<Self> {
         check_tolerance(tolerance)?;
-        Ok(Density { f: SparseExpansion::new(kernel, 1, KompParams::default())?, tolerance, mass: 0.0 })
+        Ok(Density {
+            f: SparseExpansion::new(kernel, 1, KompParams::default())?,
+            tolerance,
+            mass: 0.0,
+        })
     }
 
     /// A density from an existing expansion (for composition and tests).
     pub fn from_expansion(f: SparseExpansion<Gaussian>, tolerance: f64, mass: f64) -> Result<Self> {
-        Density::try_from(DensityRepr { expansion: f, tolerance, mass })
+        Density::try_from(DensityRepr {
+            expansion: f,
+            tolerance,
+            mass,
+        })
     }
 
     /// The state dimension.
@@ -104,9 +130,15 @@ impl Density {
         out[0]
     }
 
+    /// Recomputes the inverse Gram matrix from scratch.
+    pub fn refresh(&mut self) -> Result<()> {
+        Ok(self.f.refresh()?)
+    }
+
     /// Records a visit to `s`.
     pub fn visit(&mut self, s: &[f64]) {
-        self.f.append_and_prune(s, &[1.0], self.tolerance * self.tolerance);
+        self.f
+            .append_and_prune(s, &[1.0], self.tolerance * self.tolerance);
         self.mass += 1.0;
     }
 }

@@ -49,7 +49,11 @@ impl Environment for sim2d::Env {
 
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {
         let o = self.step_into(action[0], obs);
-        Transition { reward: o.reward, terminated: o.terminated, truncated: o.truncated }
+        Transition {
+            reward: o.reward,
+            terminated: o.terminated,
+            truncated: o.truncated,
+        }
     }
 
     fn position(&self) -> Option<(f64, f64)> {

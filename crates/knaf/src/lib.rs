@@ -40,6 +40,11 @@ pub use density::Density;
 pub use env::{Environment, Transition};
 pub use error::{Error, Result};
 pub use model::{Knaf, Rates, UpdateInfo, outputs_for};
-pub use policy::{CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance};
+pub use policy::{
+    CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
+};
 pub use schedule::{Schedule, Shape};
-pub use train::{Checkpoint, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent, TestRecord, TestResult, Trainer, evaluate};
+pub use train::{
+    Checkpoint, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent, TestRecord,
+    TestResult, Trainer, evaluate,
+};

@@ -77,7 +77,10 @@ impl TryFrom<KnafRepr> for Knaf {
     fn try_from(r: KnafRepr) -> Result<Self> {
         let q = usize::try_from(r.action_dim).unwrap_or(usize::MAX);
         if q == 0 || q > 64 {
-            return Err(Error::Config { what: "action_dim", message: format!("{q} is not in 1..=64") });
+            return Err(Error::Config {
+                what: "action_dim",
+                message: format!("{q} is not in 1..=64"),
+            });
         }
         let m = outputs_for(q);
         if r.expansion.outputs() != m {
@@ -89,7 +92,10 @@ impl TryFrom<KnafRepr> for Knaf {
         }
         check_bounds(q, &r.low, &r.high)?;
         if !r.l0.is_finite() {
-            return Err(Error::Config { what: "l0", message: format!("must be finite, got {}", r.l0) });
+            return Err(Error::Config {
+                what: "l0",
+                message: format!("must be finite, got {}", r.l0),
+            });
         }
         if r.density.dim() != r.expansion.dim() {
             return Err(Error::Mismatch {
@@ -98,13 +104,28 @@ impl TryFrom<KnafRepr> for Knaf {
                 got: r.density.dim().to_string(),
             });
         }
-        Ok(Knaf { f: r.expansion, q, low: r.low, high: r.high, l0: r.l0, density: r.density, scratch: Scratch::default() })
+        Ok(Knaf {
+            f: r.expansion,
+            q,
+            low: r.low,
+            high: r.high,
+            l0: r.l0,
+            density: r.density,
+            scratch: Scratch::default(),
+        })
     }
 }
 
 impl From<Knaf> for KnafRepr {
     fn from(k: Knaf) -> Self {
-        KnafRepr { expansion: k.f, action_dim: k.q as u64, low: k.low, high: k.high, l0: k.l0, density: k.density }
+        KnafRepr {
+            expansion: k.f,
+            action_dim: k.q as u64,
+            low: k.low,
+            high: k.high,
+            l0: k.l0,
+            density: k.density,
+        }
     }
 }
 
@@ -123,7 +144,10 @@ fn check_bounds(q: usize, low: &[f64], high: &[f64]) -> Result<()> {
     }
     for (l, h) in low.iter().zip(high) {
         if !(l.is_finite() && h.is_finite() && l < h) {
-            return Err(Error::Config { what: "action bounds", message: format!("need finite low < high, got [{l}, {h}]") });
+            return Err(Error::Config {
+                what: "action bounds",
+                message: format!("need finite low < high, got [{l}, {h}]"),
+            });
         }
     }
     Ok(())
@@ -132,18 +156,45 @@ fn check_bounds(q: usize, low: &[f64], high: &[f64]) -> Result<()> {
 impl Knaf {
     /// The zero model (V = 0, pi = 0, L = l0 I, rho = 0) for states in R^p (p = bandwidths'
     /// length) and actions in the box [low, high].
-    pub fn new(kernel: Gaussian, low: Vec<f64>, high: Vec<f64>, l0: f64, density_tolerance: f64) -> Result<Self> {
+    pub fn new(
+        kernel: Gaussian,
+        low: Vec<f64>,
+        high: Vec<f64>,
+        l0: f64,
+        density_tolerance: f64,
+    ) -> Result<Self> {
         let q = low.len();
         if q == 0 {
-            return Err(Error::Config { what: "action bounds", message: "need at least one action dimension".into() });
+            return Err(Error::Config {
+                what: "action bounds",
+                message: "need at least one action dimension".into(),
+            });
         }
         check_bounds(q, &low, &high)?;
         if !l0.is_finite() {
-            return Err(Error::Config { what: "l0", message: format!("must be finite, got {l0}") });
+            return Err(Error::Config {
+                what: "l0",
+                message: format!("must be finite, got {l0}"),
+            });
         }
         let f = SparseExpansion::new(kernel.clone(), outputs_for(q), KompParams::default())?;
         let density = Density::new(kernel, density_tolerance)?;
-        Ok(Knaf { f, q, low, high, l0, density, scratch: Scratch::default() })
+        Ok(Knaf {
+            f,
+            q,
+            low,
+            high,
+            l0,
+            density,
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// Recomputes the inverse Gram matrices of [V, pi, L] and of rho from scratch (what loading
+    /// a saved model does).
+    pub fn refresh(&mut self) -> Result<()> {
+        self.f.refresh()?;
+        self.density.refresh()
     }
 
     /// The expansion holding [V, pi, L].
@@ -156,8 +207,16 @@ impl Knaf {
         if f.outputs() != self.f.outputs() || f.kernel() != self.f.kernel() {
             return Err(Error::Mismatch {
                 what: "expansion",
-                expected: format!("{} outputs, kernel {:?}", self.f.outputs(), self.f.kernel().bandwidths()),
-                got: format!("{} outputs, kernel {:?}", f.outputs(), f.kernel().bandwidths()),
+                expected: format!(
+                    "{} outputs, kernel {:?}",
+                    self.f.outputs(),
+                    self.f.kernel().bandwidths()
+                ),
+                got: format!(
+                    "{} outputs, kernel {:?}",
+                    f.outputs(),
+                    f.kernel().bandwidths()
+                ),
             });
         }
         self.f = f;
@@ -269,7 +328,14 @@ impl Knaf {
     }
 
     /// Q from evaluated outputs `f`; leaves L in `l`, x = a - pi in `x` and L^T x in `t`.
-    fn q_from_outputs(&self, f: &[f64], a: &[f64], l: &mut [f64], x: &mut [f64], t: &mut [f64]) -> f64 {
+    fn q_from_outputs(
+        &self,
+        f: &[f64],
+        a: &[f64],
+        l: &mut [f64],
+        x: &mut [f64],
+        t: &mut [f64],
+    ) -> f64 {
         let q = self.q;
         self.fill_l(f, l);
         for i in 0..q {
@@ -294,7 +360,15 @@ impl Knaf {
     /// V: alpha delta; pi: beta delta L L^T x; L: -zeta delta (x x^T L), lower triangle,
     /// with x = a - pi(s). For q = 1 the last is the paper's -zeta delta L x^2; for q > 1 it is
     /// the exact semi-gradient of the advantage under the L L^T convention used in Q.
-    pub fn update(&mut self, s: &[f64], a: &[f64], r: f64, s_next: &[f64], terminal: bool, rates: &Rates) -> Result<UpdateInfo> {
+    pub fn update(
+        &mut self,
+        s: &[f64],
+        a: &[f64],
+        r: f64,
+        s_next: &[f64],
+        terminal: bool,
+        rates: &Rates,
+    ) -> Result<UpdateInfo> {
         let q = self.q;
         let m = self.f.outputs();
         let n = self.f.len();
@@ -320,8 +394,18 @@ impl Knaf {
         let delta = y - q_sa;
         if !delta.is_finite() {
             self.scratch = sc;
-            let what = if !q_sa.is_finite() { "Q(s, a)" } else if !y.is_finite() { "the target y" } else { "the TD error" };
-            return Err(Error::Diverged { step: 0, what, value: delta });
+            let what = if !q_sa.is_finite() {
+                "Q(s, a)"
+            } else if !y.is_finite() {
+                "the target y"
+            } else {
+                "the TD error"
+            };
+            return Err(Error::Diverged {
+                step: 0,
+                what,
+                value: delta,
+            });
         }
 
         let shrink = 1.0 - rates.lambda;
@@ -350,11 +434,21 @@ impl Knaf {
         if let Some(bad) = sc.w.iter().find(|v| !v.is_finite()) {
             let value = *bad;
             self.scratch = sc;
-            return Err(Error::Diverged { step: 0, what: "a new weight", value });
+            return Err(Error::Diverged {
+                step: 0,
+                what: "a new weight",
+                value,
+            });
         }
-        let report = self.f.append_and_prune_with_similarities(s, &sc.sims, &sc.w, rates.eps);
+        let report = self
+            .f
+            .append_and_prune_with_similarities(s, &sc.sims, &sc.w, rates.eps);
         self.density.visit(s);
         self.scratch = sc;
-        Ok(UpdateInfo { delta, removed: report.removed, kept: report.kept_new })
+        Ok(UpdateInfo {
+            delta,
+            removed: report.removed,
+            kept: report.kept_new,
+        })
     }
 }

@@ -57,7 +57,12 @@ impl PolicyFile {
 impl Checkpoint {
     /// Writes the checkpoint atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
-        Ok(rkhs::file::save(path, CHECKPOINT_KIND, CHECKPOINT_VERSION, self)?)
+        Ok(rkhs::file::save(
+            path,
+            CHECKPOINT_KIND,
+            CHECKPOINT_VERSION,
+            self,
+        )?)
     }
 
     /// Reads a checkpoint.

@@ -65,7 +65,12 @@ impl Schedule {
     pub fn at(&self, t: u64) -> f64 {
         match *self {
             Schedule::Constant(v) => v,
-            Schedule::Shaped(Shape::Linear { initial, final_value, start, stop }) => {
+            Schedule::Shaped(Shape::Linear {
+                initial,
+                final_value,
+                start,
+                stop,
+            }) => {
                 if t <= start {
                     initial
                 } else if t >= stop {
@@ -75,9 +80,11 @@ impl Schedule {
                     initial + f * (final_value - initial)
                 }
             }
-            Schedule::Shaped(Shape::Exponential { initial, decay, floor }) => {
-                (initial * decay.powf(t as f64)).max(floor)
-            }
+            Schedule::Shaped(Shape::Exponential {
+                initial,
+                decay,
+                floor,
+            }) => (initial * decay.powf(t as f64)).max(floor),
             Schedule::Shaped(Shape::Power { initial, t0, power }) => {
                 initial * (t0 / (t0 + t as f64)).powf(power)
             }
@@ -90,16 +97,27 @@ impl Schedule {
         let finite = |v: f64| v.is_finite();
         match *self {
             Schedule::Constant(v) if !finite(v) => bad(format!("must be finite, got {v}")),
-            Schedule::Shaped(Shape::Linear { initial, final_value, start, stop }) => {
+            Schedule::Shaped(Shape::Linear {
+                initial,
+                final_value,
+                start,
+                stop,
+            }) => {
                 if !(finite(initial) && finite(final_value)) {
                     bad("linear: values must be finite".into())
                 } else if stop <= start {
-                    bad(format!("linear: stop ({stop}) must be after start ({start})"))
+                    bad(format!(
+                        "linear: stop ({stop}) must be after start ({start})"
+                    ))
                 } else {
                     Ok(())
                 }
             }
-            Schedule::Shaped(Shape::Exponential { initial, decay, floor }) => {
+            Schedule::Shaped(Shape::Exponential {
+                initial,
+                decay,
+                floor,
+            }) => {
                 if !(finite(initial) && finite(floor)) || !(decay > 0.0 && decay <= 1.0) {
                     bad(format!("exponential: decay must be in (0, 1], got {decay}"))
                 } else {

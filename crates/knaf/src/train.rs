@@ -63,15 +63,30 @@ pub struct TestResult {
 /// The test protocol of the paper's authors: `steps` steps with the deterministic policy
 /// pi(s) (no noise), starting from `env.reset(Some(seed))`; on a terminal state count a crash,
 /// reset and go on.
-pub fn evaluate<E: Environment + ?Sized>(policy: &Knaf, env: &mut E, steps: u64, seed: u64) -> Result<TestResult> {
+pub fn evaluate<E: Environment + ?Sized>(
+    policy: &Knaf,
+    env: &mut E,
+    steps: u64,
+    seed: u64,
+) -> Result<TestResult> {
     let p = env.observation_dim();
     if p != policy.state_dim() {
-        return Err(Error::Mismatch { what: "state dimension (policy vs environment)", expected: policy.state_dim().to_string(), got: p.to_string() });
+        return Err(Error::Mismatch {
+            what: "state dimension (policy vs environment)",
+            expected: policy.state_dim().to_string(),
+            got: p.to_string(),
+        });
     }
     let mut obs = vec![0.0; p];
     let mut a = vec![0.0; policy.action_dim()];
     env.reset(Some(seed), &mut obs);
-    let mut r = TestResult { reward: 0.0, crashes: 0, steps, trajectory: Vec::new(), crash_indices: Vec::new() };
+    let mut r = TestResult {
+        reward: 0.0,
+        crashes: 0,
+        steps,
+        trajectory: Vec::new(),
+        crash_indices: Vec::new(),
+    };
     if let Some(xy) = env.position() {
         r.trajectory.push(xy);
     }
@@ -140,7 +155,9 @@ impl Observer for Silent {}
 /// Everything needed to continue a run exactly where it stopped.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
-    /// The config of the run.
+    /// The config of the run (stored as TOML: schedules are untagged, which bincode cannot
+    /// decode).
+    #[serde(with = "config_as_toml")]
     pub config: TrainConfig,
     /// The model.
     pub model: Knaf,
@@ -158,6 +175,8 @@ pub struct Checkpoint {
     pub episode_reward: f64,
     /// The ring of recent 0.5 delta^2 values.
     pub bellman_ring: Vec<f64>,
+    /// Their running sum, exactly as the run had it.
+    pub bellman_sum: f64,
     /// Consecutive perfect tests so far.
     pub passes: u32,
     /// All finished episodes.
@@ -181,9 +200,17 @@ impl Resumable for sim2d::Env {
     }
     fn restore_state(&mut self, s: &[f64]) -> Result<()> {
         if s.len() != 3 || s.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Mismatch { what: "sim2d checkpoint state (x, y, yaw)", expected: "3 finite numbers".into(), got: format!("{s:?}") });
+            return Err(Error::Mismatch {
+                what: "sim2d checkpoint state (x, y, yaw)",
+                expected: "3 finite numbers".into(),
+                got: format!("{s:?}"),
+            });
         }
-        self.set_pose(sim2d::Pose { x: s[0], y: s[1], yaw: s[2] });
+        self.set_pose(sim2d::Pose {
+            x: s[0],
+            y: s[1],
+            yaw: s[2],
+        });
         Ok(())
     }
 }
@@ -235,7 +262,13 @@ impl<E: Resumable + Clone> Trainer<E> {
                 }
                 m
             }
-            None => Knaf::new(rkhs::Gaussian::new(cfg.bandwidths(p)?)?, low, high, cfg.l0, cfg.density_tolerance)?,
+            None => Knaf::new(
+                rkhs::Gaussian::new(cfg.bandwidths(p)?)?,
+                low,
+                high,
+                cfg.l0,
+                cfg.density_tolerance,
+            )?,
         };
         let mut env = env;
         let test_env = env.clone();
@@ -267,7 +300,11 @@ impl<E: Resumable + Clone> Trainer<E> {
     pub fn resume(ck: Checkpoint, env: E) -> Result<Self> {
         let mut t = Trainer::new(ck.config.clone(), env, Some(ck.model))?;
         if ck.obs.len() != t.obs.len() || ck.bellman_ring.len() != t.ring.len() {
-            return Err(Error::Mismatch { what: "checkpoint sizes", expected: t.obs.len().to_string(), got: ck.obs.len().to_string() });
+            return Err(Error::Mismatch {
+                what: "checkpoint sizes",
+                expected: t.obs.len().to_string(),
+                got: ck.obs.len().to_string(),
+            });
         }
         t.env.restore_state(&ck.env_state)?;
         t.rng.set_word_pos(ck.rng_word_pos);
@@ -275,7 +312,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         t.obs = ck.obs;
         t.episode_steps = ck.episode_steps;
         t.episode_reward = ck.episode_reward;
-        t.ring_sum = ck.bellman_ring.iter().sum();
+        t.ring_sum = ck.bellman_sum;
         t.ring = ck.bellman_ring;
         t.passes = ck.passes;
         t.episodes = ck.episodes;
@@ -295,6 +332,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             episode_steps: self.episode_steps,
             episode_reward: self.episode_reward,
             bellman_ring: self.ring.clone(),
+            bellman_sum: self.ring_sum,
             passes: self.passes,
             episodes: self.episodes.clone(),
             tests: self.tests.clone(),
@@ -339,7 +377,20 @@ impl<E: Resumable + Clone> Trainer<E> {
 
     /// Runs the deterministic test now.
     pub fn test_now(&mut self) -> Result<TestResult> {
-        evaluate(&self.model, &mut self.test_env, self.cfg.test_steps, self.cfg.seed)
+        evaluate(
+            &self.model,
+            &mut self.test_env,
+            self.cfg.test_steps,
+            self.cfg.seed,
+        )
+    }
+
+    /// Hands a checkpoint to the observer. The model's factorisations are first recomputed
+    /// from scratch, exactly as loading the checkpoint recomputes them, so that a resumed run
+    /// continues bit for bit like the uninterrupted one.
+    fn checkpoint_to(&mut self, observer: &mut dyn Observer) -> Result<()> {
+        self.model.refresh()?;
+        observer.checkpoint(&self.checkpoint())
     }
 
     /// Trains until solved or the step cap, reporting to `observer`.
@@ -362,9 +413,20 @@ impl<E: Resumable + Clone> Trainer<E> {
             let tr = self.env.step(&self.action, &mut self.next_obs);
             let info = self
                 .model
-                .update(&self.obs, &self.action, tr.reward, &self.next_obs, tr.terminated, &rates)
+                .update(
+                    &self.obs,
+                    &self.action,
+                    tr.reward,
+                    &self.next_obs,
+                    tr.terminated,
+                    &rates,
+                )
                 .map_err(|e| match e {
-                    Error::Diverged { what, value, .. } => Error::Diverged { step: t, what, value },
+                    Error::Diverged { what, value, .. } => Error::Diverged {
+                        step: t,
+                        what,
+                        value,
+                    },
                     other => other,
                 })?;
             let be = 0.5 * info.delta * info.delta;
@@ -401,7 +463,10 @@ impl<E: Resumable + Clone> Trainer<E> {
                     step: self.step,
                     max_steps: self.cfg.max_steps,
                     episodes: self.episodes.len() as u64,
-                    last_reward: self.episodes.last().map_or(self.episode_reward, |e| e.reward),
+                    last_reward: self
+                        .episodes
+                        .last()
+                        .map_or(self.episode_reward, |e| e.reward),
                     bellman_error: self.bellman_error(),
                     model_order: self.model.model_order(),
                     last_test: self.tests.last().map(|t| t.reward),
@@ -427,15 +492,32 @@ impl<E: Resumable + Clone> Trainer<E> {
                     self.passes = 0;
                 }
                 if self.cfg.tests_to_pass > 0 && self.passes >= self.cfg.tests_to_pass {
-                    observer.checkpoint(&self.checkpoint())?;
+                    self.checkpoint_to(observer)?;
                     return Ok(Finish::Solved);
                 }
             }
             if self.step % self.cfg.checkpoint_interval == 0 {
-                observer.checkpoint(&self.checkpoint())?;
+                self.checkpoint_to(observer)?;
             }
         }
-        observer.checkpoint(&self.checkpoint())?;
+        self.checkpoint_to(observer)?;
         Ok(Finish::StepCap)
+    }
+}
+
+mod config_as_toml {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use crate::config::TrainConfig;
+
+    pub fn serialize<S: Serializer>(c: &TrainConfig, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&c.to_toml())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<TrainConfig, D::Error> {
+        let text = String::deserialize(d)?;
+        let c: TrainConfig = toml::from_str(&text).map_err(serde::de::Error::custom)?;
+        c.validate().map_err(serde::de::Error::custom)?;
+        Ok(c)
     }
 }

@@ -1,0 +1,404 @@
+//! KNAF against hand computations, a problem with a known optimal policy, determinism,
+//! checkpoint/resume, bad policy files and divergence.
+
+use knaf::{
+    Checkpoint, Environment, Error, Knaf, Observer, PolicyFile, Provenance, Rates, TrainConfig,
+    Trainer, Transition,
+};
+use rkhs::{Gaussian, Kernel};
+
+fn rates() -> Rates {
+    Rates {
+        gamma: 0.9,
+        lambda: 0.1,
+        alpha: 0.5,
+        beta: 0.4,
+        zeta: 0.3,
+        eps: 0.0,
+    }
+}
+
+/// With an empty dictionary every quantity is known in closed form.
+#[test]
+fn one_update_matches_a_hand_computation_q1() {
+    let k = Gaussian::isotropic(2, 1.0).unwrap();
+    let mut m = Knaf::new(k.clone(), vec![-1.0], vec![1.0], 0.5, 0.7).unwrap();
+    let (s, a, r, s2) = ([0.0, 0.0], [0.6], 2.0, [1.0, 0.0]);
+    // Empty model: V = 0, pi = 0, L = l0 = 0.5. Q = -1/2 (0.5 * 0.6)^2 = -0.045.
+    let info = m.update(&s, &a, r, &s2, false, &rates()).unwrap();
+    let delta = 2.0 + 0.045;
+    assert!((info.delta - delta).abs() < 1e-12);
+    assert!(info.kept);
+    let w = m.expansion().weight(0).to_vec();
+    assert_eq!(w.len(), 3);
+    assert!((w[0] - 0.5 * delta).abs() < 1e-12); // alpha delta
+    assert!((w[1] - 0.4 * delta * 0.25 * 0.6).abs() < 1e-12); // beta delta L L^T x
+    assert!((w[2] + 0.3 * delta * 0.6 * 0.6 * 0.5).abs() < 1e-12); // -zeta delta x^2 L
+
+    // Second step from the same state: the first atom is shrunk by (1 - lambda) and the
+    // new coefficients use pi, L read after the shrink.
+    let v0 = w[0];
+    let (pi0, l0raw) = (w[1], w[2]);
+    let q_before = v0 - 0.5 * ((l0raw + 0.5) * (0.6 - pi0)).powi(2);
+    let k12 = k.similarity(&s, &s2);
+    let y = 1.0 + 0.9 * v0 * k12;
+    let delta2 = y - q_before;
+    let info = m.update(&s, &a, 1.0, &s2, false, &rates()).unwrap();
+    assert!(
+        (info.delta - delta2).abs() < 1e-12,
+        "{} vs {delta2}",
+        info.delta
+    );
+    let shr = 0.9;
+    let (pi, l) = (pi0 * shr, l0raw * shr + 0.5);
+    let x = 0.6 - pi;
+    let w2 = m.expansion().weight(1).to_vec();
+    assert!((m.expansion().weight(0)[0] - v0 * shr).abs() < 1e-12);
+    assert!((w2[0] - 0.5 * delta2).abs() < 1e-12);
+    assert!((w2[1] - 0.4 * delta2 * l * l * x).abs() < 1e-12);
+    assert!((w2[2] + 0.3 * delta2 * x * x * l).abs() < 1e-12);
+}
+
+#[test]
+fn one_update_matches_a_hand_computation_q2_and_l_stays_lower_triangular() {
+    let k = Gaussian::isotropic(1, 1.0).unwrap();
+    let mut m = Knaf::new(k, vec![-1.0, -1.0], vec![1.0, 1.0], 0.5, 0.7).unwrap();
+    let a = [0.4, -0.2];
+    let info = m.update(&[0.0], &a, 1.0, &[0.0], true, &rates()).unwrap();
+    // L = 0.5 I: t = L^T x = 0.5 x; Q = -1/2 |t|^2; terminal: y = r.
+    let q = -0.5 * (0.25 * (0.16 + 0.04));
+    let delta = 1.0 - q;
+    assert!((info.delta - delta).abs() < 1e-12);
+    let w = m.expansion().weight(0).to_vec();
+    assert_eq!(w.len(), 1 + 2 + 3);
+    // pi: beta delta L L^T x = beta delta 0.25 x.
+    assert!((w[1] - 0.4 * delta * 0.25 * 0.4).abs() < 1e-12);
+    assert!((w[2] - 0.4 * delta * 0.25 * -0.2).abs() < 1e-12);
+    // L (lower triangle L00, L10, L11): -zeta delta x_i (L^T x)_j.
+    let t = [0.2, -0.1];
+    assert!((w[3] + 0.3 * delta * a[0] * t[0]).abs() < 1e-12);
+    assert!((w[4] + 0.3 * delta * a[1] * t[0]).abs() < 1e-12);
+    assert!((w[5] + 0.3 * delta * a[1] * t[1]).abs() < 1e-12);
+    // The dense L has a zero upper triangle.
+    let l = m.l_matrix(&[0.3]);
+    assert_eq!(l[1], 0.0);
+    assert!(l[0] != 0.0 && l[2] != 0.0 && l[3] != 0.0);
+}
+
+/// x' = x + u, reward -(x')^2: the optimal policy is u = -x (within the bounds).
+#[derive(Clone)]
+struct Steer {
+    x: f64,
+    t: u32,
+    seed: u64,
+}
+
+impl Environment for Steer {
+    fn observation_dim(&self) -> usize {
+        1
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![-1.0], vec![1.0])
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
+        if let Some(s) = seed {
+            self.seed = s;
+        }
+        // A deterministic pseudo-random start in [-0.8, 0.8].
+        self.seed = self
+            .seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        self.x = ((self.seed >> 11) as f64 / (1u64 << 53) as f64) * 1.6 - 0.8;
+        self.t = 0;
+        obs[0] = self.x;
+    }
+    fn step(&mut self, a: &[f64], obs: &mut [f64]) -> Transition {
+        self.x = (self.x + a[0]).clamp(-2.0, 2.0);
+        self.t += 1;
+        obs[0] = self.x;
+        Transition {
+            reward: -self.x * self.x,
+            terminated: false,
+            truncated: self.t >= 10,
+        }
+    }
+}
+
+impl knaf::Resumable for Steer {
+    fn save_state(&self) -> Vec<f64> {
+        vec![self.x, f64::from(self.t), self.seed as f64]
+    }
+    fn restore_state(&mut self, s: &[f64]) -> knaf::Result<()> {
+        self.x = s[0];
+        self.t = s[1] as u32;
+        Ok(())
+    }
+}
+
+fn steer_config() -> TrainConfig {
+    TrainConfig {
+        bandwidth: vec![0.3],
+        gamma: 0.5,
+        alpha: 0.3.into(),
+        beta: 0.3.into(),
+        zeta: 0.01.into(),
+        l0: 1.0,
+        eps: 1e-3.into(),
+        noise: 0.3.into(),
+        max_steps: 30_000,
+        test_interval: 5_000,
+        test_steps: 100,
+        tests_to_pass: 0,
+        checkpoint_interval: 10_000,
+        ..TrainConfig::default()
+    }
+}
+
+#[test]
+fn a_problem_with_a_known_optimal_policy_is_learned() {
+    let env = Steer {
+        x: 0.0,
+        t: 0,
+        seed: 1,
+    };
+    let mut t = Trainer::new(steer_config(), env, None).unwrap();
+    t.run(&mut knaf::Silent).unwrap();
+    let m = t.model();
+    let mut worst: f64 = 0.0;
+    for i in 0..=16 {
+        let x = -0.8 + 0.1 * f64::from(i);
+        worst = worst.max((m.policy(&[x])[0] + x).abs());
+    }
+    assert!(
+        worst < 0.15,
+        "pi(x) should be close to -x: worst error {worst}"
+    );
+    assert!(m.model_order() < 200, "model order {}", m.model_order());
+}
+
+fn world(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../worlds")
+        .join(format!("{name}.toml"))
+}
+
+fn round_env() -> sim2d::Env {
+    sim2d::Env::from_file(world("round"), sim2d::EnvParams::builder().build().unwrap()).unwrap()
+}
+
+fn small_config(steps: u64) -> TrainConfig {
+    TrainConfig {
+        max_steps: steps,
+        test_interval: 2_000,
+        checkpoint_interval: 1_500,
+        seed: 42,
+        ..TrainConfig::default()
+    }
+}
+
+fn encode(m: &Knaf) -> Vec<u8> {
+    rkhs::file::encode(
+        knaf::POLICY_KIND,
+        knaf::POLICY_VERSION,
+        &PolicyFile {
+            model: m.clone(),
+            provenance: Provenance::default(),
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn same_seed_same_policy_bytes_with_one_thread_or_many() {
+    let run = || {
+        let mut t = Trainer::new(small_config(4_000), round_env(), None).unwrap();
+        t.run(&mut knaf::Silent).unwrap();
+        encode(t.model())
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(run);
+    let many: Vec<Vec<u8>> = rayon::ThreadPoolBuilder::new()
+        .num_threads(4)
+        .build()
+        .unwrap()
+        .install(|| {
+            use rayon::prelude::*;
+            (0..3).into_par_iter().map(|_| run()).collect()
+        });
+    for m in many {
+        assert!(
+            m == one,
+            "a run in a 4-thread pool differs from the 1-thread run"
+        );
+    }
+    let mut other = small_config(4_000);
+    other.seed = 43;
+    let mut t = Trainer::new(other, round_env(), None).unwrap();
+    t.run(&mut knaf::Silent).unwrap();
+    assert!(
+        encode(t.model()) != one,
+        "another seed should give another policy"
+    );
+}
+
+#[test]
+fn checkpoint_and_resume_equal_an_uninterrupted_run() {
+    struct Grab(Option<Checkpoint>);
+    impl Observer for Grab {
+        fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
+            if self.0.is_none() {
+                self.0 = Some(c.clone());
+            }
+            Ok(())
+        }
+    }
+    let mut full = Trainer::new(small_config(4_500), round_env(), None).unwrap();
+    let mut grab = Grab(None);
+    full.run(&mut grab).unwrap();
+    let ck = grab.0.unwrap();
+    assert_eq!(ck.step, 1_500);
+    // Through a file, as `--resume` does.
+    let path = std::env::temp_dir().join(format!("knaf-ck-{}.knaf", std::process::id()));
+    ck.save(&path).unwrap();
+    let ck = Checkpoint::load(&path).unwrap();
+    let mut resumed = Trainer::resume(ck, round_env()).unwrap();
+    resumed.run(&mut knaf::Silent).unwrap();
+    assert_eq!(resumed.step(), full.step());
+    assert!(
+        encode(resumed.model()) == encode(full.model()),
+        "resumed run differs"
+    );
+    assert_eq!(resumed.episodes(), full.episodes());
+}
+
+#[test]
+fn bad_policy_files_are_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("knaf-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let m = Knaf::new(
+        Gaussian::isotropic(5, 0.75).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    let good = dir.join("good.knaf");
+    PolicyFile {
+        model: m.clone(),
+        provenance: Provenance::default(),
+    }
+    .save(&good)
+    .unwrap();
+    assert!(PolicyFile::load(&good).is_ok());
+    let bytes = std::fs::read(&good).unwrap();
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("truncated", bytes[..bytes.len() / 2].to_vec()),
+        (
+            "not an rkhs file",
+            b"definitely not a policy file at all, no".to_vec(),
+        ),
+        ("checksum", {
+            let mut b = bytes.clone();
+            let n = b.len();
+            b[n - 3] ^= 0xff;
+            b
+        }),
+        (
+            "holds a \"EXPANSN\"",
+            rkhs::file::encode(rkhs::file::EXPANSION_KIND, 1, m.expansion().expansion()).unwrap(),
+        ),
+    ];
+    for (want, b) in cases {
+        let p = dir.join("bad.knaf");
+        std::fs::write(&p, b).unwrap();
+        let e = PolicyFile::load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.knaf") && e.contains(want),
+            "expected {want:?} in {e:?}"
+        );
+    }
+    let e = PolicyFile::load(&dir.join("missing.knaf"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.knaf"), "{e}");
+    // A policy for a 5-D state does not run in a 1-D environment.
+    let mut env = Steer {
+        x: 0.0,
+        t: 0,
+        seed: 0,
+    };
+    assert!(matches!(
+        knaf::evaluate(&m, &mut env, 10, 0),
+        Err(Error::Mismatch { .. })
+    ));
+}
+
+#[test]
+fn divergence_stops_the_run_and_names_the_step() {
+    let cfg = TrainConfig {
+        alpha: 1e300.into(),
+        max_steps: 10_000,
+        ..small_config(10_000)
+    };
+    let mut t = Trainer::new(cfg, round_env(), None).unwrap();
+    match t.run(&mut knaf::Silent) {
+        Err(Error::Diverged { step, what, .. }) => {
+            assert!(step > 0 && step < 10_000, "step {step}");
+            assert!(!what.is_empty());
+        }
+        other => panic!("expected divergence, got {other:?}"),
+    }
+}
+
+#[test]
+fn config_files_reject_unknown_keys_and_bad_values() {
+    let dir = std::env::temp_dir().join(format!("knaf-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("c.toml");
+    std::fs::write(&p, "alpha = 0.1\nalpah = 0.2\n").unwrap();
+    let e = TrainConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("c.toml") && e.contains("alpah"), "{e}");
+    std::fs::write(&p, "gamma = 1.5\n").unwrap();
+    assert!(
+        TrainConfig::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("gamma")
+    );
+    std::fs::write(
+        &p,
+        "eps = { kind = \"linear\", initial = 3.0, final = 1.0, start = 10, stop = 5 }\n",
+    )
+    .unwrap();
+    assert!(
+        TrainConfig::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("stop")
+    );
+    std::fs::write(
+        &p,
+        "noise = { kind = \"power\", initial = 0.2, t0 = 1000.0, power = 0.5 }\n",
+    )
+    .unwrap();
+    let c = TrainConfig::load(&p).unwrap();
+    assert!((c.noise.at(3000) - 0.1).abs() < 1e-12);
+    // The repository's configs all load.
+    for w in ["round", "maze", "circuit1", "circuit2"] {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("../../configs/{w}.toml"));
+        TrainConfig::load(&p).unwrap();
+    }
+}
+
+#[test]
+fn autotraits() {
+    fn check<T: Send + Sync>() {}
+    check::<Knaf>();
+    check::<PolicyFile>();
+}
