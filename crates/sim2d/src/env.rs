@@ -366,9 +366,18 @@ pub struct Env {
     scan: Vec<f64>,
     steps: u64,
     done: bool,
+    /// A lower bound on the clearance at `pose` (the clearance is 1-Lipschitz in position, so
+    /// after moving `d` metres it drops by at most `d`); the exact query runs only when the
+    /// bound falls below the crash distance. `-inf` = unknown.
+    clearance_lb: f64,
     reset_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
 }
+
+/// How far the exact clearance query in `step_into` looks (metres): farther obstacles only
+/// make the lower bound `CLEARANCE_CAP`, which still skips the next `(CAP - 0.2) / 0.015` = 53
+/// queries at the default speed.
+const CLEARANCE_CAP: f64 = 1.0;
 
 fn noise_rng(noise_seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
@@ -401,6 +410,7 @@ impl Env {
             scan: vec![0.0; lidar.scan_len()],
             steps: 0,
             done: false,
+            clearance_lb: f64::NEG_INFINITY,
             reset_rng: ChaCha8Rng::seed_from_u64(params.seed),
             noise_rng: noise_rng(lidar.params().noise_seed, params.seed),
             world,
@@ -528,6 +538,7 @@ impl Env {
     /// inspecting a world by hand, and tests).
     pub fn set_pose(&mut self, pose: Pose) {
         self.pose = pose;
+        self.clearance_lb = f64::NEG_INFINITY;
         self.update_scan();
     }
 
@@ -570,6 +581,7 @@ impl Env {
         };
         self.steps = 0;
         self.done = false;
+        self.clearance_lb = f64::NEG_INFINITY;
         self.update_scan();
         self.observe_into(obs);
     }
@@ -610,10 +622,24 @@ impl Env {
         let robot = &self.params.robot;
         let w = action.clamp(-robot.max_turn_rate, robot.max_turn_rate);
         self.pose = self.pose.advance(robot.speed, w, robot.dt);
+        // The arc is at least as long as the displacement.
+        self.clearance_lb -= robot.speed * robot.dt;
         self.update_scan();
         self.observe_into(obs);
         self.steps += 1;
-        let terminated = self.is_crashed();
+        let terminated = match self.params.crash {
+            CrashRule::Clearance { distance } => {
+                if self.clearance_lb < distance {
+                    self.clearance_lb = self.world.clearance_capped(
+                        self.pose.x,
+                        self.pose.y,
+                        CLEARANCE_CAP.max(distance),
+                    );
+                }
+                self.clearance_lb < distance
+            }
+            CrashRule::ScanBelow { .. } => self.is_crashed(),
+        };
         let truncated = !terminated && self.params.max_steps.is_some_and(|m| self.steps >= m);
         self.done = terminated || truncated;
         StepOutcome {

@@ -55,14 +55,15 @@ impl Pose {
     }
 }
 
-/// `sin(h) / h`, with its Taylor series `1 - h^2/6 + h^4/120` for `|h| < 1e-3` (error below
-/// 1e-19 there), so it is smooth and exact at 0.
+/// `sin(h) / h`, with its Taylor series `1 - h^2/3! + h^4/5! - h^6/7! + h^8/9!` for
+/// `|h| < 0.05` (truncation error below `h^10/11! < 3e-21` there), so it is smooth and exact
+/// at 0, and the default step (`|h| <= 0.015`) needs no `sin` call.
 #[inline]
 #[must_use]
 pub fn sinc(h: f64) -> f64 {
-    if h.abs() < 1e-3 {
+    if h.abs() < 0.05 {
         let h2 = h * h;
-        1.0 - h2 / 6.0 * (1.0 - h2 / 20.0)
+        1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0)))
     } else {
         h.sin() / h
     }
@@ -96,8 +97,8 @@ mod tests {
 
     #[test]
     fn sinc_series_meets_direct_formula() {
-        for h in [1e-3_f64, 1.1e-3, 0.999e-3] {
-            assert!((sinc(h) - h.sin() / h).abs() < 1e-15);
+        for h in [0.05_f64, 0.0499999, 0.050001, 0.03, 0.01, 1e-3, -0.04] {
+            assert!((sinc(h) - h.sin() / h).abs() < 2e-16, "h = {h}");
         }
         assert_eq!(sinc(0.0), 1.0);
     }

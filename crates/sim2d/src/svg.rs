@@ -370,7 +370,7 @@ impl<'a> Picture<'a> {
         );
         if traj.len() >= 2 {
             // Time legend.
-            let lx = (w - 170.0).max(sx + bar * s + 60.0);
+            let lx = (w - 200.0).max(sx + bar * s + 60.0);
             let _ = writeln!(
                 o,
                 r##"<defs><linearGradient id="time"><stop offset="0" stop-color="{}"/><stop offset="0.5" stop-color="{}"/><stop offset="1" stop-color="{}"/></linearGradient></defs><rect x="{lx:.1}" y="{:.1}" width="80" height="8" fill="url(#time)"/><text x="{:.1}" y="{:.1}" font-size="11" fill="#222">time, {} poses</text>"##,

@@ -53,7 +53,7 @@ fn straight_line_and_tiny_turn_rates_are_stable() {
     let r = start.advance(0.15, 0.0, 0.1);
     assert!((q.x - r.x).abs() < 1e-12 && (q.y - r.y).abs() < 1e-12);
     // Just either side of the series cut-off agree with the closed form.
-    for w in [0.0199, 0.0201, 0.02] {
+    for w in [0.999, 1.001, 1.0, 0.3, 0.01] {
         let a = start.advance(0.15, w, 0.1);
         assert!(close(a, arc(start, 0.15, w, 0.1), 1e-14), "w {w}");
     }
@@ -264,4 +264,28 @@ fn step_into_agrees_with_step() {
         }
     }
     assert_eq!(a.scan(), b.scan());
+}
+
+#[test]
+fn step_crash_flag_equals_the_exact_check_over_long_runs() {
+    // `step_into` skips the clearance query while a Lipschitz lower bound says the robot is
+    // clear; it must flag exactly the steps the exact check flags.
+    for name in ["maze", "circuit1"] {
+        let world = World::load(repo_path(&format!("worlds/{name}.toml"))).unwrap();
+        let mut env = Env::new(world, EnvParams::default()).unwrap();
+        let mut obs = env.reset(Some(0));
+        let mut crashes = 0;
+        for k in 0..20_000u32 {
+            let a = if obs[0] < obs[4] { 0.3 } else { -0.3 } * if k % 11 == 0 { -1.0 } else { 1.0 };
+            let s = env.step(a);
+            assert_eq!(s.terminated, env.is_crashed(), "{name} step {k}");
+            assert_eq!(s.terminated, env.clearance() < 0.2, "{name} step {k}");
+            obs = s.observation;
+            if s.terminated {
+                crashes += 1;
+                obs = env.reset(None);
+            }
+        }
+        assert!(crashes > 0, "{name}: the test should see crashes");
+    }
 }

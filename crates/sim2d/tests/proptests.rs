@@ -51,4 +51,18 @@ proptest! {
             }
         }
     }
+
+    #[test]
+    fn fast_ray_cast_equals_parrys_compound_cast(
+        x in -3.0..6.0f64, y in -6.0..3.0f64, a in -PI..PI, max_range in 0.05..25.0f64,
+    ) {
+        let w = maze();
+        let (dx, dy) = (a.cos(), a.sin());
+        let fast = w.cast_ray(x, y, dx, dy, max_range);
+        let reference = w.cast_ray_compound(x, y, dx, dy, max_range);
+        match (fast, reference) {
+            (Some(f), Some(r)) => prop_assert!((f - r).abs() < 1e-5, "{f} vs {r}"),
+            (f, r) => prop_assert_eq!(f, r),
+        }
+    }
 }
