@@ -168,6 +168,18 @@ fn queries(c: &mut Criterion) {
                     .sum::<f64>()
             })
         });
+        // The reference: parry's `Compound::cast_local_ray` (dynamic dispatch per part).
+        g.bench_function(format!("cast_ray_compound/{name}"), |b| {
+            b.iter(|| {
+                pts.iter()
+                    .map(|&(x, y, a)| {
+                        world
+                            .cast_ray_compound(x, y, a.cos(), a.sin(), 20.0)
+                            .unwrap_or(20.0)
+                    })
+                    .sum::<f64>()
+            })
+        });
         g.bench_function(format!("is_within_0.2/{name}"), |b| {
             b.iter(|| {
                 pts.iter()
