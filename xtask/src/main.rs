@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod figures;
 mod plot;
 mod sim;
 mod train;
@@ -33,6 +34,8 @@ enum Command {
     TrainAll(train::TrainAllArgs),
     /// Test a policy with the paper's 1,000-step protocol.
     Eval(train::EvalArgs),
+    /// The paper's Fig. 3: 10 seeds on Round, reward, Bellman error and model order.
+    Figures(figures::FiguresArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -53,6 +56,7 @@ fn main() -> Result<()> {
         Command::Train(args) => train::train(args),
         Command::TrainAll(args) => train::train_all(args),
         Command::Eval(args) => train::eval(args),
+        Command::Figures(args) => figures::figures(args),
         Command::Ci => ci(),
     }
 }

@@ -91,13 +91,10 @@ pub struct EvalArgs {
     pub json: bool,
 }
 
-/// The environment for a world file, with the paper's robot and sensor.
-pub fn make_env(world: &Path) -> Result<sim2d::Env> {
-    let params = sim2d::EnvParams::builder()
-        .build()
-        .context("environment parameters")?;
-    sim2d::Env::from_file(world, params)
-        .with_context(|| format!("loading world {}", world.display()))
+/// The environment for a world file, built as `sim` says.
+pub fn make_env(world: &Path, sim: &knaf::SimSettings, seed: u64) -> Result<sim2d::Env> {
+    sim.env(world, seed)
+        .with_context(|| format!("building the environment in {}", world.display()))
 }
 
 /// The world file of one of the paper's worlds.
@@ -161,13 +158,13 @@ pub fn run_one(
     bars: &MultiProgress,
 ) -> Result<RunSummary> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let env = make_env(world_path)?;
     let ckpt_path = out.join("checkpoint.knaf");
     let mut trainer = if resume {
-        let ck = Checkpoint::load(&ckpt_path)
-            .with_context(|| "--resume needs a checkpoint".to_string())?;
+        let ck = Checkpoint::load(&ckpt_path).context("--resume needs the run's checkpoint")?;
+        let env = make_env(world_path, &ck.config.sim, ck.config.seed)?;
         Trainer::resume(ck, env)?
     } else {
+        let env = make_env(world_path, &cfg.sim, cfg.seed)?;
         Trainer::new(cfg.clone(), env, init)?
     };
     let bar = bars.add(ProgressBar::new(trainer.config().max_steps));
@@ -500,7 +497,11 @@ fn write_table1(out: &Path, runs: &[RunSummary], total_s: f64) -> Result<()> {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     let policy = PolicyFile::load(&args.policy)?;
-    let mut env = make_env(&args.world)?;
+    // The policy's own simulator settings, when it was trained here.
+    let sim: knaf::SimSettings = toml::from_str::<TrainConfig>(&policy.provenance.config)
+        .map(|c| c.sim)
+        .unwrap_or_default();
+    let mut env = make_env(&args.world, &sim, args.seed)?;
     let r = knaf::evaluate(&policy.model, &mut env, args.steps, args.seed)?;
     if args.json {
         println!(

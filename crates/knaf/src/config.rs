@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::model::Rates;
 use crate::schedule::Schedule;
+use crate::sim::SimSettings;
 
 /// The hyper-parameters of a KNAF training run. Defaults are the paper's robot values
 /// (Fig. 3 caption and the authors' robot config).
@@ -48,6 +49,8 @@ pub struct TrainConfig {
     pub bellman_window: u64,
     /// Seed of the run. Default 0.
     pub seed: u64,
+    /// How the simulator is built (the `[sim]` table). Default: the paper's robot task.
+    pub sim: SimSettings,
 }
 
 impl Default for TrainConfig {
@@ -70,6 +73,7 @@ impl Default for TrainConfig {
             checkpoint_interval: 50_000,
             bellman_window: 1_000,
             seed: 0,
+            sim: SimSettings::default(),
         }
     }
 }

@@ -33,6 +33,7 @@ mod error;
 mod model;
 mod policy;
 mod schedule;
+mod sim;
 mod train;
 
 pub use config::TrainConfig;
@@ -44,6 +45,7 @@ pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
 };
 pub use schedule::{Schedule, Shape};
+pub use sim::{Crash, Profile, SimSettings};
 pub use train::{
     Checkpoint, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent, TestRecord,
     TestResult, Trainer, evaluate,
