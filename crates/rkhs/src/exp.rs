@@ -4,7 +4,7 @@
 //! `f64::exp` is a libm call per element, which the compiler cannot vectorise. The kernel loops
 //! here compute `exp` with a polynomial on a reduced argument written in plain multiplies and
 //! adds (never fused), so the same bits come out whether the loop runs two or four lanes wide:
-//! results are reproducible across machines. Accuracy: relative error below 2e-16 on
+//! results are reproducible across machines. Accuracy: relative error below 4e-16 on
 //! [-708, 0] (measured against `f64::exp` in the tests); arguments below -708 give 0.
 
 /// Defines a function whose body is compiled twice, for AVX2 and for the baseline target, and
@@ -41,20 +41,20 @@ const SHIFTER: f64 = 6_755_399_441_055_744.0;
 /// Below this the result is treated as 0 (exp(-708) ~ 3e-308, the edge of normal numbers).
 pub(crate) const EXP_CUTOFF: f64 = -708.0;
 
-/// Taylor coefficients 1/k!, k = 2..=13.
-const C: [f64; 12] = [
-    1.0 / 2.0,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5040.0,
-    1.0 / 40320.0,
-    1.0 / 362_880.0,
-    1.0 / 3_628_800.0,
-    1.0 / 39_916_800.0,
-    1.0 / 479_001_600.0,
-    1.0 / 6_227_020_800.0,
+/// exp(r) = 1 + r + r^2 (1/2 + r q(r)) on |r| <= ln2 / 2, with q of degree 8 interpolating
+/// (exp(r) - 1 - r - r^2 / 2) / r^3 at the Chebyshev nodes of [-0.3466, 0.3466]: the
+/// approximation error is below 4e-17 relative (exact arithmetic), so the result is limited by
+/// rounding. Degree 11 in r in all, where a Taylor series needs degree 13.
+const Q: [f64; 9] = [
+    0.166_666_666_666_666_66,
+    0.041_666_666_666_651_36,
+    0.008_333_333_333_332_155,
+    0.001_388_888_890_587_911_6,
+    0.000_198_412_698_543_367_46,
+    2.480_153_639_353_969_4e-5,
+    2.755_728_007_074_595_4e-6,
+    2.761_380_417_063_004e-7,
+    2.509_555_260_772_805e-8,
 ];
 
 /// exp(x) for x <= 0, written so that a loop over it vectorises.
@@ -64,23 +64,21 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
     let t = xc * LOG2_E + SHIFTER;
     let n = t - SHIFTER;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
-    // Horner on r, |r| <= ln2 / 2; the last two terms separately for accuracy.
-    let mut p = C[11];
-    p = p * r + C[10];
-    p = p * r + C[9];
-    p = p * r + C[8];
-    p = p * r + C[7];
-    p = p * r + C[6];
-    p = p * r + C[5];
-    p = p * r + C[4];
-    p = p * r + C[3];
-    p = p * r + C[2];
-    p = p * r + C[1];
-    p = p * r + C[0];
-    let e = r + (r * r) * p + 1.0;
-    // 2^n from the integer in the low bits of t.
-    let bits = t.to_bits().wrapping_sub(SHIFTER.to_bits());
-    let scale = f64::from_bits(bits.wrapping_add(1023).wrapping_shl(52));
+    let r2 = r * r;
+    // q(r) by Estrin's scheme: the same value as Horner up to rounding, in half the
+    // dependency depth, so several evaluations overlap in the pipelines.
+    let r4 = r2 * r2;
+    let a = Q[0] + Q[1] * r;
+    let b = Q[2] + Q[3] * r;
+    let c = Q[4] + Q[5] * r;
+    let d = Q[6] + Q[7] * r;
+    let ab = a + b * r2;
+    let cd = c + d * r2;
+    let q = (ab + cd * r4) + Q[8] * (r4 * r4);
+    let e = (r + r2 * (0.5 + r * q)) + 1.0;
+    // 2^n: the integer n sits in the low bits of t; shifting it into the exponent field
+    // and adding the bias gives the bits of 2^n (n >= -1021 here, so 2^n is normal).
+    let scale = f64::from_bits((t.to_bits() << 52).wrapping_add(1023 << 52));
     if x < EXP_CUTOFF { 0.0 } else { e * scale }
 }
 

@@ -274,20 +274,32 @@ impl<K: Kernel> Expansion<K> {
     pub fn eval_into(&self, x: &[f64], out: &mut [f64]) {
         assert_eq!(out.len(), self.outputs, "output has the wrong length");
         assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
-        out.fill(0.0);
+        // Chunks of similarities stay in L1 between the kernel and the weighted sum; the
+        // chunk length is a multiple of 4, so the sum has the same bits as
+        // `eval_from_similarities` on all similarities at once.
         const CHUNK: usize = 128;
         let mut sims = [0.0; CHUNK];
         let n = self.len();
         let m = self.outputs;
+        let mut partial = (m <= LANES_MAX_M).then(|| Partial::new(m));
+        if partial.is_none() {
+            out.fill(0.0);
+        }
         let mut start = 0;
         while start < n {
             let end = (start + CHUNK).min(n);
             let s = &mut sims[..end - start];
-            // Chunk of the columns: evaluate the kernel on atoms start..end.
             self.kernel
                 .similarities_into(x, self.atom_columns().slice(start, end), s);
-            accumulate(s, &self.weights[start * m..end * m], out);
+            let w = &self.weights[start * m..end * m];
+            match &mut partial {
+                Some(p) => p.add(s, w),
+                None => accumulate(s, w, out),
+            }
             start = end;
+        }
+        if let Some(p) = &partial {
+            p.finish(out);
         }
     }
 
@@ -317,15 +329,14 @@ impl<K: Kernel> Expansion<K> {
             self.outputs,
             "output has the wrong number of columns"
         );
+        // One query at a time through `eval_into`: the same bits as single-point evaluation.
         let mut x = vec![0.0; self.dim()];
-        let mut sims = vec![0.0; self.len()];
         let mut f = vec![0.0; self.outputs];
         for q in 0..queries.nrows() {
             for (i, xi) in x.iter_mut().enumerate() {
                 *xi = queries[(q, i)];
             }
-            self.similarities_into(&x, &mut sims);
-            weighted_sum(&sims, &self.weights, &mut f);
+            self.eval_into(&x, &mut f);
             for (j, &v) in f.iter().enumerate() {
                 out[(q, j)] = v;
             }
@@ -429,29 +440,126 @@ impl<K: Kernel> Expansion<K> {
     }
 }
 
-/// out += sum_n sims[n] * w[n*M..(n+1)*M].
-#[inline]
-fn accumulate(sims: &[f64], w: &[f64], out: &mut [f64]) {
-    let m = out.len();
-    match m {
-        1 => {
-            out[0] += sims.iter().zip(w).map(|(s, w)| s * w).sum::<f64>();
+/// The largest M whose partial sums live on the stack in [`Partial`]; wider outputs use the
+/// plain sequential sum.
+const LANES_MAX_M: usize = 8;
+
+/// Partial sums of sum_n sims[n] w_n: atom n goes to lane n mod 4, and the four lanes are
+/// reduced as (l0 + l1) + (l2 + l3) at the end. Four independent chains per output instead
+/// of one, and the same bits however the atoms are split into chunks (as long as every chunk
+/// but the last has a multiple of 4 atoms), so chunked evaluation and
+/// [`Expansion::eval_from_similarities`] agree exactly.
+struct Partial {
+    m: usize,
+    /// lanes[l * m + j]: lane l of output j.
+    lanes: [f64; 4 * LANES_MAX_M],
+    /// Atoms added so far, for the lane of the next one.
+    count: usize,
+}
+
+impl Partial {
+    fn new(m: usize) -> Self {
+        debug_assert!(m <= LANES_MAX_M);
+        Partial {
+            m,
+            lanes: [0.0; 4 * LANES_MAX_M],
+            count: 0,
         }
-        _ => {
-            for (s, wn) in sims.iter().zip(w.chunks_exact(m)) {
-                for (o, &wj) in out.iter_mut().zip(wn) {
-                    *o += s * wj;
+    }
+
+    /// Adds sims[n] * w[n*M..(n+1)*M] for the next sims.len() atoms.
+    #[inline]
+    fn add(&mut self, sims: &[f64], w: &[f64]) {
+        match self.m {
+            1 => self.add_m::<1>(sims, w),
+            2 => self.add_m::<2>(sims, w),
+            3 => self.add_m::<3>(sims, w),
+            4 => self.add_m::<4>(sims, w),
+            5 => self.add_m::<5>(sims, w),
+            6 => self.add_m::<6>(sims, w),
+            7 => self.add_m::<7>(sims, w),
+            _ => self.add_m::<8>(sims, w),
+        }
+    }
+
+    #[inline(always)]
+    fn add_m<const M: usize>(&mut self, sims: &[f64], w: &[f64]) {
+        debug_assert_eq!(w.len(), sims.len() * M);
+        let lanes = &mut self.lanes[..4 * M];
+        let mut sims = sims;
+        let mut w = w;
+        // Finish a group of four left open by the previous call.
+        while !self.count.is_multiple_of(4) && !sims.is_empty() {
+            let l = self.count % 4;
+            for j in 0..M {
+                lanes[l * M + j] += sims[0] * w[j];
+            }
+            sims = &sims[1..];
+            w = &w[M..];
+            self.count += 1;
+        }
+        let groups = sims.len() / 4;
+        // A local copy, so that the sums stay in registers.
+        let mut acc = [[0.0f64; M]; 4];
+        for (l, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&lanes[l * M..(l + 1) * M]);
+        }
+        for (s4, w4) in sims.chunks_exact(4).zip(w.chunks_exact(4 * M)) {
+            for l in 0..4 {
+                for j in 0..M {
+                    acc[l][j] += s4[l] * w4[l * M + j];
                 }
             }
+        }
+        for (l, a) in acc.iter().enumerate() {
+            lanes[l * M..(l + 1) * M].copy_from_slice(a);
+        }
+        self.count += 4 * groups;
+        for (&s, wn) in sims[4 * groups..]
+            .iter()
+            .zip(w[4 * groups * M..].chunks_exact(M))
+        {
+            let l = self.count % 4;
+            for j in 0..M {
+                lanes[l * M + j] += s * wn[j];
+            }
+            self.count += 1;
+        }
+    }
+
+    /// Writes the sums into `out` (length M).
+    fn finish(&self, out: &mut [f64]) {
+        let m = self.m;
+        let l = &self.lanes;
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = (l[j] + l[m + j]) + (l[2 * m + j] + l[3 * m + j]);
         }
     }
 }
 
-/// out = sum_n sims[n] * w[n*M..(n+1)*M].
+/// out += sum_n sims[n] * w[n*M..(n+1)*M], one atom after the other (outputs wider than
+/// [`LANES_MAX_M`]).
+#[inline]
+fn accumulate(sims: &[f64], w: &[f64], out: &mut [f64]) {
+    let m = out.len();
+    for (s, wn) in sims.iter().zip(w.chunks_exact(m)) {
+        for (o, &wj) in out.iter_mut().zip(wn) {
+            *o += s * wj;
+        }
+    }
+}
+
+/// out = sum_n sims[n] * w[n*M..(n+1)*M], summed as [`Expansion::eval_into`] sums.
 #[inline]
 fn weighted_sum(sims: &[f64], w: &[f64], out: &mut [f64]) {
-    out.fill(0.0);
-    accumulate(sims, w, out);
+    if out.len() <= LANES_MAX_M {
+        let mut p = Partial::new(out.len());
+        p.add(sims, w);
+        p.finish(out);
+    } else {
+        out.fill(0.0);
+        accumulate(sims, w, out);
+    }
 }
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<()> {

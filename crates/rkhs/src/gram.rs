@@ -128,33 +128,139 @@ impl GramInverse {
     }
 }
 
-multiversion! {
-    /// u = A k for a symmetric A of order k.len() stored as its lower triangle.
-    fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
-        let n = k.len();
-        u.fill(0.0);
-        for i in 0..n {
-            let row = &data[i * stride..i * stride + i];
-            let ki = k[i];
-            // Four partial sums so the dot product is not one long dependency chain.
-            let mut acc = [0.0f64; 4];
-            let (head, tail) = row.split_at(row.len() / 4 * 4);
-            let (kh, kt) = k[..i].split_at(head.len());
-            let (uh, ut) = u[..i].split_at_mut(head.len());
-            for ((r4, k4), u4) in head.chunks_exact(4).zip(kh.chunks_exact(4)).zip(uh.chunks_exact_mut(4)) {
-                for l in 0..4 {
-                    acc[l] += r4[l] * k4[l];
-                    u4[l] += r4[l] * ki;
-                }
-            }
-            let mut dot = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-            for ((&r, &kj), uj) in tail.iter().zip(kt).zip(ut.iter_mut()) {
-                dot += r * kj;
-                *uj += r * ki;
-            }
-            u[i] += dot + data[i * stride + i] * ki;
+/// u = A k for a symmetric A of order k.len() stored as its lower triangle.
+///
+/// Rows are taken four at a time: for rows i..i+4 (i a multiple of 4) the common prefix 0..i
+/// is read once for both halves of the product, the four dot products sum_j A_rj k_j and the
+/// update u_j += sum_r A_rj k_r, so u and k are loaded and stored once per four rows. Each dot
+/// product keeps four partial sums (one per lane), reduced in a fixed order. The prefix loop
+/// has an AVX2 version written with intrinsics (the auto-vectoriser transposes this loop
+/// instead of vectorising it along the lanes) and a portable one; both perform the same IEEE
+/// operations in the same order, so they give the same bits.
+fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { symv_lower_avx2(data, stride, k, u) };
         }
     }
+    symv_lower_with(data, stride, k, u, prefix4_portable);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn symv_lower_avx2(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
+    symv_lower_with(data, stride, k, u, |a, k, u, ki| prefix4_avx2(a, k, u, ki));
+}
+
+#[inline(always)]
+fn symv_lower_with(
+    data: &[f64],
+    stride: usize,
+    k: &[f64],
+    u: &mut [f64],
+    prefix: impl Fn([&[f64]; 4], &[f64], &mut [f64], [f64; 4]) -> [[f64; 4]; 4],
+) {
+    let n = k.len();
+    u.fill(0.0);
+    let blocks = n / 4;
+    for b in 0..blocks {
+        let i = 4 * b;
+        let rows: [&[f64]; 4] =
+            std::array::from_fn(|r| &data[(i + r) * stride..(i + r) * stride + i + r + 1]);
+        let ki = [k[i], k[i + 1], k[i + 2], k[i + 3]];
+        let dot = prefix(
+            std::array::from_fn(|r| &rows[r][..i]),
+            &k[..i],
+            &mut u[..i],
+            ki,
+        );
+        // The 4 x 4 diagonal block, lower triangle: entry (i + r, i + c), c <= r.
+        let mut out = [0.0f64; 4];
+        for r in 0..4 {
+            let d = &dot[r];
+            let row = &rows[r][i..];
+            let mut s = (d[0] + d[1]) + (d[2] + d[3]);
+            for c in 0..r {
+                s += row[c] * ki[c];
+                out[c] += row[c] * ki[r];
+            }
+            out[r] += s + row[r] * ki[r];
+        }
+        for (o, v) in u[i..i + 4].iter_mut().zip(out) {
+            *o += v;
+        }
+    }
+    // The last n mod 4 rows, one at a time.
+    for i in 4 * blocks..n {
+        let row = &data[i * stride..i * stride + i + 1];
+        let ki = k[i];
+        let mut dot = 0.0;
+        for ((&a, &kj), uj) in row[..i].iter().zip(&k[..i]).zip(u[..i].iter_mut()) {
+            dot += a * kj;
+            *uj += a * ki;
+        }
+        u[i] += dot + row[i] * ki;
+    }
+}
+
+/// The prefix loop of four rows: returns the four dot products' lanes and adds
+/// sum_r a_r ki_r to u. All slices have the same length, a multiple of 4.
+fn prefix4_portable(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64; 4]; 4] {
+    let mut dot = [[0.0f64; 4]; 4];
+    for (j, (kc, uc)) in k.chunks_exact(4).zip(u.chunks_exact_mut(4)).enumerate() {
+        for l in 0..4 {
+            let x = [
+                a[0][4 * j + l],
+                a[1][4 * j + l],
+                a[2][4 * j + l],
+                a[3][4 * j + l],
+            ];
+            for r in 0..4 {
+                dot[r][l] += x[r] * kc[l];
+            }
+            let t01 = x[0] * ki[0] + x[1] * ki[1];
+            let t23 = x[2] * ki[2] + x[3] * ki[3];
+            uc[l] += t01 + t23;
+        }
+    }
+    dot
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn prefix4_avx2(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64; 4]; 4] {
+    use std::arch::x86_64::*;
+    let len = k.len();
+    assert!(len.is_multiple_of(4) && u.len() == len && a.iter().all(|r| r.len() == len));
+    let kb = ki.map(|v| _mm256_set1_pd(v));
+    let mut dot = [_mm256_setzero_pd(); 4];
+    let mut j = 0;
+    while j < len {
+        // SAFETY: j + 4 <= len for every slice, asserted above.
+        unsafe {
+            let x = [0, 1, 2, 3].map(|r| _mm256_loadu_pd(a[r].as_ptr().add(j)));
+            let kc = _mm256_loadu_pd(k.as_ptr().add(j));
+            for r in 0..4 {
+                dot[r] = _mm256_add_pd(dot[r], _mm256_mul_pd(x[r], kc));
+            }
+            let t01 = _mm256_add_pd(_mm256_mul_pd(x[0], kb[0]), _mm256_mul_pd(x[1], kb[1]));
+            let t23 = _mm256_add_pd(_mm256_mul_pd(x[2], kb[2]), _mm256_mul_pd(x[3], kb[3]));
+            let up = u.as_mut_ptr().add(j);
+            _mm256_storeu_pd(
+                up,
+                _mm256_add_pd(_mm256_loadu_pd(up), _mm256_add_pd(t01, t23)),
+            );
+        }
+        j += 4;
+    }
+    dot.map(|d| {
+        let mut out = [0.0; 4];
+        // SAFETY: out has four f64.
+        unsafe { _mm256_storeu_pd(out.as_mut_ptr(), d) };
+        out
+    })
 }
 
 multiversion! {

@@ -256,17 +256,45 @@ impl Kernel for Gaussian {
 }
 
 multiversion! {
+    /// out[n] = k(a_n, x) for the atoms of one chunk.
+    ///
+    /// Atoms are taken `BLOCK` at a time with their partial exponents held in registers across
+    /// the d dimensions (one pass over memory instead of d), then exponentiated together, which
+    /// gives the CPU several independent exp chains to overlap. Per atom the operations and
+    /// their order are those of `Gaussian::exponent`, so both give the same bits.
     fn gaussian_chunk(x: &[f64], atoms: AtomColumns<'_>, precisions: &[f64], out: &mut [f64]) {
-        out.fill(0.0);
+        const BLOCK: usize = 16;
+        let n = out.len();
+        let full = n / BLOCK * BLOCK;
+        for (b, o) in out[..full].chunks_exact_mut(BLOCK).enumerate() {
+            let start = b * BLOCK;
+            let mut acc = [0.0f64; BLOCK];
+            for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
+                let col: &[f64; BLOCK] = atoms.column(i)[start..start + BLOCK]
+                    .try_into()
+                    .expect("a block of the column");
+                let h = -0.5 * p;
+                for (a, &c) in acc.iter_mut().zip(col) {
+                    let d = c - xi;
+                    *a += d * d * h;
+                }
+            }
+            for (o, &a) in o.iter_mut().zip(&acc) {
+                *o = exp_nonpos(a);
+            }
+        }
+        // The last n mod BLOCK atoms, dimension by dimension.
+        let tail = &mut out[full..];
+        tail.fill(0.0);
         for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
-            let col = atoms.column(i);
+            let col = &atoms.column(i)[full..];
             let h = -0.5 * p;
-            for (o, &a) in out.iter_mut().zip(col) {
+            for (o, &a) in tail.iter_mut().zip(col) {
                 let d = a - xi;
                 *o += d * d * h;
             }
         }
-        for o in out.iter_mut() {
+        for o in tail.iter_mut() {
             *o = exp_nonpos(*o);
         }
     }

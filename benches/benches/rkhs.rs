@@ -1,0 +1,230 @@
+//! Benchmarks of the `rkhs` crate: single-point and batch evaluation of a Gaussian expansion
+//! (d = 5 laser ranges, M = 3 outputs), the floor of the exponentials that evaluation has to
+//! compute, and one steady-state append-plus-prune step of online sparse regression (POLK).
+//!
+//! Run with `cargo bench -p benches --bench rkhs`; the figures and the machine they were
+//! measured on are in docs/PERFORMANCE.md.
+
+use std::cell::RefCell;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rkhs::{Expansion, Gaussian, KompParams, SparseExpansion};
+
+/// Input dimension: five laser ranges.
+const D: usize = 5;
+/// Outputs: three actions' values, as in the robot's Q-function.
+const M: usize = 3;
+/// Bandwidth in metres, the paper's value.
+const SIGMA: f64 = 0.75;
+/// Laser ranges are drawn uniformly from [0, RANGE]^5.
+const RANGE: f64 = 3.0;
+
+fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+fn random_state(r: &mut ChaCha8Rng) -> [f64; D] {
+    std::array::from_fn(|_| r.random_range(0.0..RANGE))
+}
+
+/// N atoms uniform in [0, 3]^5 with weights uniform in [-1, 1]^3.
+fn random_expansion(seed: u64, n: usize) -> Expansion {
+    let mut r = rng(seed);
+    let mut f = Expansion::new(Gaussian::isotropic(D, SIGMA).unwrap(), M).unwrap();
+    f.reserve(n);
+    for _ in 0..n {
+        let x = random_state(&mut r);
+        let w: [f64; M] = std::array::from_fn(|_| r.random_range(-1.0..1.0));
+        f.push(&x, &w);
+    }
+    f
+}
+
+/// Single-point evaluation, and next to it the floor: the same number of exponentials, by
+/// `f64::exp` (libm, one call per value) and by the crate's vectorised exp. The exponents are
+/// the real ones of a query against the atoms, so both floors see the evaluation's inputs.
+fn eval(c: &mut Criterion) {
+    let mut group = c.benchmark_group("eval");
+    for n in [100, 250, 1000, 4000] {
+        let f = random_expansion(1, n);
+        let mut r = rng(2);
+        let queries: Vec<[f64; D]> = (0..64).map(|_| random_state(&mut r)).collect();
+        let mut out = [0.0; M];
+        let mut q = 0;
+        group.bench_function(format!("n={n}/d={D}/m={M}"), |b| {
+            b.iter(|| {
+                q = (q + 1) % queries.len();
+                f.eval_into(black_box(&queries[q]), &mut out);
+                black_box(&out);
+            })
+        });
+
+        // ln k(d_n, x) for one query: what the floor exponentiates.
+        let mut exponents = vec![0.0; n];
+        f.similarities_into(&queries[0], &mut exponents);
+        for e in &mut exponents {
+            *e = e.ln();
+        }
+        let mut buf = vec![0.0; n];
+        group.bench_function(format!("exp_floor/n={n}"), |b| {
+            b.iter(|| {
+                for (o, &e) in buf.iter_mut().zip(black_box(&exponents)) {
+                    *o = e.exp();
+                }
+                black_box(&buf);
+            })
+        });
+        group.bench_function(format!("vexp_floor/n={n}"), |b| {
+            b.iter_batched_ref(
+                || exponents.clone(),
+                |v| rkhs::exp_nonpositive_in_place(black_box(v)),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+/// 1024 queries against 4096 atoms; the throughput is in atom-query pairs per second.
+fn eval_batch(c: &mut Criterion) {
+    const Q: usize = 1024;
+    const N: usize = 4096;
+    let mut group = c.benchmark_group("eval_batch");
+    let f = random_expansion(3, N);
+    let mut r = rng(4);
+    let queries = faer::Mat::from_fn(Q, D, |_, _| r.random_range(0.0..RANGE));
+    let mut out = faer::Mat::<f64>::zeros(Q, M);
+    group.throughput(Throughput::Elements((Q * N) as u64));
+    group.sample_size(20);
+    group.bench_function(format!("q={Q}/n={N}/d={D}/m={M}"), |b| {
+        b.iter(|| f.eval_batch_into(black_box(queries.as_ref()), out.as_mut()))
+    });
+    group.finish();
+}
+
+/// The regression target of the append-plus-prune benchmark: smooth, three outputs.
+fn target(x: &[f64; D]) -> [f64; M] {
+    [
+        (1.3 * x[0]).sin() + 0.5 * x[1],
+        (x[2] - 1.5) * (x[3] - 1.5) * 0.4,
+        (0.9 * (x[4] + x[0])).cos(),
+    ]
+}
+
+/// One step of online sparse regression, as the benchmark and its warm-up run it: the
+/// functional-SGD shrink and the new atom's weights from the residual at the new state.
+struct Polk {
+    f: SparseExpansion,
+    eps: f64,
+    r: ChaCha8Rng,
+}
+
+/// Learning rate of functional SGD, and the (1 - lambda) shrink of the regulariser.
+const STEP: f64 = 0.5;
+const SHRINK: f64 = 1.0 - 1e-6;
+
+impl Polk {
+    fn new(eps: f64, seed: u64) -> Self {
+        let kernel = Gaussian::isotropic(D, SIGMA).unwrap();
+        let f = SparseExpansion::new(kernel, M, KompParams::default()).unwrap();
+        Polk {
+            f,
+            eps,
+            r: rng(seed),
+        }
+    }
+
+    /// A new state and the weights functional SGD gives it (untimed: an evaluation).
+    fn next_sample(&mut self) -> ([f64; D], [f64; M]) {
+        let x = random_state(&mut self.r);
+        let y = target(&x);
+        let noise: [f64; M] = std::array::from_fn(|_| self.r.random_range(-0.05..0.05));
+        let fx = self.f.eval(&x);
+        let w = std::array::from_fn(|j| STEP * (y[j] + noise[j] - fx[j]));
+        (x, w)
+    }
+
+    /// The timed part: shrink, append, prune. Returns whether the new atom was kept.
+    fn step(&mut self, x: &[f64; D], w: &[f64; M]) -> bool {
+        self.f.scale_weights(SHRINK);
+        self.f.append_and_prune(x, w, self.eps).kept_new
+    }
+}
+
+/// Timings of the steps, split by whether the appended atom was kept.
+#[derive(Default)]
+struct StepStats {
+    dropped: (u64, Duration),
+    kept: (u64, Duration),
+    min_len: usize,
+    max_len: usize,
+}
+
+/// One append-plus-prune step at steady state. The model is grown first by streaming
+/// samples until its order has settled (eps is chosen so that it settles near the target N),
+/// then the timed loop goes on streaming: each iteration draws a state, evaluates the
+/// residual (untimed), and times the shrink plus `append_and_prune`. Both paths are in the
+/// mean; the split and the fraction of steps that kept their atom are printed after the run.
+fn append_and_prune(c: &mut Criterion) {
+    let mut group = c.benchmark_group("append_and_prune");
+    // (target order, eps) found by streaming this benchmark's data with these eps.
+    for (n, eps) in [(250, EPS_250), (1000, EPS_1000)] {
+        let mut polk = Polk::new(eps, 5);
+        for _ in 0..WARMUP_STEPS {
+            let (x, w) = polk.next_sample();
+            polk.step(&x, &w);
+        }
+        let settled = polk.f.len();
+        let stats = RefCell::new(StepStats {
+            min_len: usize::MAX,
+            ..StepStats::default()
+        });
+        group.bench_function(format!("n={n}/d={D}/m={M}"), |b| {
+            b.iter_custom(|iters| {
+                let mut s = stats.borrow_mut();
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let (x, w) = polk.next_sample();
+                    let start = Instant::now();
+                    let kept = polk.step(black_box(&x), black_box(&w));
+                    let t = start.elapsed();
+                    total += t;
+                    let slot = if kept { &mut s.kept } else { &mut s.dropped };
+                    slot.0 += 1;
+                    slot.1 += t;
+                    let len = polk.f.len();
+                    s.min_len = s.min_len.min(len);
+                    s.max_len = s.max_len.max(len);
+                }
+                total
+            })
+        });
+        let s = stats.into_inner();
+        let steps = s.kept.0 + s.dropped.0;
+        let mean_us = |(k, t): (u64, Duration)| t.as_secs_f64() * 1e6 / k.max(1) as f64;
+        eprintln!(
+            "append_and_prune/n={n}: eps {eps:e}, order {settled} after warm-up, {}..={} while \
+             measured; {steps} steps, {:.2}% kept the new atom; mean {:.2} us when dropped, \
+             {:.2} us when kept",
+            s.min_len,
+            s.max_len,
+            100.0 * s.kept.0 as f64 / steps.max(1) as f64,
+            mean_us(s.dropped),
+            mean_us(s.kept),
+        );
+    }
+    group.finish();
+}
+
+/// Budgets that hold the model order near 250 and 1000 atoms on this benchmark's stream.
+const EPS_250: f64 = 2.5e-2;
+const EPS_1000: f64 = 9e-4;
+/// Steps streamed before measuring, enough for the order to settle.
+const WARMUP_STEPS: usize = 20_000;
+
+criterion_group!(benches, eval, eval_batch, append_and_prune);
+criterion_main!(benches);
