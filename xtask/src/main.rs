@@ -7,6 +7,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod atoms;
+mod compose;
 mod figures;
 mod plot;
 mod sim;
@@ -34,6 +36,11 @@ enum Command {
     TrainAll(train::TrainAllArgs),
     /// Test a policy with the paper's 1,000-step protocol.
     Eval(train::EvalArgs),
+    /// Compose policy files into one (Algorithm 2).
+    Compose(compose::ComposeArgs),
+    /// Compose all 15 subsets of the four trained policies and test each on all four worlds
+    /// (Table II).
+    Crossval(compose::CrossvalArgs),
     /// The paper's Fig. 3: 10 seeds on Round, reward, Bellman error and model order.
     Figures(figures::FiguresArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
@@ -56,6 +63,8 @@ fn main() -> Result<()> {
         Command::Train(args) => train::train(args),
         Command::TrainAll(args) => train::train_all(args),
         Command::Eval(args) => train::eval(args),
+        Command::Compose(args) => compose::compose_cmd(args),
+        Command::Crossval(args) => compose::crossval(args),
         Command::Figures(args) => figures::figures(args),
         Command::Ci => ci(),
     }

@@ -47,6 +47,6 @@ pub use policy::{
 pub use schedule::{Schedule, Shape};
 pub use sim::{Crash, Profile, SimSettings};
 pub use train::{
-    Checkpoint, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent, TestRecord,
-    TestResult, Trainer, evaluate,
+    Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
+    TestRecord, TestResult, Trainer, evaluate,
 };

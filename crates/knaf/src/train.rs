@@ -63,8 +63,8 @@ pub struct TestResult {
 /// The test protocol of the paper's authors: `steps` steps with the deterministic policy
 /// pi(s) (no noise), starting from `env.reset(Some(seed))`; on a terminal state count a crash,
 /// reset and go on.
-pub fn evaluate<E: Environment + ?Sized>(
-    policy: &Knaf,
+pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
+    policy: &C,
     env: &mut E,
     steps: u64,
     seed: u64,
@@ -91,7 +91,7 @@ pub fn evaluate<E: Environment + ?Sized>(
         r.trajectory.push(xy);
     }
     for _ in 0..steps {
-        policy.policy_into(&obs, &mut a);
+        policy.act(&obs, &mut a);
         let t = env.step(&a, &mut obs);
         r.reward += t.reward;
         if let Some(xy) = env.position() {
@@ -109,6 +109,29 @@ pub fn evaluate<E: Environment + ?Sized>(
         }
     }
     Ok(r)
+}
+
+/// Anything that maps a state to a deterministic action: a [`Knaf`] model (pi(s), clipped),
+/// or a controller built from several (such as switching between policies).
+pub trait Controller {
+    /// The state dimension.
+    fn state_dim(&self) -> usize;
+    /// The action dimension.
+    fn action_dim(&self) -> usize;
+    /// Writes the action at state `s` into `out`.
+    fn act(&self, s: &[f64], out: &mut [f64]);
+}
+
+impl Controller for Knaf {
+    fn state_dim(&self) -> usize {
+        Knaf::state_dim(self)
+    }
+    fn action_dim(&self) -> usize {
+        Knaf::action_dim(self)
+    }
+    fn act(&self, s: &[f64], out: &mut [f64]) {
+        self.policy_into(s, out);
+    }
 }
 
 /// A snapshot of a run in progress, for progress displays.

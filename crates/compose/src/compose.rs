@@ -1,0 +1,329 @@
+//! Algorithm 2 (composition with conflict resolution) and the least-squares baseline.
+
+use faer::Mat;
+use faer::linalg::solvers::Solve;
+use knaf::{Density, Knaf};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rkhs::{Expansion, Gaussian, KompParams, SparseExpansion};
+
+use crate::error::{Error, Result};
+
+/// How conflicts between policies are resolved: whose density is highest at a state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Resolution {
+    /// The learned density of visited states rho (default).
+    #[default]
+    Learned,
+    /// The paper's proxy: the sum of kernels over each policy's own dictionary.
+    Dictionary,
+}
+
+/// How the composite's weights are found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Algorithm 2: visit the pooled atoms in seeded random order; where the atom's own policy
+    /// has the highest density, set Pi <- Pi + (f_i(s) - Pi(s)) k(s, .); then KOMP. Later
+    /// passes (see [`ComposeOptions::passes`]) repeat the same correction on the atoms already
+    /// added (a Gauss-Seidel sweep), so the composite converges to interpolating each winning
+    /// atom's own policy, which is the paper's stated goal; one pass is the paper's loop.
+    #[default]
+    Sequential,
+    /// The goal Algorithm 2 approximates, solved exactly: Pi interpolates each winning atom's
+    /// own policy at the winning atoms (one linear solve), then KOMP.
+    Interpolate,
+    /// The authors' first approach: a least-squares interpolation of every policy at all of
+    /// its pooled atoms, with no conflict resolution, then KOMP.
+    LeastSquares,
+}
+
+/// Parameters of [`compose`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ComposeOptions {
+    /// How the weights are found. Default [`Method::Sequential`] (Algorithm 2).
+    pub method: Method,
+    /// How conflicts are resolved. Default [`Resolution::Learned`].
+    pub resolution: Resolution,
+    /// KOMP budget of the final compression. Default 3.0 (the training budget).
+    pub eps: f64,
+    /// Seed of the visiting order. Default 0.
+    pub seed: u64,
+    /// Ridge added to the Gram matrix by the solving methods. Default 1e-9.
+    pub ridge: f64,
+    /// The most passes of [`Method::Sequential`] over the winning atoms; it stops earlier once
+    /// every correction is below 1e-9 of the largest target. Default 200; 1 is the paper's
+    /// single pass.
+    pub passes: usize,
+}
+
+impl Default for ComposeOptions {
+    fn default() -> Self {
+        ComposeOptions {
+            method: Method::Sequential,
+            resolution: Resolution::Learned,
+            eps: 3.0,
+            seed: 0,
+            ridge: 1e-9,
+            passes: 200,
+        }
+    }
+}
+
+impl ComposeOptions {
+    /// Sets the method.
+    #[must_use]
+    pub fn method(mut self, m: Method) -> Self {
+        self.method = m;
+        self
+    }
+    /// Sets the conflict resolution.
+    #[must_use]
+    pub fn resolution(mut self, r: Resolution) -> Self {
+        self.resolution = r;
+        self
+    }
+    /// Sets the KOMP budget.
+    #[must_use]
+    pub fn eps(mut self, eps: f64) -> Self {
+        self.eps = eps;
+        self
+    }
+    /// Sets the largest number of passes of [`Method::Sequential`].
+    #[must_use]
+    pub fn passes(mut self, passes: usize) -> Self {
+        self.passes = passes;
+        self
+    }
+    /// Sets the seed.
+    #[must_use]
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    fn validate(&self) -> Result<()> {
+        if !(self.eps.is_finite() && self.eps >= 0.0) {
+            return Err(Error::Parameter {
+                what: "eps",
+                message: format!("must be finite and >= 0, got {}", self.eps),
+            });
+        }
+        if self.passes == 0 {
+            return Err(Error::Parameter {
+                what: "passes",
+                message: "must be at least 1".into(),
+            });
+        }
+        if !(self.ridge.is_finite() && self.ridge > 0.0) {
+            return Err(Error::Parameter {
+                what: "ridge",
+                message: format!("must be finite and > 0, got {}", self.ridge),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The density of policy `p` at `s` under `resolution`.
+pub fn density(p: &Knaf, s: &[f64], resolution: Resolution) -> f64 {
+    match resolution {
+        Resolution::Learned => p.density().value(s),
+        Resolution::Dictionary => p.proxy_density(s),
+    }
+}
+
+/// Checks that the policies can be composed: same kernel and bandwidths, state and action
+/// dimensions, action bounds and l0.
+pub fn check_compatible(policies: &[&Knaf]) -> Result<()> {
+    let first = policies.first().ok_or(Error::Empty)?;
+    for (index, p) in policies.iter().enumerate().skip(1) {
+        let mismatch = |what, a: String, b: String| {
+            Err(Error::Mismatch {
+                index,
+                what,
+                first: a,
+                other: b,
+            })
+        };
+        if p.state_dim() != first.state_dim() {
+            return mismatch(
+                "state dimension",
+                first.state_dim().to_string(),
+                p.state_dim().to_string(),
+            );
+        }
+        if p.kernel().bandwidths() != first.kernel().bandwidths() {
+            return mismatch(
+                "kernel bandwidths",
+                format!("{:?}", first.kernel().bandwidths()),
+                format!("{:?}", p.kernel().bandwidths()),
+            );
+        }
+        if p.action_dim() != first.action_dim() {
+            return mismatch(
+                "action dimension",
+                first.action_dim().to_string(),
+                p.action_dim().to_string(),
+            );
+        }
+        if p.action_bounds() != first.action_bounds() {
+            return mismatch(
+                "action bounds",
+                format!("{:?}", first.action_bounds()),
+                format!("{:?}", p.action_bounds()),
+            );
+        }
+        if p.l0() != first.l0() {
+            return mismatch("l0", first.l0().to_string(), p.l0().to_string());
+        }
+    }
+    Ok(())
+}
+
+/// One pooled atom: its coordinates, its policy and its own policy's outputs there.
+struct Pooled {
+    owner: usize,
+    atom: Vec<f64>,
+    target: Vec<f64>,
+}
+
+fn pool(policies: &[&Knaf]) -> Vec<Pooled> {
+    let mut out = Vec::new();
+    for (owner, p) in policies.iter().enumerate() {
+        let f = p.expansion();
+        for (atom, _) in f.iter() {
+            out.push(Pooled {
+                owner,
+                atom: atom.to_vec(),
+                target: f.eval(atom),
+            });
+        }
+    }
+    out
+}
+
+/// Whether `p`'s own policy is strictly denser at its atom than every other policy.
+fn wins(policies: &[&Knaf], p: &Pooled, resolution: Resolution) -> bool {
+    let own = density(policies[p.owner], &p.atom, resolution);
+    policies
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| *k != p.owner)
+        .all(|(_, q)| own > density(q, &p.atom, resolution))
+}
+
+/// Composes `policies` into one complete KNAF model (the whole [V, pi, L] output, and the sum
+/// of the densities), which can be evaluated, composed again and trained further.
+pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
+    opts.validate()?;
+    check_compatible(policies)?;
+    let first = policies[0];
+    let kernel = first.kernel().clone();
+    let m = first.expansion().outputs();
+    let mut pooled = pool(policies);
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    pooled.shuffle(&mut rng);
+
+    let mut pi = Expansion::new(kernel.clone(), m)?;
+    match opts.method {
+        Method::Sequential => {
+            let mut cur = vec![0.0; m];
+            let mut delta = vec![0.0; m];
+            let winners: Vec<&Pooled> = pooled
+                .iter()
+                .filter(|p| wins(policies, p, opts.resolution))
+                .collect();
+            let scale = winners
+                .iter()
+                .flat_map(|p| p.target.iter())
+                .fold(0.0f64, |a, b| a.max(b.abs()));
+            for pass in 0..opts.passes {
+                let mut largest: f64 = 0.0;
+                for (j, p) in winners.iter().enumerate() {
+                    pi.eval_into(&p.atom, &mut cur);
+                    for ((d, t), c) in delta.iter_mut().zip(&p.target).zip(&cur) {
+                        *d = t - c;
+                        largest = largest.max(d.abs());
+                    }
+                    if pass == 0 {
+                        pi.push(&p.atom, &delta);
+                    } else {
+                        // k(s_j, s_j) = 1: adding delta to atom j's weight moves Pi(s_j) by delta.
+                        for (w, d) in pi.weight_mut(j).iter_mut().zip(&delta) {
+                            *w += d;
+                        }
+                    }
+                }
+                if pass > 0 && largest <= 1e-9 * scale.max(1e-300) {
+                    break;
+                }
+            }
+        }
+        Method::Interpolate | Method::LeastSquares => {
+            let chosen: Vec<&Pooled> = if opts.method == Method::Interpolate {
+                pooled
+                    .iter()
+                    .filter(|p| wins(policies, p, opts.resolution))
+                    .collect()
+            } else {
+                pooled.iter().collect()
+            };
+            let weights = solve_interpolation(&kernel, &chosen, m, opts.ridge)?;
+            for (i, p) in chosen.iter().enumerate() {
+                let w: Vec<f64> = (0..m).map(|j| weights[(i, j)]).collect();
+                pi.try_push(&p.atom, &w)?;
+            }
+        }
+    }
+    let mut sparse = SparseExpansion::from_expansion(pi, KompParams::default())?;
+    sparse.prune(opts.eps);
+    let density = sum_densities(policies)?;
+    Ok(first.clone().with_expansion(sparse)?.with_density(density))
+}
+
+/// W = (K + ridge I)^{-1} Y over the chosen atoms.
+fn solve_interpolation(
+    kernel: &Gaussian,
+    chosen: &[&Pooled],
+    m: usize,
+    ridge: f64,
+) -> Result<Mat<f64>> {
+    use rkhs::Kernel;
+    let n = chosen.len();
+    let k = Mat::from_fn(n, n, |i, j| {
+        kernel.similarity(&chosen[i].atom, &chosen[j].atom) + if i == j { ridge } else { 0.0 }
+    });
+    let y = Mat::from_fn(n, m, |i, j| chosen[i].target[j]);
+    if n == 0 {
+        return Ok(y);
+    }
+    let llt = k
+        .as_ref()
+        .llt(faer::Side::Lower)
+        .map_err(|_| Error::Parameter {
+            what: "ridge",
+            message: format!(
+                "the Gram matrix of {n} pooled atoms is not positive definite; increase the ridge"
+            ),
+        })?;
+    Ok(llt.solve(y.as_ref()))
+}
+
+/// rho of the composite: the sum of the components' densities (their masses add), pruned with
+/// the first policy's density tolerance.
+fn sum_densities(policies: &[&Knaf]) -> Result<Density> {
+    let first = policies[0].density();
+    let mut e = Expansion::new(first.expansion().kernel().clone(), 1)?;
+    let mut mass = 0.0;
+    for p in policies {
+        for (atom, w) in p.density().expansion().iter() {
+            e.try_push(atom, w)?;
+        }
+        mass += p.density().mass();
+    }
+    let tol = first.tolerance();
+    let mut s = SparseExpansion::from_expansion(e, KompParams::default())?;
+    s.prune(tol * tol);
+    Ok(Density::from_expansion(s, tol, mass)?)
+}

@@ -1,0 +1,177 @@
+//! Composition: identity on one policy, agreement where a policy dominates, determinism,
+//! mismatch errors.
+
+use compose::{ComposeOptions, Error, Method, Resolution, Switching, compose};
+use knaf::{Controller, Knaf, Rates};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rkhs::{Expansion, Gaussian, Kernel};
+
+/// A policy trained by KNAF updates on random transitions in the box centre +- 1 (states in
+/// R^3), with a reward that prefers turning towards `pref`.
+fn policy(centre: f64, pref: f64, seed: u64) -> Knaf {
+    let mut m = Knaf::new(
+        Gaussian::isotropic(3, 0.5).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let rates = Rates {
+        gamma: 0.9,
+        lambda: 1e-6,
+        alpha: 0.25,
+        beta: 0.25,
+        zeta: 0.001,
+        eps: 0.005,
+    };
+    for _ in 0..3000 {
+        let s: Vec<f64> = (0..3).map(|_| centre + r.random_range(-1.0..1.0)).collect();
+        let s2: Vec<f64> = s.iter().map(|v| v + r.random_range(-0.1..0.1)).collect();
+        let a = [r.random_range(-0.3..0.3)];
+        let reward = 1.0 - 10.0 * (a[0] - pref).powi(2);
+        m.update(&s, &a, reward, &s2, false, &rates).unwrap();
+    }
+    m
+}
+
+fn distance_sq(f: &Expansion, g: &Expansion) -> f64 {
+    let atoms: Vec<Vec<f64>> = f
+        .iter()
+        .map(|(a, _)| a.to_vec())
+        .chain(g.iter().map(|(a, _)| a.to_vec()))
+        .collect();
+    let k = f.kernel();
+    let mut total = 0.0;
+    for o in 0..f.outputs() {
+        let c: Vec<f64> = f
+            .iter()
+            .map(|(_, w)| w[o])
+            .chain(g.iter().map(|(_, w)| -w[o]))
+            .collect();
+        for i in 0..c.len() {
+            for j in 0..c.len() {
+                total += c[i] * k.similarity(&atoms[i], &atoms[j]) * c[j];
+            }
+        }
+    }
+    total
+}
+
+#[test]
+fn composing_one_policy_returns_it_within_the_budget() {
+    let p = policy(2.0, 0.2, 1);
+    assert!(
+        p.model_order() > 10,
+        "the test policy should have a real dictionary: {}",
+        p.model_order()
+    );
+    for method in [
+        Method::Sequential,
+        Method::Interpolate,
+        Method::LeastSquares,
+    ] {
+        let eps = 0.5;
+        let c = compose(&[&p], &ComposeOptions::default().method(method).eps(eps)).unwrap();
+        let d = distance_sq(c.expansion(), p.expansion());
+        assert!(
+            d <= eps + 1e-6,
+            "{method:?}: squared distance {d} > eps {eps}"
+        );
+    }
+}
+
+#[test]
+fn where_a_policy_dominates_the_composite_acts_like_it() {
+    let a = policy(1.0, 0.25, 2);
+    let b = policy(4.0, -0.25, 3);
+    for (method, tol) in [(Method::Interpolate, 0.02), (Method::Sequential, 0.05)] {
+        let c = compose(
+            &[&a, &b],
+            &ComposeOptions::default().method(method).eps(1e-3),
+        )
+        .unwrap();
+        let mut checked = 0;
+        for (owner, p) in [&a, &b].into_iter().enumerate() {
+            let other = if owner == 0 { &b } else { &a };
+            for (atom, _) in p.expansion().iter() {
+                if p.density().value(atom) > 10.0 * other.density().value(atom) {
+                    let want = p.policy(atom)[0];
+                    let got = c.policy(atom)[0];
+                    assert!(
+                        (want - got).abs() <= tol,
+                        "{method:?}: action {got} vs {want} at an atom of policy {owner}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 20, "too few dominated atoms checked: {checked}");
+        // The composite is a complete model: its density covers both.
+        assert!((c.density().mass() - a.density().mass() - b.density().mass()).abs() < 1e-9);
+        // Switching acts exactly like the densest policy.
+        let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Learned).unwrap();
+        let mut out = [0.0];
+        sw.act(a.expansion().atom(0), &mut out);
+        assert_eq!(out[0], a.policy(a.expansion().atom(0))[0]);
+    }
+}
+
+#[test]
+fn composition_is_deterministic_for_a_seed() {
+    let a = policy(1.0, 0.25, 4);
+    let b = policy(2.0, -0.25, 5);
+    let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
+    let o = ComposeOptions::default().seed(7);
+    let x = compose(&[&a, &b], &o).unwrap();
+    let y = compose(&[&a, &b], &o).unwrap();
+    assert!(enc(&x) == enc(&y));
+    let z = compose(&[&a, &b], &o.seed(8)).unwrap();
+    assert!(
+        enc(&x) != enc(&z),
+        "the visiting order should matter for overlapping policies"
+    );
+    // The proxy resolution runs too and gives a model of the same shape.
+    let p = compose(&[&a, &b], &o.resolution(Resolution::Dictionary)).unwrap();
+    assert_eq!(p.expansion().outputs(), a.expansion().outputs());
+}
+
+#[test]
+fn mismatched_policies_are_named_errors() {
+    let a = policy(1.0, 0.0, 6);
+    let mk = |bw: Vec<f64>, low: f64, high: f64, q: usize, l0: f64| {
+        Knaf::new(
+            Gaussian::new(bw).unwrap(),
+            vec![low; q],
+            vec![high; q],
+            l0,
+            0.7,
+        )
+        .unwrap()
+    };
+    let cases = [
+        (mk(vec![0.75; 3], -0.3, 0.3, 1, 0.01), "kernel bandwidths"),
+        (mk(vec![0.5; 4], -0.3, 0.3, 1, 0.01), "state dimension"),
+        (mk(vec![0.5; 3], -0.3, 0.3, 2, 0.01), "action dimension"),
+        (mk(vec![0.5; 3], -0.5, 0.3, 1, 0.01), "action bounds"),
+        (mk(vec![0.5; 3], -0.3, 0.3, 1, 0.02), "l0"),
+    ];
+    for (b, what) in cases {
+        match compose(&[&a, &b], &ComposeOptions::default()) {
+            Err(Error::Mismatch {
+                index: 1, what: w, ..
+            }) => assert_eq!(w, what),
+            other => panic!("expected a {what} mismatch, got {other:?}"),
+        }
+    }
+    assert!(matches!(
+        compose(&[], &ComposeOptions::default()),
+        Err(Error::Empty)
+    ));
+    assert!(matches!(
+        compose(&[&a], &ComposeOptions::default().eps(f64::NAN)),
+        Err(Error::Parameter { .. })
+    ));
+}

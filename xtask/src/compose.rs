@@ -1,0 +1,345 @@
+//! `cargo xtask compose`, `crossval` and `reproduce`: Algorithm 2 and the Table II experiment.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use compose::{ComposeOptions, Method, Resolution};
+use knaf::{Knaf, PolicyFile, Provenance, TrainConfig};
+use rayon::prelude::*;
+
+use crate::train::{WORLDS, make_env, world_file};
+
+/// Table II of the paper, rows in its order, columns Round, Maze, Circuit 2, Circuit 1.
+pub const PAPER_TABLE2: [(&str, [i64; 4]); 15] = [
+    ("1", [1000, -11663, -608, -608]),
+    ("2", [1000, 1000, -5, -407]),
+    ("3", [1000, -11663, 1000, 196]),
+    ("4", [1000, -11462, -407, 1000]),
+    ("1/2", [1000, 1000, -5, -206]),
+    ("1/3", [1000, -11663, 799, -206]),
+    ("1/4", [1000, -11261, -206, 799]),
+    ("2/3", [1000, 1000, 1000, -5]),
+    ("2/4", [1000, 1000, -5, 799]),
+    ("3/4", [1000, -11462, 397, 397]),
+    ("1/2/3", [1000, 1000, 799, 196]),
+    ("1/2/4", [1000, 1000, -5, 1000]),
+    ("1/3/4", [1000, -11663, 397, 799]),
+    ("2/3/4", [1000, 1000, 799, -206]),
+    ("1/2/3/4", [1000, 1000, 1000, 598]),
+];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// Algorithm 2.
+    Sequential,
+    /// Algorithm 2's goal solved exactly.
+    Interpolate,
+    /// Least squares over all pooled atoms.
+    LeastSquares,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ResolutionArg {
+    /// The learned density rho.
+    Learned,
+    /// Sum of kernels over each policy's dictionary.
+    Dictionary,
+}
+
+/// Arguments of `cargo xtask compose`.
+#[derive(Debug, Args)]
+pub struct ComposeArgs {
+    /// Policy files to compose.
+    #[arg(long, num_args = 1.., required = true)]
+    pub policies: Vec<PathBuf>,
+    /// Output policy file.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
+    pub method: MethodArg,
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Learned)]
+    pub resolution: ResolutionArg,
+    /// Seed of the visiting order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// KOMP budget of the final compression.
+    #[arg(long, default_value_t = 3.0)]
+    pub eps: f64,
+}
+
+/// Arguments of `cargo xtask crossval`.
+#[derive(Debug, Args)]
+pub struct CrossvalArgs {
+    /// Directory holding <world>/policy.knaf (or <world>/seed<k>/policy.knaf with --seeds).
+    #[arg(long, default_value = "runs")]
+    pub runs: PathBuf,
+    /// Independently trained policy sets to average over.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
+    pub method: MethodArg,
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Learned)]
+    pub resolution: ResolutionArg,
+}
+
+fn options(method: MethodArg, resolution: ResolutionArg, seed: u64, eps: f64) -> ComposeOptions {
+    ComposeOptions::default()
+        .method(match method {
+            MethodArg::Sequential => Method::Sequential,
+            MethodArg::Interpolate => Method::Interpolate,
+            MethodArg::LeastSquares => Method::LeastSquares,
+        })
+        .resolution(match resolution {
+            ResolutionArg::Learned => Resolution::Learned,
+            ResolutionArg::Dictionary => Resolution::Dictionary,
+        })
+        .seed(seed)
+        .eps(eps)
+}
+
+pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
+    let files: Vec<PolicyFile> = args
+        .policies
+        .iter()
+        .map(|p| PolicyFile::load(p))
+        .collect::<knaf::Result<_>>()?;
+    let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
+    let start = Instant::now();
+    let composite = compose::compose(
+        &models,
+        &options(args.method, args.resolution, args.seed, args.eps),
+    )
+    .with_context(|| format!("composing {:?}", args.policies))?;
+    let ms = start.elapsed().as_secs_f64() * 1e3;
+    let order = composite.model_order();
+    let source = args
+        .policies
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let provenance = Provenance {
+        source,
+        seed: args.seed,
+        steps: 0,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+        config: files[0].provenance.config.clone(),
+    };
+    PolicyFile {
+        model: composite,
+        provenance,
+    }
+    .save(&args.out)?;
+    println!(
+        "composed {} policies into {} (model order {order}) in {ms:.1} ms",
+        models.len(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// The 15 non-empty subsets of {1, 2, 3, 4}, in the paper's row order.
+fn subsets() -> Vec<Vec<usize>> {
+    PAPER_TABLE2
+        .iter()
+        .map(|(l, _)| {
+            l.split('/')
+                .map(|c| c.parse::<usize>().expect("digit") - 1)
+                .collect()
+        })
+        .collect()
+}
+
+fn label(s: &[usize]) -> String {
+    s.iter()
+        .map(|i| (i + 1).to_string())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+struct Row {
+    rewards: [f64; 4],
+    order: usize,
+    compose_ms: f64,
+}
+
+fn crossval_set(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) -> Result<Vec<Row>> {
+    let comp_dir = dir.join("composites");
+    std::fs::create_dir_all(&comp_dir)?;
+    let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
+        .map(|c| c.sim)
+        .unwrap_or_default();
+    subsets()
+        .par_iter()
+        .map(|s| {
+            let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
+            let start = Instant::now();
+            let composite = if models.len() == 1 {
+                models[0].clone()
+            } else {
+                compose::compose(&models, opts)?
+            };
+            let compose_ms = start.elapsed().as_secs_f64() * 1e3;
+            let mut rewards = [0.0; 4];
+            for (w, world) in WORLDS.iter().enumerate() {
+                let mut env = make_env(&world_file(world), &sim, 0)?;
+                rewards[w] = knaf::evaluate(&composite, &mut env, 1000, 0)?.reward;
+            }
+            let lab = label(s);
+            if models.len() > 1 {
+                let provenance = Provenance {
+                    source: format!("composite {lab}"),
+                    seed: opts.seed,
+                    steps: 0,
+                    crate_version: env!("CARGO_PKG_VERSION").into(),
+                    config: policies[0].provenance.config.clone(),
+                };
+                PolicyFile {
+                    model: composite.clone(),
+                    provenance,
+                }
+                .save(&comp_dir.join(format!("{}.knaf", lab.replace('/', "-"))))?;
+            }
+            Ok(Row {
+                rewards,
+                order: composite.model_order(),
+                compose_ms,
+            })
+        })
+        .collect()
+}
+
+pub fn crossval(args: CrossvalArgs) -> Result<()> {
+    if args.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    let opts = options(args.method, args.resolution, 0, 3.0);
+    let mut sets = Vec::new();
+    for k in 0..args.seeds {
+        let dir = if args.seeds == 1 {
+            args.runs.clone()
+        } else {
+            args.runs.join(format!("seed{k}"))
+        };
+        let policies: Vec<PolicyFile> = WORLDS
+            .iter()
+            .map(|w| {
+                let p = if args.seeds == 1 { args.runs.join(w).join("policy.knaf") } else { args.runs.join(w).join(format!("seed{k}")).join("policy.knaf") };
+                PolicyFile::load(&p).with_context(|| format!("crossval needs trained policies (run `cargo xtask train-all --out {}` first)", args.runs.display()))
+            })
+            .collect::<Result<_>>()?;
+        let rows = crossval_set(&dir, &policies, &opts)?;
+        if k == 0 {
+            draw_composite(&args.runs, &policies, &opts)?;
+        }
+        sets.push(rows);
+    }
+    write_tables(&args.runs, &sets)?;
+    println!(
+        "{}",
+        std::fs::read_to_string(args.runs.join("crossval.md"))?
+    );
+    Ok(())
+}
+
+fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
+    let n = sets.len() as f64;
+    let mut csv = String::from("policy,round,maze,circuit2,circuit1\n");
+    let mut md = String::from("# Table II: cross-validation of single and composed policies\n\n");
+    let _ = writeln!(
+        md,
+        "Each cell: our 1,000-step test reward (mean over {} policy set{}), then the paper's. Policies: 1 Round, 2 Maze, 3 Circuit 2, 4 Circuit 1.\n",
+        sets.len(),
+        if sets.len() > 1 {
+            "s, ± standard deviation"
+        } else {
+            ""
+        }
+    );
+    md.push_str("| policy | Round | Maze | Circuit 2 | Circuit 1 | model order | compose time |\n|---|---|---|---|---|---|---|\n");
+    let (mut kept, mut cells) = (0, 0);
+    for (r, (lab, paper)) in PAPER_TABLE2.iter().enumerate() {
+        let mut cols = String::new();
+        let mut csv_cells = Vec::new();
+        for w in 0..4 {
+            let vals: Vec<f64> = sets.iter().map(|s| s[r].rewards[w]).collect();
+            let mean = vals.iter().sum::<f64>() / n;
+            let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+            csv_cells.push(format!("{mean}"));
+            let own = lab
+                .split('/')
+                .any(|c| c.parse::<usize>().ok() == Some(w + 1));
+            let bold = own && mean >= 1000.0;
+            let ours = if sets.len() > 1 {
+                format!("{mean:.0} ± {sd:.0}")
+            } else {
+                format!("{mean:.0}")
+            };
+            let _ = write!(
+                cols,
+                " {}{}{} ({}) |",
+                if bold { "**" } else { "" },
+                ours,
+                if bold { "**" } else { "" },
+                paper[w]
+            );
+            if own && lab.contains('/') {
+                cells += 1;
+                kept += usize::from(mean >= 1000.0);
+            }
+        }
+        let _ = writeln!(csv, "{lab},{}", csv_cells.join(","));
+        let order = sets.iter().map(|s| s[r].order as f64).sum::<f64>() / n;
+        let ms = sets.iter().map(|s| s[r].compose_ms).sum::<f64>() / n;
+        let _ = writeln!(
+            md,
+            "| {lab} |{cols} {order:.0} | {} |",
+            if lab.contains('/') {
+                format!("{ms:.1} ms")
+            } else {
+                "-".into()
+            }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nComposites that keep their components' skill (1000 on every world whose policy they contain): {kept} of {cells} cells (the paper: 17 of 28)."
+    );
+    sim2d::write_atomic(dir.join("crossval.csv"), csv.as_bytes())?;
+    sim2d::write_atomic(dir.join("crossval.md"), md.as_bytes())?;
+    Ok(())
+}
+
+/// The 1/2/3/4 composite's test drive on each world, and its atoms in a 2-D projection.
+fn draw_composite(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) -> Result<()> {
+    let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
+    let composite = compose::compose(&models, opts)?;
+    let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
+        .map(|c| c.sim)
+        .unwrap_or_default();
+    let pics = dir.join("pictures");
+    std::fs::create_dir_all(&pics)?;
+    for world in WORLDS {
+        let mut env = make_env(&world_file(world), &sim, 0)?;
+        let r = knaf::evaluate(&composite, &mut env, 1000, 0)?;
+        let w = sim2d::World::load(world_file(world))?;
+        let poses: Vec<sim2d::Pose> = r
+            .trajectory
+            .iter()
+            .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
+            .collect();
+        sim2d::Picture::new(&w)
+            .title(format!(
+                "composite 1/2/3/4 in {world}: reward {:.0}, {} crashes",
+                r.reward, r.crashes
+            ))
+            .trajectory(&poses)
+            .crashes(&r.crash_indices)
+            .write(pics.join(format!("composite-1-2-3-4-{world}.svg")))?;
+    }
+    crate::atoms::write_atoms_svg(&pics.join("atoms-1-2-3-4.svg"), &models, &composite)?;
+    Ok(())
+}
