@@ -387,7 +387,7 @@ impl World {
 
     /// The distance along the ray from `(x, y)` in direction `(dx, dy)` (a unit vector) to the
     /// first obstacle surface, if one is hit within `max_range`. A ray starting inside an
-    /// obstacle hits at 0.
+    /// obstacle hits at 0; a ray from a non-finite point hits nothing.
     ///
     /// This walks the compound's BVH with parry's best-first [`Bvh::find_best`], testing nodes
     /// with a slab test that reuses one reciprocal of the direction for the whole ray, and
@@ -398,6 +398,9 @@ impl World {
     #[inline]
     #[must_use]
     pub fn cast_ray(&self, x: f64, y: f64, dx: f64, dy: f64, max_range: f64) -> Option<f64> {
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
         let ray = Ray::new(
             Vector::new(x as f32, y as f32),
             Vector::new(dx as f32, dy as f32),
@@ -453,19 +456,22 @@ impl World {
         self.nearest(x, y).1
     }
 
-    /// The nearest obstacle to `(x, y)` and the distance to it (0 inside it).
+    /// The nearest obstacle to `(x, y)` and the distance to it (0 inside it). For a
+    /// non-finite point the distance is NaN (and the obstacle the first one).
     #[must_use]
     pub fn nearest(&self, x: f64, y: f64) -> (&Obstacle, f64) {
         let p = Vector::new(x as f32, y as f32);
-        let (part, proj) = CompositeShapeRef(&self.compound)
-            .project_local_point(p, f32::MAX, true)
-            .expect("a validated world has at least one obstacle and finite queries");
-        let d = if proj.is_inside {
-            0.0
-        } else {
-            f64::from((proj.point - p).length())
-        };
-        (&self.obstacles[self.part_owner[part as usize] as usize], d)
+        match CompositeShapeRef(&self.compound).project_local_point(p, f32::MAX, true) {
+            Some((part, proj)) => {
+                let d = if proj.is_inside {
+                    0.0
+                } else {
+                    f64::from((proj.point - p).length())
+                };
+                (&self.obstacles[self.part_owner[part as usize] as usize], d)
+            }
+            None => (&self.obstacles[0], f64::NAN),
+        }
     }
 
     /// `true` when an obstacle surface is closer than `distance` to `(x, y)` (or `(x, y)` is

@@ -156,3 +156,11 @@ fn rays_from_inside_an_obstacle_hit_at_zero() {
     assert_eq!(room.cast_ray(0.1, 0.0, 1.0, 0.0, 20.0), Some(0.0));
     assert_eq!(room.clearance(0.1, 0.0), 0.0);
 }
+
+#[test]
+fn non_finite_queries_do_not_panic() {
+    let room = square_room("");
+    assert!(room.clearance(f64::NAN, 0.0).is_nan());
+    assert_eq!(room.cast_ray(f64::NAN, 0.0, 1.0, 0.0, 20.0), None);
+    assert!(!room.is_within(f64::INFINITY, 0.0, 0.2));
+}
