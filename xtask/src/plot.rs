@@ -58,6 +58,9 @@ fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 
 fn fmt_tick(v: f64) -> String {
     let a = v.abs();
+    if a < 1e-12 {
+        return "0".into();
+    }
     if a >= 1e4 {
         format!("{:.0}K", v / 1e3)
     } else if a >= 10.0 || v == 0.0 {

@@ -248,7 +248,7 @@ pub enum Finish {
 }
 
 /// A training run of [`Knaf`] in an environment.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Trainer<E> {
     cfg: TrainConfig,
     model: Knaf,
@@ -360,6 +360,11 @@ impl<E: Resumable + Clone> Trainer<E> {
             episodes: self.episodes.clone(),
             tests: self.tests.clone(),
         }
+    }
+
+    /// Raises (or lowers) the step cap, so that [`Trainer::run`] can continue a finished run.
+    pub fn set_max_steps(&mut self, max_steps: u64) {
+        self.cfg.max_steps = max_steps;
     }
 
     /// The model.
