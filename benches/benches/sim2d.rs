@@ -36,8 +36,8 @@ fn walled_world(extra: usize) -> World {
     for (cx, cy, yaw) in [
         (0.0, 3.0, 0.0),
         (0.0, -3.0, 0.0),
-        (3.0, 0.0, 1.5708),
-        (-3.0, 0.0, 1.5708),
+        (3.0, 0.0, std::f64::consts::FRAC_PI_2),
+        (-3.0, 0.0, std::f64::consts::FRAC_PI_2),
     ] {
         spec.boxes.push(BoxSpec {
             name: None,
@@ -73,7 +73,7 @@ fn walled_world(extra: usize) -> World {
             cy: -20.0 + 1.5 * j as f64,
             length: 1.0,
             thickness: 0.15,
-            yaw: rng.random_range(0.0..3.14),
+            yaw: rng.random_range(0.0..std::f64::consts::PI),
         });
     }
     World::from_spec(spec, "bench").expect("bench world is valid")
@@ -86,8 +86,8 @@ fn drive(env: &mut Env, obs: &mut [f64], k: &mut u64) -> f64 {
     for _ in 0..STEPS {
         *k += 1;
         // Turn away from the nearer side, with a deterministic wobble.
-        let a =
-            if obs[0] < obs[n - 1] { 0.3 } else { -0.3 } * if *k % 13 == 0 { -1.0 } else { 1.0 };
+        let a = if obs[0] < obs[n - 1] { 0.3 } else { -0.3 }
+            * if k.is_multiple_of(13) { -1.0 } else { 1.0 };
         let out = env.step_into(a, obs);
         total += out.reward;
         if out.done() {
@@ -148,7 +148,7 @@ fn queries(c: &mut Criterion) {
                 (
                     rng.random_range(x0..x1),
                     rng.random_range(y0..y1),
-                    rng.random_range(-3.14..3.14),
+                    rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
                 )
             })
             .collect();

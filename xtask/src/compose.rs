@@ -264,7 +264,7 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
     for (r, (lab, paper)) in PAPER_TABLE2.iter().enumerate() {
         let mut cols = String::new();
         let mut csv_cells = Vec::new();
-        for w in 0..4 {
+        for (w, paper_cell) in paper.iter().enumerate() {
             let vals: Vec<f64> = sets.iter().map(|s| s[r].rewards[w]).collect();
             let mean = vals.iter().sum::<f64>() / n;
             let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
@@ -284,7 +284,7 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
                 if bold { "**" } else { "" },
                 ours,
                 if bold { "**" } else { "" },
-                paper[w]
+                paper_cell
             );
             if own && lab.contains('/') {
                 cells += 1;

@@ -118,14 +118,17 @@ impl Schedule {
                 decay,
                 floor,
             }) => {
-                if !(finite(initial) && finite(floor)) || !(decay > 0.0 && decay <= 1.0) {
+                let decay_ok = decay > 0.0 && decay <= 1.0;
+                if !finite(initial) || !finite(floor) || !decay_ok {
                     bad(format!("exponential: decay must be in (0, 1], got {decay}"))
                 } else {
                     Ok(())
                 }
             }
             Schedule::Shaped(Shape::Power { initial, t0, power }) => {
-                if !finite(initial) || !(t0 > 0.0 && t0.is_finite()) || !(power >= 0.0) {
+                let t0_ok = t0 > 0.0 && t0.is_finite();
+                let power_ok = power >= 0.0;
+                if !finite(initial) || !t0_ok || !power_ok {
                     bad("power: need finite initial, t0 > 0 and power >= 0".into())
                 } else {
                     Ok(())

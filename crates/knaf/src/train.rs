@@ -486,7 +486,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             } else {
                 std::mem::swap(&mut self.obs, &mut self.next_obs);
             }
-            if self.step % 2_000 == 0 {
+            if self.step.is_multiple_of(2_000) {
                 let p = Progress {
                     step: self.step,
                     max_steps: self.cfg.max_steps,
@@ -503,7 +503,7 @@ impl<E: Resumable + Clone> Trainer<E> {
                     return Err(Error::Stopped { step: self.step });
                 }
             }
-            if self.step % self.cfg.test_interval == 0 {
+            if self.step.is_multiple_of(self.cfg.test_interval) {
                 let r = self.test_now()?;
                 let rec = TestRecord {
                     step: self.step,
@@ -524,7 +524,7 @@ impl<E: Resumable + Clone> Trainer<E> {
                     return Ok(Finish::Solved);
                 }
             }
-            if self.step % self.cfg.checkpoint_interval == 0 {
+            if self.step.is_multiple_of(self.cfg.checkpoint_interval) {
                 self.checkpoint_to(observer)?;
             }
         }
