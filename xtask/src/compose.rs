@@ -33,20 +33,24 @@ pub const PAPER_TABLE2: [(&str, [i64; 4]); 15] = [
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
-    /// Algorithm 2.
+    /// Algorithm 2, refined to the exact interpolant of its winning atoms.
     Sequential,
-    /// Algorithm 2's goal solved exactly.
-    Interpolate,
-    /// Least squares over all pooled atoms.
+    /// Algorithm 2 exactly as the paper's loop (one pass, no refinement).
+    SinglePass,
+    /// Least squares over all pooled atoms (the authors' first approach).
     LeastSquares,
+    /// No merging: act with the densest policy.
+    Switching,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ResolutionArg {
-    /// The learned density rho.
+    /// The learned density rho as a count of visits.
     Learned,
     /// Sum of kernels over each policy's dictionary.
     Dictionary,
+    /// The learned density divided by its mass (a probability density).
+    Normalized,
 }
 
 /// Arguments of `cargo xtask compose`.
@@ -60,7 +64,7 @@ pub struct ComposeArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Learned)]
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Normalized)]
     pub resolution: ResolutionArg,
     /// Seed of the visiting order.
     #[arg(long, default_value_t = 0)]
@@ -81,20 +85,24 @@ pub struct CrossvalArgs {
     pub seeds: u64,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Learned)]
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Normalized)]
     pub resolution: ResolutionArg,
+    /// KOMP budget of each composite's final compression.
+    #[arg(long, default_value_t = 3.0)]
+    pub eps: f64,
 }
 
 fn options(method: MethodArg, resolution: ResolutionArg, seed: u64, eps: f64) -> ComposeOptions {
     ComposeOptions::default()
         .method(match method {
-            MethodArg::Sequential => Method::Sequential,
-            MethodArg::Interpolate => Method::Interpolate,
             MethodArg::LeastSquares => Method::LeastSquares,
+            _ => Method::Sequential,
         })
+        .refine(method != MethodArg::SinglePass)
         .resolution(match resolution {
             ResolutionArg::Learned => Resolution::Learned,
             ResolutionArg::Dictionary => Resolution::Dictionary,
+            ResolutionArg::Normalized => Resolution::Normalized,
         })
         .seed(seed)
         .eps(eps)
@@ -107,6 +115,11 @@ pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
         .map(|p| PolicyFile::load(p))
         .collect::<knaf::Result<_>>()?;
     let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
+    if args.method == MethodArg::Switching {
+        bail!(
+            "switching does not merge policies into one file; use `cargo xtask crossval --method switching` to test it"
+        );
+    }
     let start = Instant::now();
     let composite = compose::compose(
         &models,
@@ -166,7 +179,12 @@ struct Row {
     compose_ms: f64,
 }
 
-fn crossval_set(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) -> Result<Vec<Row>> {
+fn crossval_set(
+    dir: &Path,
+    policies: &[PolicyFile],
+    opts: &ComposeOptions,
+    switching: bool,
+) -> Result<Vec<Row>> {
     let comp_dir = dir.join("composites");
     std::fs::create_dir_all(&comp_dir)?;
     let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
@@ -176,6 +194,23 @@ fn crossval_set(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) -> R
         .par_iter()
         .map(|s| {
             let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
+            if switching {
+                let sw = compose::Switching::new(
+                    models.iter().map(|m| (*m).clone()).collect(),
+                    opts.resolution,
+                )?;
+                let mut rewards = [0.0; 4];
+                for (w, world) in WORLDS.iter().enumerate() {
+                    let mut env = make_env(&world_file(world), &sim, 0)?;
+                    rewards[w] = knaf::evaluate(&sw, &mut env, 1000, 0)?.reward;
+                }
+                let order = models.iter().map(|m| m.model_order()).sum();
+                return Ok(Row {
+                    rewards,
+                    order,
+                    compose_ms: 0.0,
+                });
+            }
             let start = Instant::now();
             let composite = if models.len() == 1 {
                 models[0].clone()
@@ -216,7 +251,7 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    let opts = options(args.method, args.resolution, 0, 3.0);
+    let opts = options(args.method, args.resolution, 0, args.eps);
     let mut sets = Vec::new();
     for k in 0..args.seeds {
         let dir = if args.seeds == 1 {
@@ -231,7 +266,7 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
                 PolicyFile::load(&p).with_context(|| format!("crossval needs trained policies (run `cargo xtask train-all --out {}` first)", args.runs.display()))
             })
             .collect::<Result<_>>()?;
-        let rows = crossval_set(&dir, &policies, &opts)?;
+        let rows = crossval_set(&dir, &policies, &opts, args.method == MethodArg::Switching)?;
         if k == 0 {
             draw_composite(&args.runs, &policies, &opts)?;
         }

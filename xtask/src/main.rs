@@ -36,6 +36,8 @@ enum Command {
     TrainAll(train::TrainAllArgs),
     /// Test a policy with the paper's 1,000-step protocol.
     Eval(train::EvalArgs),
+    /// Everything: train-all, crossval and figures, into one directory.
+    Reproduce(ReproduceArgs),
     /// Compose policy files into one (Algorithm 2).
     Compose(compose::ComposeArgs),
     /// Compose all 15 subsets of the four trained policies and test each on all four worlds
@@ -63,11 +65,46 @@ fn main() -> Result<()> {
         Command::Train(args) => train::train(args),
         Command::TrainAll(args) => train::train_all(args),
         Command::Eval(args) => train::eval(args),
+        Command::Reproduce(args) => reproduce(args),
         Command::Compose(args) => compose::compose_cmd(args),
         Command::Crossval(args) => compose::crossval(args),
         Command::Figures(args) => figures::figures(args),
         Command::Ci => ci(),
     }
+}
+
+/// Arguments of `cargo xtask reproduce`.
+#[derive(Debug, clap::Args)]
+struct ReproduceArgs {
+    /// Independently trained policy sets.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Step cap of each training run (default: the configs', 700K).
+    #[arg(long)]
+    max_steps: Option<u64>,
+    /// Output directory.
+    #[arg(long, default_value = "runs")]
+    out: PathBuf,
+}
+
+fn reproduce(args: ReproduceArgs) -> Result<()> {
+    train::train_all(train::TrainAllArgs {
+        seeds: args.seeds,
+        max_steps: args.max_steps,
+        out: args.out.clone(),
+    })?;
+    compose::crossval(compose::CrossvalArgs {
+        runs: args.out.clone(),
+        seeds: args.seeds,
+        method: compose::MethodArg::Sequential,
+        resolution: compose::ResolutionArg::Normalized,
+        eps: 3.0,
+    })?;
+    figures::figures(figures::FiguresArgs {
+        seeds: 10,
+        steps: 100_000,
+        out: args.out.join("figures"),
+    })
 }
 
 fn ci() -> Result<()> {

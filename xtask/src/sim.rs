@@ -28,9 +28,13 @@ pub struct RenderArgs {
     /// A title line (default: the world's name and source file).
     #[arg(long)]
     pub title: Option<String>,
-    // `--policy FILE` arrives with the learning issue: load the policy, run the authors'
-    // 1,000-step deterministic test from spawn (reset and continue on a crash), collect the
-    // poses and crash indices and hand them to `render_with_trajectory` below.
+    /// Draw this policy's 1,000-step deterministic test drive (the authors' protocol: reset
+    /// and continue after a crash) on the world.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Test steps for `--policy`.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: u64,
 }
 
 /// Arguments of `cargo xtask scan`.
@@ -85,7 +89,28 @@ pub fn parse_profile(s: &str) -> Result<SensorProfile, String> {
 
 /// `cargo xtask render`.
 pub fn render(args: RenderArgs) -> Result<()> {
-    render_with_trajectory(&args, &[], &[])
+    let Some(policy) = &args.policy else {
+        return render_with_trajectory(&args, &[], &[]);
+    };
+    let file = knaf::PolicyFile::load(policy)?;
+    let sim = toml::from_str::<knaf::TrainConfig>(&file.provenance.config)
+        .map(|c| c.sim)
+        .unwrap_or_default();
+    let mut env = crate::train::make_env(&args.world, &sim, 0)?;
+    let r = knaf::evaluate(&file.model, &mut env, args.steps, 0)?;
+    let poses: Vec<Pose> = r
+        .trajectory
+        .iter()
+        .map(|&(x, y)| Pose { x, y, yaw: 0.0 })
+        .collect();
+    println!(
+        "{}: test reward {:.0}, {} crashes in {} steps",
+        policy.display(),
+        r.reward,
+        r.crashes,
+        r.steps
+    );
+    render_with_trajectory(&args, &poses, &r.crash_indices)
 }
 
 /// Renders `args.world` to `args.out`, with a trajectory (poses in order) and the indices of

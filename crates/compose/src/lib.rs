@@ -7,10 +7,10 @@
 //! Pi <- Pi + (f_i(s) - Pi(s)) k(s, .). Finally compress with KOMP. The whole [V, pi, L]
 //! output is composed, so the composite is a complete [`knaf::Knaf`] model.
 //!
-//! - [`compose`] with [`ComposeOptions`]: [`Method::Sequential`] (Algorithm 2, default),
-//!   [`Method::Interpolate`] (its goal solved exactly), [`Method::LeastSquares`] (the authors'
-//!   first approach); conflicts resolved by the learned rho or the dictionary proxy
-//!   ([`Resolution`]).
+//! - [`compose`] with [`ComposeOptions`]: [`Method::Sequential`] (Algorithm 2, by default
+//!   refined to the exact interpolant of its winning atoms), [`Method::LeastSquares`] (the
+//!   authors' first approach); conflicts resolved by the learned rho, as a probability density
+//!   (default) or a count, or by the dictionary proxy ([`Resolution`]).
 //! - [`Switching`]: the no-merge baseline, acting with the densest policy.
 #![warn(missing_docs)]
 

@@ -26,6 +26,7 @@ fn policy(centre: f64, pref: f64, seed: u64) -> Knaf {
         beta: 0.25,
         zeta: 0.001,
         eps: 0.005,
+        antiwindup: true,
     };
     for _ in 0..3000 {
         let s: Vec<f64> = (0..3).map(|_| centre + r.random_range(-1.0..1.0)).collect();
@@ -68,11 +69,7 @@ fn composing_one_policy_returns_it_within_the_budget() {
         "the test policy should have a real dictionary: {}",
         p.model_order()
     );
-    for method in [
-        Method::Sequential,
-        Method::Interpolate,
-        Method::LeastSquares,
-    ] {
+    for method in [Method::Sequential, Method::LeastSquares] {
         let eps = 0.5;
         let c = compose(&[&p], &ComposeOptions::default().method(method).eps(eps)).unwrap();
         let d = distance_sq(c.expansion(), p.expansion());
@@ -87,10 +84,11 @@ fn composing_one_policy_returns_it_within_the_budget() {
 fn where_a_policy_dominates_the_composite_acts_like_it() {
     let a = policy(1.0, 0.25, 2);
     let b = policy(4.0, -0.25, 3);
-    for (method, tol) in [(Method::Interpolate, 0.02), (Method::Sequential, 0.05)] {
+    // Refined: exact up to the final compression; the paper's single pass: close.
+    for (refine, tol) in [(true, 0.02), (false, 0.05)] {
         let c = compose(
             &[&a, &b],
-            &ComposeOptions::default().method(method).eps(1e-3),
+            &ComposeOptions::default().refine(refine).eps(1e-3),
         )
         .unwrap();
         let mut checked = 0;
@@ -102,7 +100,7 @@ fn where_a_policy_dominates_the_composite_acts_like_it() {
                     let got = c.policy(atom)[0];
                     assert!(
                         (want - got).abs() <= tol,
-                        "{method:?}: action {got} vs {want} at an atom of policy {owner}"
+                        "refine {refine}: action {got} vs {want} at an atom of policy {owner}"
                     );
                     checked += 1;
                 }
@@ -112,7 +110,7 @@ fn where_a_policy_dominates_the_composite_acts_like_it() {
         // The composite is a complete model: its density covers both.
         assert!((c.density().mass() - a.density().mass() - b.density().mass()).abs() < 1e-9);
         // Switching acts exactly like the densest policy.
-        let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Learned).unwrap();
+        let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Normalized).unwrap();
         let mut out = [0.0];
         sw.act(a.expansion().atom(0), &mut out);
         assert_eq!(out[0], a.policy(a.expansion().atom(0))[0]);
@@ -124,7 +122,8 @@ fn composition_is_deterministic_for_a_seed() {
     let a = policy(1.0, 0.25, 4);
     let b = policy(2.0, -0.25, 5);
     let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
-    let o = ComposeOptions::default().seed(7);
+    // The visiting order matters for the paper's single pass.
+    let o = ComposeOptions::default().seed(7).refine(false);
     let x = compose(&[&a, &b], &o).unwrap();
     let y = compose(&[&a, &b], &o).unwrap();
     assert!(enc(&x) == enc(&y));
@@ -134,8 +133,18 @@ fn composition_is_deterministic_for_a_seed() {
         "the visiting order should matter for overlapping policies"
     );
     // The proxy resolution runs too and gives a model of the same shape.
-    let p = compose(&[&a, &b], &o.resolution(Resolution::Dictionary)).unwrap();
-    assert_eq!(p.expansion().outputs(), a.expansion().outputs());
+    for r in [
+        Resolution::Dictionary,
+        Resolution::Learned,
+        Resolution::Normalized,
+    ] {
+        let p = compose(&[&a, &b], &o.resolution(r).refine(true)).unwrap();
+        assert_eq!(p.expansion().outputs(), a.expansion().outputs());
+        let q = compose(&[&a, &b], &o.resolution(r).refine(true).seed(99)).unwrap();
+        // Refined composites do not depend on the order at all (up to rounding).
+        let x = [1.5, 1.5, 1.5];
+        assert!((p.value(&x) - q.value(&x)).abs() < 1e-6 * (1.0 + p.value(&x).abs()));
+    }
 }
 
 #[test]

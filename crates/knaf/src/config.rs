@@ -20,8 +20,11 @@ pub struct TrainConfig {
     pub gamma: f64,
     /// Hilbert-norm regulariser (shrink (1 - lambda) per step). Default 1e-6.
     pub lambda: f64,
-    /// L(s) = L_raw(s) + l0 I. Default 0.01.
+    /// L(s) = L_raw(s) + l0 I. Default 0.01 (the paper's).
     pub l0: f64,
+    /// Anti-windup of pi at the action bounds (see `Rates::antiwindup`). Default true; false is
+    /// the paper's update exactly.
+    pub antiwindup: bool,
     /// V step size. Default 0.25.
     pub alpha: Schedule,
     /// pi step size. Default 0.25.
@@ -60,6 +63,7 @@ impl Default for TrainConfig {
             gamma: 0.99,
             lambda: 1e-6,
             l0: 0.01,
+            antiwindup: true,
             alpha: 0.25.into(),
             beta: 0.25.into(),
             zeta: 0.001.into(),
@@ -171,6 +175,7 @@ impl TrainConfig {
             beta: self.beta.at(t),
             zeta: self.zeta.at(t),
             eps: self.eps.at(t),
+            antiwindup: self.antiwindup,
         }
     }
 }

@@ -22,6 +22,10 @@ pub struct Rates {
     pub zeta: f64,
     /// KOMP budget eps (summed squared RKHS error over all outputs).
     pub eps: f64,
+    /// Anti-windup: drop the pi coefficient of an output already at an action bound when it
+    /// would push further outward (the gradient through the clip is zero there). Without it a
+    /// saturated pi keeps winding up far beyond the bounds.
+    pub antiwindup: bool,
 }
 
 /// What one update did.
@@ -357,8 +361,9 @@ impl Knaf {
     ///
     /// delta is computed from the model before the (1 - lambda) shrink; pi(s) and L(s) in the
     /// new coefficients are read after it; the new atom is not shrunk:
-    /// V: alpha delta; pi: beta delta L L^T x; L: -zeta delta (x x^T L), lower triangle,
-    /// with x = a - pi(s). For q = 1 the last is the paper's -zeta delta L x^2; for q > 1 it is
+    /// V: alpha delta; pi: beta delta L L^T x (zero for an output at a bound pushing outward,
+    /// with [`Rates::antiwindup`]); L: -zeta delta (x x^T L), lower triangle, with
+    /// x = a - pi(s). For q = 1 the last is the paper's -zeta delta L x^2; for q > 1 it is
     /// the exact semi-gradient of the advantage under the L L^T convention used in Q.
     pub fn update(
         &mut self,
@@ -422,6 +427,14 @@ impl Knaf {
                 acc += sc.l[i * q + j] * sc.tmp[j];
             }
             sc.w[1 + i] = rates.beta * delta * acc;
+            if rates.antiwindup {
+                let p = sc.out[1 + i];
+                let outward = (p >= self.high[i] && sc.w[1 + i] > 0.0)
+                    || (p <= self.low[i] && sc.w[1 + i] < 0.0);
+                if outward {
+                    sc.w[1 + i] = 0.0;
+                }
+            }
         }
         // x x^T L: entry (i, j) = x_i * (L^T x)_j = x_i tmp_j.
         let mut k = 1 + q;

@@ -15,7 +15,45 @@ fn rates() -> Rates {
         beta: 0.4,
         zeta: 0.3,
         eps: 0.0,
+        antiwindup: true,
     }
+}
+
+/// A saturated pi is not pushed further outward with anti-windup; without it, it winds up.
+#[test]
+fn antiwindup_keeps_pi_at_the_bound() {
+    let run = |antiwindup: bool| {
+        let k = Gaussian::isotropic(1, 1.0).unwrap();
+        let mut m = Knaf::new(k, vec![-0.3], vec![0.3], 1.0, 0.7).unwrap();
+        let r = Rates {
+            antiwindup,
+            gamma: 0.0,
+            lambda: 0.0,
+            alpha: 0.1,
+            beta: 0.5,
+            zeta: 0.0,
+            eps: 0.0,
+        };
+        for i in 0..400 {
+            let s = [0.01 * f64::from(i % 5)];
+            if i < 100 {
+                // Acting at the upper bound is rewarded: pi goes up to the bound.
+                m.update(&s, &[0.3], 1.0, &s, true, &r).unwrap();
+            } else {
+                // Then acting below it is punished: the update pushes pi up, past the bound.
+                m.update(&s, &[0.0], -1.0, &s, true, &r).unwrap();
+            }
+        }
+        m.expansion().eval(&[0.02])[1]
+    };
+    let with = run(true);
+    let without = run(false);
+    // One update may overshoot the bound (it is checked before the step); none goes further.
+    assert!(with < 1.0, "raw pi with anti-windup: {with}");
+    assert!(
+        without > 2.0 && without > 3.0 * with,
+        "raw pi without anti-windup should wind up: {without} (with: {with})"
+    );
 }
 
 /// With an empty dictionary every quantity is known in closed form.
