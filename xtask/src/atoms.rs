@@ -59,7 +59,7 @@ pub fn write_atoms_svg(path: &Path, policies: &[&Knaf], composite: &Knaf) -> Res
     for &(_, (x, y)) in &pts {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
-    let (w, h, m) = (640.0, 560.0, 40.0);
+    let (w, h, m) = (820.0, 600.0, 40.0);
     let sx = |x: f64| m + (x - x0) / (x1 - x0).max(1e-9) * (w - 2.0 * m);
     let sy = |y: f64| h - m - (y - y0) / (y1 - y0).max(1e-9) * (h - 2.0 * m - 30.0);
     let mut s = String::new();
@@ -69,7 +69,8 @@ pub fn write_atoms_svg(path: &Path, policies: &[&Knaf], composite: &Knaf) -> Res
     );
     let _ = writeln!(
         s,
-        r#"<text x="{}" y="18" text-anchor="middle" font-size="14">Atoms of the four policies (first two principal components of the laser state); circled: kept in the 1/2/3/4 composite</text>"#,
+        r##"<text x="{}" y="18" text-anchor="middle" font-size="14">Atoms of the four policies, first two principal components of the laser state</text><text x="{}" y="36" text-anchor="middle" fill="#555">circled: the atoms of the 1/2/3/4 composite</text>"##,
+        w / 2.0,
         w / 2.0
     );
     for &(i, (x, y)) in &pts {
@@ -90,7 +91,7 @@ pub fn write_atoms_svg(path: &Path, policies: &[&Knaf], composite: &Knaf) -> Res
         );
     }
     for (i, name) in NAMES.iter().enumerate().take(policies.len()) {
-        let y = 40.0 + 16.0 * i as f64;
+        let y = 60.0 + 16.0 * i as f64;
         let _ = writeln!(
             s,
             r#"<circle cx="{}" cy="{y}" r="4" fill="{}"/><text x="{}" y="{}">{name} ({} atoms)</text>"#,

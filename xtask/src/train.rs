@@ -147,23 +147,39 @@ fn bar_style() -> ProgressStyle {
         .progress_chars("=> ")
 }
 
+/// How a run starts.
+pub enum Start {
+    /// From zero, or from an existing policy.
+    Fresh { init: Option<Box<Knaf>> },
+    /// From `out/checkpoint.knaf`, optionally with a new step cap.
+    Resume { max_steps: Option<u64> },
+}
+
 /// Trains one run and writes its files into `out`. Returns the summary.
 pub fn run_one(
     world_path: &Path,
     world_name: &str,
     cfg: TrainConfig,
     out: &Path,
-    resume: bool,
-    init: Option<Knaf>,
+    start: Start,
     bars: &MultiProgress,
 ) -> Result<RunSummary> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let ckpt_path = out.join("checkpoint.knaf");
-    let mut trainer = if resume {
+    let mut trainer = if let Start::Resume { max_steps } = start {
         let ck = Checkpoint::load(&ckpt_path).context("--resume needs the run's checkpoint")?;
         let env = make_env(world_path, &ck.config.sim, ck.config.seed)?;
-        Trainer::resume(ck, env)?
+        let mut t = Trainer::resume(ck, env)?;
+        // `--max-steps` given now moves the cap (to continue a run that reached its old one).
+        if let Some(m) = max_steps {
+            t.set_max_steps(m);
+        }
+        t
     } else {
+        let init = match start {
+            Start::Fresh { init } => init.map(|b| *b),
+            Start::Resume { .. } => None,
+        };
         let env = make_env(world_path, &cfg.sim, cfg.seed)?;
         Trainer::new(cfg.clone(), env, init)?
     };
@@ -390,16 +406,22 @@ pub fn train(args: TrainArgs) -> Result<()> {
     if let Some(m) = args.max_steps {
         cfg.max_steps = m;
     }
-    let init = match &args.init {
-        Some(p) => Some(PolicyFile::load(p)?.model),
-        None => None,
+    let start = match (&args.init, args.resume) {
+        (Some(_), true) => bail!("--init and --resume exclude each other"),
+        (Some(p), false) => Start::Fresh {
+            init: Some(Box::new(PolicyFile::load(p)?.model)),
+        },
+        (None, true) => Start::Resume {
+            max_steps: args.max_steps,
+        },
+        (None, false) => Start::Fresh { init: None },
     };
     let name = args
         .world
         .file_stem()
         .map_or("world".into(), |s| s.to_string_lossy().into_owned());
     let bars = MultiProgress::new();
-    let s = run_one(&args.world, &name, cfg, &args.out, args.resume, init, &bars)?;
+    let s = run_one(&args.world, &name, cfg, &args.out, start, &bars)?;
     println!(
         "{}: {} steps ({:?}), model order {}, loss {:.2}, test reward {:.0}, {:.1} s; files in {}",
         s.world,
@@ -438,7 +460,14 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
             } else {
                 args.out.join(world).join(format!("seed{seed}"))
             };
-            run_one(&world_file(world), world, cfg, &out, false, None, &bars)
+            run_one(
+                &world_file(world),
+                world,
+                cfg,
+                &out,
+                Start::Fresh { init: None },
+                &bars,
+            )
         })
         .collect();
     let mut summaries = Vec::new();
