@@ -295,7 +295,7 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
         }
     );
     md.push_str("| policy | Round | Maze | Circuit 2 | Circuit 1 | model order | compose time |\n|---|---|---|---|---|---|---|\n");
-    let (mut kept, mut cells) = (0, 0);
+    let (mut kept, mut cells, mut pairs_kept) = (0, 0, 0);
     for (r, (lab, paper)) in PAPER_TABLE2.iter().enumerate() {
         let mut cols = String::new();
         let mut csv_cells = Vec::new();
@@ -324,6 +324,7 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
             if own && lab.contains('/') {
                 cells += 1;
                 kept += usize::from(mean >= 1000.0);
+                pairs_kept += vals.iter().filter(|v| **v >= 1000.0).count();
             }
         }
         let _ = writeln!(csv, "{lab},{}", csv_cells.join(","));
@@ -343,6 +344,14 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
         md,
         "\nComposites that keep their components' skill (1000 on every world whose policy they contain): {kept} of {cells} cells (the paper: 17 of 28)."
     );
+    if sets.len() > 1 {
+        let _ = writeln!(
+            md,
+            "Cells counted above need all {} sets at 1000; counting each set's cells separately: {pairs_kept} of {}.",
+            sets.len(),
+            cells * sets.len()
+        );
+    }
     sim2d::write_atomic(dir.join("crossval.csv"), csv.as_bytes())?;
     sim2d::write_atomic(dir.join("crossval.md"), md.as_bytes())?;
     Ok(())
