@@ -2,14 +2,18 @@
 //! CPU-feature dispatch of the hot loops that use it.
 //!
 //! `f64::exp` is a libm call per element, which the compiler cannot vectorise. The kernel loops
-//! here compute `exp` with a polynomial on a reduced argument written in plain multiplies and
-//! adds (never fused), so the same bits come out whether the loop runs two or four lanes wide:
-//! results are reproducible across machines. Accuracy: relative error below 4e-16 on
-//! [-708, 0] (measured against `f64::exp` in the tests); arguments below -708 give 0.
+//! here compute `exp` with a polynomial on a reduced argument written with explicit fused
+//! multiply-adds (`f64::mul_add`). A fused multiply-add is one correctly rounded IEEE operation,
+//! so it gives the same bits whether it runs as an FMA instruction, two or four lanes wide, or
+//! as a call to the `fma` of Rust's compiler-builtins (correctly rounded in software on a CPU
+//! without FMA); LLVM never fuses a plain `a * b + c` on its own. So results are reproducible across machines, and only machines without FMA hardware
+//! are slower. Accuracy: relative error below 4e-16 on [-708, 0] (measured against `f64::exp` in
+//! the tests); arguments below -708 give 0.
 
-/// Defines a function whose body is compiled twice, for AVX2 and for the baseline target, and
-/// picks one at run time. Both builds perform the same IEEE operations in the same order (no
-/// fused multiply-add), so they return the same bits.
+/// Defines a function whose body is compiled twice, for AVX2 + FMA and for the baseline target,
+/// and picks one at run time. Both builds perform the same IEEE operations in the same order
+/// (every fused multiply-add is an explicit `mul_add`, an FMA instruction in the first build and
+/// an `fma` call in the second), so they return the same bits.
 macro_rules! multiversion {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$m])*
@@ -18,12 +22,12 @@ macro_rules! multiversion {
             fn inner($($arg: $ty),*) $(-> $ret)? $body
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx2")]
+                #[target_feature(enable = "avx2,fma")]
                 unsafe fn wide($($arg: $ty),*) $(-> $ret)? {
                     inner($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2, checked just above.
+                if $crate::exp::has_avx2_fma() {
+                    // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                     return unsafe { wide($($arg),*) };
                 }
             }
@@ -32,6 +36,39 @@ macro_rules! multiversion {
     };
 }
 pub(crate) use multiversion;
+
+/// Whether the CPU has AVX2 and FMA, the features of the wide build of [`multiversion!`].
+///
+/// In the crate's unit tests, [`baseline_only`] makes this false on the calling thread, so that
+/// the tests can run both builds on one machine and compare their bits.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn has_avx2_fma() -> bool {
+    #[cfg(test)]
+    if FORCE_BASELINE.with(std::cell::Cell::get) {
+        return false;
+    }
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+#[cfg(test)]
+thread_local! {
+    static FORCE_BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with every dispatched function of the crate taking its baseline build on this
+/// thread (test builds only).
+#[cfg(test)]
+pub(crate) fn baseline_only<R>(f: impl FnOnce() -> R) -> R {
+    struct Reset(bool);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            FORCE_BASELINE.with(|c| c.set(self.0));
+        }
+    }
+    let _reset = Reset(FORCE_BASELINE.with(|c| c.replace(true)));
+    f()
+}
 
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
@@ -61,21 +98,25 @@ const Q: [f64; 9] = [
 #[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
     let xc = if x < EXP_CUTOFF { EXP_CUTOFF } else { x };
-    let t = xc * LOG2_E + SHIFTER;
+    let t = xc.mul_add(LOG2_E, SHIFTER);
     let n = t - SHIFTER;
-    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    // Cody-Waite reduction; n * LN2_HI is exact (the low 21 bits of LN2_HI are zero), and the
+    // fused second step keeps the low part's product unrounded.
+    let r = (-n).mul_add(LN2_LO, (-n).mul_add(LN2_HI, xc));
     let r2 = r * r;
     // q(r) by Estrin's scheme: the same value as Horner up to rounding, in half the
     // dependency depth, so several evaluations overlap in the pipelines.
     let r4 = r2 * r2;
-    let a = Q[0] + Q[1] * r;
-    let b = Q[2] + Q[3] * r;
-    let c = Q[4] + Q[5] * r;
-    let d = Q[6] + Q[7] * r;
-    let ab = a + b * r2;
-    let cd = c + d * r2;
-    let q = (ab + cd * r4) + Q[8] * (r4 * r4);
-    let e = (r + r2 * (0.5 + r * q)) + 1.0;
+    let a = Q[1].mul_add(r, Q[0]);
+    let b = Q[3].mul_add(r, Q[2]);
+    let c = Q[5].mul_add(r, Q[4]);
+    let d = Q[7].mul_add(r, Q[6]);
+    let ab = b.mul_add(r2, a);
+    let cd = d.mul_add(r2, c);
+    let q = Q[8].mul_add(r4 * r4, cd.mul_add(r4, ab));
+    // 1 + r + r^2 (1/2 + r q), the last addition separate so that the small terms are summed
+    // first.
+    let e = r2.mul_add(r.mul_add(q, 0.5), r) + 1.0;
     // 2^n: the integer n sits in the low bits of t; shifting it into the exponent field
     // and adding the bias gives the bits of 2^n (n >= -1021 here, so 2^n is normal).
     let scale = f64::from_bits((t.to_bits() << 52).wrapping_add(1023 << 52));

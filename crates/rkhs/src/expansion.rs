@@ -5,6 +5,7 @@ use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::exp::multiversion;
 use crate::kernel::{AtomColumns, Gaussian, Kernel};
 
 /// The largest number of outputs M an expansion may have (a guard against hostile files).
@@ -470,61 +471,8 @@ impl Partial {
     /// Adds sims[n] * w[n*M..(n+1)*M] for the next sims.len() atoms.
     #[inline]
     fn add(&mut self, sims: &[f64], w: &[f64]) {
-        match self.m {
-            1 => self.add_m::<1>(sims, w),
-            2 => self.add_m::<2>(sims, w),
-            3 => self.add_m::<3>(sims, w),
-            4 => self.add_m::<4>(sims, w),
-            5 => self.add_m::<5>(sims, w),
-            6 => self.add_m::<6>(sims, w),
-            7 => self.add_m::<7>(sims, w),
-            _ => self.add_m::<8>(sims, w),
-        }
-    }
-
-    #[inline(always)]
-    fn add_m<const M: usize>(&mut self, sims: &[f64], w: &[f64]) {
-        debug_assert_eq!(w.len(), sims.len() * M);
-        let lanes = &mut self.lanes[..4 * M];
-        let mut sims = sims;
-        let mut w = w;
-        // Finish a group of four left open by the previous call.
-        while !self.count.is_multiple_of(4) && !sims.is_empty() {
-            let l = self.count % 4;
-            for j in 0..M {
-                lanes[l * M + j] += sims[0] * w[j];
-            }
-            sims = &sims[1..];
-            w = &w[M..];
-            self.count += 1;
-        }
-        let groups = sims.len() / 4;
-        // A local copy, so that the sums stay in registers.
-        let mut acc = [[0.0f64; M]; 4];
-        for (l, a) in acc.iter_mut().enumerate() {
-            a.copy_from_slice(&lanes[l * M..(l + 1) * M]);
-        }
-        for (s4, w4) in sims.chunks_exact(4).zip(w.chunks_exact(4 * M)) {
-            for l in 0..4 {
-                for j in 0..M {
-                    acc[l][j] += s4[l] * w4[l * M + j];
-                }
-            }
-        }
-        for (l, a) in acc.iter().enumerate() {
-            lanes[l * M..(l + 1) * M].copy_from_slice(a);
-        }
-        self.count += 4 * groups;
-        for (&s, wn) in sims[4 * groups..]
-            .iter()
-            .zip(w[4 * groups * M..].chunks_exact(M))
-        {
-            let l = self.count % 4;
-            for j in 0..M {
-                lanes[l * M + j] += s * wn[j];
-            }
-            self.count += 1;
-        }
+        add_to_lanes(&mut self.lanes, self.m, self.count, sims, w);
+        self.count += sims.len();
     }
 
     /// Writes the sums into `out` (length M).
@@ -537,14 +485,77 @@ impl Partial {
     }
 }
 
-/// out += sum_n sims[n] * w[n*M..(n+1)*M], one atom after the other (outputs wider than
-/// [`LANES_MAX_M`]).
-#[inline]
-fn accumulate(sims: &[f64], w: &[f64], out: &mut [f64]) {
-    let m = out.len();
-    for (s, wn) in sims.iter().zip(w.chunks_exact(m)) {
-        for (o, &wj) in out.iter_mut().zip(wn) {
-            *o += s * wj;
+multiversion! {
+    /// The body of [`Partial::add`]: `count` atoms are already in the lanes of the `m` outputs.
+    fn add_to_lanes(lanes: &mut [f64; 4 * LANES_MAX_M], m: usize, count: usize, sims: &[f64], w: &[f64]) {
+        let lanes = &mut lanes[..];
+        match m {
+            1 => add_to_lanes_m::<1>(lanes, count, sims, w),
+            2 => add_to_lanes_m::<2>(lanes, count, sims, w),
+            3 => add_to_lanes_m::<3>(lanes, count, sims, w),
+            4 => add_to_lanes_m::<4>(lanes, count, sims, w),
+            5 => add_to_lanes_m::<5>(lanes, count, sims, w),
+            6 => add_to_lanes_m::<6>(lanes, count, sims, w),
+            7 => add_to_lanes_m::<7>(lanes, count, sims, w),
+            _ => add_to_lanes_m::<8>(lanes, count, sims, w),
+        }
+    }
+}
+
+#[inline(always)]
+fn add_to_lanes_m<const M: usize>(lanes: &mut [f64], count: usize, sims: &[f64], w: &[f64]) {
+    debug_assert_eq!(w.len(), sims.len() * M);
+    let lanes = &mut lanes[..4 * M];
+    let mut count = count;
+    let mut sims = sims;
+    let mut w = w;
+    // Finish a group of four left open by the previous call.
+    while !count.is_multiple_of(4) && !sims.is_empty() {
+        let l = count % 4;
+        for j in 0..M {
+            lanes[l * M + j] = sims[0].mul_add(w[j], lanes[l * M + j]);
+        }
+        sims = &sims[1..];
+        w = &w[M..];
+        count += 1;
+    }
+    let groups = sims.len() / 4;
+    // A local copy, so that the sums stay in registers. Lane l of output j sits at l * M + j,
+    // the position of w_{n,j} for the n = l (mod 4) of a group of four atoms, so a group is one
+    // elementwise fused multiply-add over 4M contiguous numbers (whole vectors), with each
+    // similarity repeated M times.
+    let mut acc = [0.0f64; 4 * LANES_MAX_M];
+    let acc = &mut acc[..4 * M];
+    acc.copy_from_slice(lanes);
+    for (s4, w4) in sims.chunks_exact(4).zip(w.chunks_exact(4 * M)) {
+        let s: [f64; 4] = s4.try_into().expect("a group of four");
+        for (i, (a, &wi)) in acc.iter_mut().zip(w4).enumerate() {
+            *a = s[i / M].mul_add(wi, *a);
+        }
+    }
+    lanes.copy_from_slice(acc);
+    count += 4 * groups;
+    for (&s, wn) in sims[4 * groups..]
+        .iter()
+        .zip(w[4 * groups * M..].chunks_exact(M))
+    {
+        let l = count % 4;
+        for j in 0..M {
+            lanes[l * M + j] = s.mul_add(wn[j], lanes[l * M + j]);
+        }
+        count += 1;
+    }
+}
+
+multiversion! {
+    /// out += sum_n sims[n] * w[n*M..(n+1)*M], one atom after the other (outputs wider than
+    /// [`LANES_MAX_M`]).
+    fn accumulate(sims: &[f64], w: &[f64], out: &mut [f64]) {
+        let m = out.len();
+        for (s, wn) in sims.iter().zip(w.chunks_exact(m)) {
+            for (o, &wj) in out.iter_mut().zip(wn) {
+                *o = s.mul_add(wj, *o);
+            }
         }
     }
 }

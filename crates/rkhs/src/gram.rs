@@ -133,15 +133,16 @@ impl GramInverse {
 /// Rows are taken four at a time: for rows i..i+4 (i a multiple of 4) the common prefix 0..i
 /// is read once for both halves of the product, the four dot products sum_j A_rj k_j and the
 /// update u_j += sum_r A_rj k_r, so u and k are loaded and stored once per four rows. Each dot
-/// product keeps four partial sums (one per lane), reduced in a fixed order. The prefix loop
-/// has an AVX2 version written with intrinsics (the auto-vectoriser transposes this loop
-/// instead of vectorising it along the lanes) and a portable one; both perform the same IEEE
-/// operations in the same order, so they give the same bits.
+/// product keeps four partial sums (one per lane), reduced in a fixed order; every product is
+/// fused into its sum (`mul_add`). The prefix loop has an AVX2 + FMA version written with
+/// intrinsics (the auto-vectoriser transposes this loop instead of vectorising it along the
+/// lanes) and a portable one; both perform the same IEEE operations in the same order, so they
+/// give the same bits.
 fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
+        if crate::exp::has_avx2_fma() {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
             return unsafe { symv_lower_avx2(data, stride, k, u) };
         }
     }
@@ -149,7 +150,7 @@ fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn symv_lower_avx2(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
     symv_lower_with(data, stride, k, u, |a, k, u, ki| prefix4_avx2(a, k, u, ki));
 }
@@ -183,10 +184,10 @@ fn symv_lower_with(
             let row = &rows[r][i..];
             let mut s = (d[0] + d[1]) + (d[2] + d[3]);
             for c in 0..r {
-                s += row[c] * ki[c];
-                out[c] += row[c] * ki[r];
+                s = row[c].mul_add(ki[c], s);
+                out[c] = row[c].mul_add(ki[r], out[c]);
             }
-            out[r] += s + row[r] * ki[r];
+            out[r] += row[r].mul_add(ki[r], s);
         }
         for (o, v) in u[i..i + 4].iter_mut().zip(out) {
             *o += v;
@@ -198,15 +199,16 @@ fn symv_lower_with(
         let ki = k[i];
         let mut dot = 0.0;
         for ((&a, &kj), uj) in row[..i].iter().zip(&k[..i]).zip(u[..i].iter_mut()) {
-            dot += a * kj;
-            *uj += a * ki;
+            dot = a.mul_add(kj, dot);
+            *uj = a.mul_add(ki, *uj);
         }
-        u[i] += dot + row[i] * ki;
+        u[i] += row[i].mul_add(ki, dot);
     }
 }
 
 /// The prefix loop of four rows: returns the four dot products' lanes and adds
-/// sum_r a_r ki_r to u. All slices have the same length, a multiple of 4.
+/// sum_r a_r ki_r to u (fused in the order r = 0, 1, 2, 3). All slices have the same length, a
+/// multiple of 4.
 fn prefix4_portable(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64; 4]; 4] {
     let mut dot = [[0.0f64; 4]; 4];
     for (j, (kc, uc)) in k.chunks_exact(4).zip(u.chunks_exact_mut(4)).enumerate() {
@@ -218,18 +220,20 @@ fn prefix4_portable(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [
                 a[3][4 * j + l],
             ];
             for r in 0..4 {
-                dot[r][l] += x[r] * kc[l];
+                dot[r][l] = x[r].mul_add(kc[l], dot[r][l]);
             }
-            let t01 = x[0] * ki[0] + x[1] * ki[1];
-            let t23 = x[2] * ki[2] + x[3] * ki[3];
-            uc[l] += t01 + t23;
+            let mut t = uc[l];
+            for r in 0..4 {
+                t = x[r].mul_add(ki[r], t);
+            }
+            uc[l] = t;
         }
     }
     dot
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn prefix4_avx2(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64; 4]; 4] {
     use std::arch::x86_64::*;
     let len = k.len();
@@ -243,15 +247,14 @@ fn prefix4_avx2(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64
             let x = [0, 1, 2, 3].map(|r| _mm256_loadu_pd(a[r].as_ptr().add(j)));
             let kc = _mm256_loadu_pd(k.as_ptr().add(j));
             for r in 0..4 {
-                dot[r] = _mm256_add_pd(dot[r], _mm256_mul_pd(x[r], kc));
+                dot[r] = _mm256_fmadd_pd(x[r], kc, dot[r]);
             }
-            let t01 = _mm256_add_pd(_mm256_mul_pd(x[0], kb[0]), _mm256_mul_pd(x[1], kb[1]));
-            let t23 = _mm256_add_pd(_mm256_mul_pd(x[2], kb[2]), _mm256_mul_pd(x[3], kb[3]));
             let up = u.as_mut_ptr().add(j);
-            _mm256_storeu_pd(
-                up,
-                _mm256_add_pd(_mm256_loadu_pd(up), _mm256_add_pd(t01, t23)),
-            );
+            let mut t = _mm256_loadu_pd(up);
+            for r in 0..4 {
+                t = _mm256_fmadd_pd(x[r], kb[r], t);
+            }
+            _mm256_storeu_pd(up, t);
         }
         j += 4;
     }
@@ -273,7 +276,7 @@ multiversion! {
             }
             let row = &mut data[i * stride..i * stride + i + 1];
             for (r, &vj) in row.iter_mut().zip(&v[..=i]) {
-                *r += vi * vj;
+                *r = vi.mul_add(vj, *r);
             }
         }
     }

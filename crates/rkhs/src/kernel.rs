@@ -187,13 +187,13 @@ impl Gaussian {
     }
 
     /// -1/2 sum_i (x_i - y_i)^2 / sigma_i^2, the exponent of the kernel.
-    #[inline]
+    #[inline(always)]
     fn exponent(&self, x: &[f64], y: &[f64]) -> f64 {
         // The same operations in the same order as the batched loop, so both give equal bits.
         let mut acc = 0.0;
         for ((&a, &b), &p) in x.iter().zip(y).zip(&self.precisions) {
             let d = b - a;
-            acc += d * d * (-0.5 * p);
+            acc = (d * d).mul_add(-0.5 * p, acc);
         }
         acc
     }
@@ -207,8 +207,7 @@ impl Kernel for Gaussian {
     #[track_caller]
     fn similarity(&self, x: &[f64], y: &[f64]) -> f64 {
         assert_dims(self.dim(), x.len(), y.len());
-        let e = self.exponent(x, y);
-        if e < EXP_CUTOFF { 0.0 } else { exp_nonpos(e) }
+        gaussian_similarity(self, x, y)
     }
 
     fn self_similarity(&self, _x: &[f64]) -> f64 {
@@ -256,6 +255,15 @@ impl Kernel for Gaussian {
 }
 
 multiversion! {
+    /// k(x, y) for one pair, dispatched like the batched loop (its fused multiply-adds would be
+    /// `fma` calls in the baseline build).
+    fn gaussian_similarity(kernel: &Gaussian, x: &[f64], y: &[f64]) -> f64 {
+        let e = kernel.exponent(x, y);
+        if e < EXP_CUTOFF { 0.0 } else { exp_nonpos(e) }
+    }
+}
+
+multiversion! {
     /// out[n] = k(a_n, x) for the atoms of one chunk.
     ///
     /// Atoms are taken `BLOCK` at a time with their partial exponents held in registers across
@@ -276,7 +284,7 @@ multiversion! {
                 let h = -0.5 * p;
                 for (a, &c) in acc.iter_mut().zip(col) {
                     let d = c - xi;
-                    *a += d * d * h;
+                    *a = (d * d).mul_add(h, *a);
                 }
             }
             for (o, &a) in o.iter_mut().zip(&acc) {
@@ -291,7 +299,7 @@ multiversion! {
             let h = -0.5 * p;
             for (o, &a) in tail.iter_mut().zip(col) {
                 let d = a - xi;
-                *o += d * d * h;
+                *o = (d * d).mul_add(h, *o);
             }
         }
         for o in tail.iter_mut() {

@@ -43,6 +43,8 @@
 //! ```
 #![warn(missing_docs)]
 
+#[cfg(test)]
+mod dispatch_tests;
 mod error;
 mod exp;
 mod expansion;
