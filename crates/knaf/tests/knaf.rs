@@ -440,3 +440,26 @@ fn autotraits() {
     check::<Knaf>();
     check::<PolicyFile>();
 }
+
+/// A golden digest of a tiny seeded run: any change to the numerics (kernel, KOMP, update,
+/// simulator, random streams) changes it. Results are bit-identical across machines (explicit
+/// fused multiply-adds, no thread-dependent reductions; faer's Cholesky in the refreshes may pick
+/// CPU-specific kernels, so a machine without FMA could differ); when a
+/// change to the numerics is intended, update the constant and say why in the commit.
+#[test]
+fn golden_digest_of_a_tiny_seeded_run() {
+    let mut t = Trainer::new(small_config(3_000), round_env(), None).unwrap();
+    t.run(&mut knaf::Silent).unwrap();
+    let bytes = encode(t.model());
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in &bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let summary = (t.model().model_order(), t.episodes().len(), bytes.len());
+    assert_eq!(
+        (h, summary),
+        (17_123_932_652_612_049_343, (14, 19, 1956)),
+        "golden digest changed"
+    );
+}
