@@ -369,20 +369,16 @@ fn draw_composite(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) ->
     for world in WORLDS {
         let mut env = make_env(&world_file(world), &sim, 0)?;
         let r = knaf::evaluate(&composite, &mut env, 1000, 0)?;
-        let w = sim2d::World::load(world_file(world))?;
-        let poses: Vec<sim2d::Pose> = r
-            .trajectory
-            .iter()
-            .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
-            .collect();
-        sim2d::Picture::new(&w)
-            .title(format!(
-                "composite 1/2/3/4 in {world}: reward {:.0}, {} crashes",
-                r.reward, r.crashes
-            ))
-            .trajectory(&poses)
-            .crashes(&r.crash_indices)
-            .write(pics.join(format!("composite-1-2-3-4-{world}.svg")))?;
+        let title = format!(
+            "composite 1/2/3/4 in {world}: reward {:.0}, {} crashes",
+            r.reward, r.crashes
+        );
+        crate::train::write_test_drive(
+            &world_file(world),
+            &r,
+            &title,
+            &pics.join(format!("composite-1-2-3-4-{world}.svg")),
+        )?;
     }
     crate::atoms::write_atoms_svg(&pics.join("atoms-1-2-3-4.svg"), &models, &composite)?;
     Ok(())

@@ -102,6 +102,27 @@ pub fn world_file(name: &str) -> PathBuf {
     repo_root().join("worlds").join(format!("{name}.toml"))
 }
 
+/// Draws a test drive (`knaf::evaluate`'s trajectory and crashes) on its world.
+pub fn write_test_drive(
+    world: &Path,
+    r: &knaf::TestResult,
+    title: &str,
+    path: &Path,
+) -> Result<()> {
+    let w = sim2d::World::load(world)?;
+    let poses: Vec<sim2d::Pose> = r
+        .trajectory
+        .iter()
+        .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
+        .collect();
+    sim2d::Picture::new(&w)
+        .title(title)
+        .trajectory(&poses)
+        .crashes(&r.crash_indices)
+        .write(path)?;
+    Ok(())
+}
+
 /// What one finished run produced.
 #[derive(Debug, Clone)]
 pub struct RunSummary {
@@ -231,20 +252,11 @@ pub fn run_one(
         world_name,
         &[(trainer.episodes(), trainer.tests())],
     )?;
-    let world = sim2d::World::load(world_path)?;
-    let poses: Vec<sim2d::Pose> = final_test
-        .trajectory
-        .iter()
-        .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
-        .collect();
-    sim2d::Picture::new(&world)
-        .title(format!(
-            "{world_name}: final 1,000-step test, reward {:.0}, {} crashes",
-            final_test.reward, final_test.crashes
-        ))
-        .trajectory(&poses)
-        .crashes(&final_test.crash_indices)
-        .write(out.join("trajectory.svg"))?;
+    let title = format!(
+        "{world_name}: final 1,000-step test, reward {:.0}, {} crashes",
+        final_test.reward, final_test.crashes
+    );
+    write_test_drive(world_path, &final_test, &title, &out.join("trajectory.svg"))?;
     let provenance = Provenance {
         source: world_path.display().to_string(),
         seed: cfg.seed,

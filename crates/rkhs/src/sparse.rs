@@ -114,22 +114,20 @@ impl<K: Kernel> SparseExpansion<K> {
     /// The zero function with `outputs` outputs.
     pub fn new(kernel: K, outputs: usize, params: KompParams) -> Result<Self> {
         params.validate()?;
-        let f = Expansion::new(kernel, outputs)?;
-        Ok(SparseExpansion {
-            f,
-            inv: GramInverse::default(),
-            params,
-            changes_since_refresh: 0,
-            u: Vec::new(),
-            sims: Vec::new(),
-            scratch: Vec::new(),
-        })
+        Ok(Self::wrap(Expansion::new(kernel, outputs)?, params))
     }
 
     /// Wraps an existing expansion, factorising its Gram matrix (O(N^3)).
     pub fn from_expansion(f: Expansion<K>, params: KompParams) -> Result<Self> {
         params.validate()?;
-        let mut s = SparseExpansion {
+        let mut s = Self::wrap(f, params);
+        s.refresh()?;
+        Ok(s)
+    }
+
+    /// `f` with an empty inverse and scratch (the inverse is valid only for an empty `f`).
+    fn wrap(f: Expansion<K>, params: KompParams) -> Self {
+        SparseExpansion {
             f,
             inv: GramInverse::default(),
             params,
@@ -137,9 +135,7 @@ impl<K: Kernel> SparseExpansion<K> {
             u: Vec::new(),
             sims: Vec::new(),
             scratch: Vec::new(),
-        };
-        s.refresh()?;
-        Ok(s)
+        }
     }
 
     /// The expansion.
