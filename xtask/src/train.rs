@@ -141,9 +141,23 @@ struct BarObserver {
     ckpt_path: PathBuf,
     start: Instant,
     start_step: u64,
+    /// Training steps per second of wall time over each episode of this process, by the step
+    /// at which the episode ended (episodes before a `--resume` have none).
+    rates: std::collections::HashMap<u64, f64>,
+    last: (u64, Instant),
 }
 
 impl Observer for BarObserver {
+    fn episode(&mut self, e: &EpisodeRecord) {
+        let now = Instant::now();
+        let (step, at) = self.last;
+        let dt = now.duration_since(at).as_secs_f64();
+        if dt > 0.0 {
+            self.rates.insert(e.step, (e.step - step) as f64 / dt);
+        }
+        self.last = (e.step, now);
+    }
+
     fn progress(&mut self, p: &Progress) -> bool {
         let rate = (p.step - self.start_step) as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
         self.bar.set_position(p.step);
@@ -213,6 +227,8 @@ pub fn run_one(
         ckpt_path,
         start,
         start_step: trainer.step(),
+        rates: std::collections::HashMap::new(),
+        last: (trainer.step(), start),
     };
     let finish = match trainer.run(&mut obs) {
         Ok(f) => f,
@@ -246,7 +262,7 @@ pub fn run_one(
         wall_s,
         finish,
     };
-    write_metrics(out, trainer.episodes(), trainer.tests())?;
+    write_metrics(out, trainer.episodes(), trainer.tests(), &obs.rates)?;
     write_curves(
         &out.join("curves.svg"),
         world_name,
@@ -272,13 +288,22 @@ pub fn run_one(
     Ok(summary)
 }
 
-fn write_metrics(out: &Path, episodes: &[EpisodeRecord], tests: &[TestRecord]) -> Result<()> {
-    let mut s =
-        String::from("step,episode,reward,length,bellman_error,model_order,density_order\n");
+fn write_metrics(
+    out: &Path,
+    episodes: &[EpisodeRecord],
+    tests: &[TestRecord],
+    rates: &std::collections::HashMap<u64, f64>,
+) -> Result<()> {
+    let mut s = String::from(
+        "step,episode,reward,length,bellman_error,model_order,density_order,steps_per_s\n",
+    );
     for e in episodes {
+        let rate = rates
+            .get(&e.step)
+            .map_or(String::new(), |r| format!("{r:.0}"));
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{},{}",
+            "{},{},{},{},{:.6},{},{},{rate}",
             e.step, e.episode, e.reward, e.length, e.bellman_error, e.model_order, e.density_order
         );
     }
