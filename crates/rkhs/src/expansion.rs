@@ -270,6 +270,25 @@ impl<K: Kernel> Expansion<K> {
         weighted_sum(sims, &self.weights, out);
     }
 
+    /// Calls `f(start, sims)` for consecutive chunks of atoms, `sims[i] = k(d_{start+i}, x)`,
+    /// with the similarities in a stack buffer (no allocation). The chunk length (128) is a
+    /// multiple of 4, which the lane-split weighted sums rely on.
+    #[inline]
+    fn for_each_similarity_chunk(&self, x: &[f64], mut f: impl FnMut(usize, &[f64])) {
+        const CHUNK: usize = 128;
+        let mut sims = [0.0; CHUNK];
+        let n = self.len();
+        let mut start = 0;
+        while start < n {
+            let end = (start + CHUNK).min(n);
+            let s = &mut sims[..end - start];
+            self.kernel
+                .similarities_into(x, self.atom_columns().slice(start, end), s);
+            f(start, s);
+            start = end;
+        }
+    }
+
     /// Writes f(x) into `out` (length M) without allocating.
     #[track_caller]
     pub fn eval_into(&self, x: &[f64], out: &mut [f64]) {
@@ -278,27 +297,18 @@ impl<K: Kernel> Expansion<K> {
         // Chunks of similarities stay in L1 between the kernel and the weighted sum; the
         // chunk length is a multiple of 4, so the sum has the same bits as
         // `eval_from_similarities` on all similarities at once.
-        const CHUNK: usize = 128;
-        let mut sims = [0.0; CHUNK];
-        let n = self.len();
         let m = self.outputs;
         let mut partial = (m <= LANES_MAX_M).then(|| Partial::new(m));
         if partial.is_none() {
             out.fill(0.0);
         }
-        let mut start = 0;
-        while start < n {
-            let end = (start + CHUNK).min(n);
-            let s = &mut sims[..end - start];
-            self.kernel
-                .similarities_into(x, self.atom_columns().slice(start, end), s);
-            let w = &self.weights[start * m..end * m];
+        self.for_each_similarity_chunk(x, |start, s| {
+            let w = &self.weights[start * m..(start + s.len()) * m];
             match &mut partial {
                 Some(p) => p.add(s, w),
                 None => accumulate(s, w, out),
             }
-            start = end;
-        }
+        });
         if let Some(p) = &partial {
             p.finish(out);
         }
@@ -384,19 +394,8 @@ impl<K: Kernel> Expansion<K> {
     #[track_caller]
     pub fn density(&self, x: &[f64]) -> f64 {
         assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
-        const CHUNK: usize = 128;
-        let mut sims = [0.0; CHUNK];
         let mut total = 0.0;
-        let n = self.len();
-        let mut start = 0;
-        while start < n {
-            let end = (start + CHUNK).min(n);
-            let s = &mut sims[..end - start];
-            self.kernel
-                .similarities_into(x, self.atom_columns().slice(start, end), s);
-            total += s.iter().sum::<f64>();
-            start = end;
-        }
+        self.for_each_similarity_chunk(x, |_, s| total += s.iter().sum::<f64>());
         total
     }
 
