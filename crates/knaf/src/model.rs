@@ -58,12 +58,38 @@ pub struct Knaf {
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     sims: Vec<f64>,
+    /// Similarities of one state against the current dictionary, reused by the next
+    /// [`Knaf::act_into`] or [`Knaf::update`] at that same state.
+    cache: SimCache,
     out: Vec<f64>,
     out_next: Vec<f64>,
     w: Vec<f64>,
     x: Vec<f64>,
     l: Vec<f64>,
     tmp: Vec<f64>,
+}
+
+/// The similarity row k(d_n, state) of the current dictionary, valid until the atoms change.
+#[derive(Debug, Clone, Default)]
+struct SimCache {
+    state: Vec<f64>,
+    sims: Vec<f64>,
+    valid: bool,
+}
+
+impl SimCache {
+    /// The cached row if it belongs to `s` (compared bit for bit) and has `n` entries.
+    fn get(&self, s: &[f64], n: usize) -> Option<&[f64]> {
+        (self.valid && self.sims.len() == n && self.state == s).then_some(&self.sims[..])
+    }
+
+    /// Takes `sims` as the row of state `s`, giving the old buffer back in its place.
+    fn store(&mut self, s: &[f64], sims: &mut Vec<f64>) {
+        self.state.clear();
+        self.state.extend_from_slice(s);
+        std::mem::swap(&mut self.sims, sims);
+        self.valid = true;
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -224,6 +250,7 @@ impl Knaf {
             });
         }
         self.f = f;
+        self.scratch.cache.valid = false;
         Ok(self)
     }
 
@@ -290,9 +317,33 @@ impl Knaf {
             &mut heap
         };
         self.f.eval_into(s, f);
-        for i in 0..self.q {
-            out[i] = f[1 + i].clamp(self.low[i], self.high[i]);
+        self.clip_policy(f, out);
+    }
+
+    /// pi from evaluated outputs `f`, clipped to the bounds, into `out`.
+    fn clip_policy(&self, f: &[f64], out: &mut [f64]) {
+        for (i, o) in out[..self.q].iter_mut().enumerate() {
+            *o = f[1 + i].clamp(self.low[i], self.high[i]);
         }
+    }
+
+    /// [`Knaf::policy_into`] for a learner about to act: the same bits, and the similarities
+    /// of `s` are kept so that an [`Knaf::update`] at the same `s` right after does not compute
+    /// them again. (An update in turn keeps those of `s'`, so in the common step where the
+    /// dictionary does not change, acting at `s'` next costs no kernel evaluations either.)
+    pub fn act_into(&mut self, s: &[f64], out: &mut [f64]) {
+        let n = self.f.len();
+        let m = self.f.outputs();
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.out.resize(m, 0.0);
+        if sc.cache.get(s, n).is_none() {
+            sc.sims.resize(n, 0.0);
+            self.f.similarities_into(s, &mut sc.sims);
+            sc.cache.store(s, &mut sc.sims);
+        }
+        self.f.eval_from_similarities(&sc.cache.sims, &mut sc.out);
+        self.clip_policy(&sc.out, out);
+        self.scratch = sc;
     }
 
     /// pi(s), clipped.
@@ -386,13 +437,25 @@ impl Knaf {
         sc.l.resize(q * q, 0.0);
         sc.tmp.resize(q, 0.0);
 
-        self.f.similarities_into(s, &mut sc.sims);
+        if sc.cache.get(s, n).is_some() {
+            std::mem::swap(&mut sc.sims, &mut sc.cache.sims);
+        } else {
+            self.f.similarities_into(s, &mut sc.sims);
+        }
+        sc.cache.valid = false;
         self.f.eval_from_similarities(&sc.sims, &mut sc.out);
         let q_sa = self.q_from_outputs(&sc.out, a, &mut sc.l, &mut sc.x, &mut sc.tmp);
         let v_next = if terminal {
             0.0
         } else {
-            self.f.eval_into(s_next, &mut sc.out_next);
+            // Same bits as eval_into; the row is kept for acting at s' next.
+            sc.cache.sims.resize(n, 0.0);
+            self.f.similarities_into(s_next, &mut sc.cache.sims);
+            self.f
+                .eval_from_similarities(&sc.cache.sims, &mut sc.out_next);
+            sc.cache.state.clear();
+            sc.cache.state.extend_from_slice(s_next);
+            sc.cache.valid = true;
             sc.out_next[0]
         };
         let y = r + rates.gamma * v_next;
@@ -456,6 +519,12 @@ impl Knaf {
         let report = self
             .f
             .append_and_prune_with_similarities(s, &sc.sims, &sc.w, rates.eps);
+        // Removing exactly one atom without keeping the new one means the new one was the one
+        // removed (dropped at once, or appended last and removed, which moves nothing): the
+        // dictionary is unchanged and the row of s' stays valid.
+        if report.removed != 1 || report.kept_new {
+            sc.cache.valid = false;
+        }
         self.density.visit(s);
         self.scratch = sc;
         Ok(UpdateInfo {

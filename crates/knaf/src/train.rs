@@ -433,7 +433,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             let t = self.step;
             let rates = self.cfg.rates(t);
             let sd = self.cfg.noise.at(t);
-            self.model.policy_into(&self.obs, &mut self.action);
+            self.model.act_into(&self.obs, &mut self.action);
             for i in 0..q {
                 let z: f64 = StandardNormal.sample(&mut self.rng);
                 self.action[i] = (self.action[i] + sd * z).clamp(low[i], high[i]);

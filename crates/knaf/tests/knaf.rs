@@ -463,3 +463,60 @@ fn golden_digest_of_a_tiny_seeded_run() {
         "golden digest changed"
     );
 }
+
+/// `act_into` reuses similarity rows between acting and updating; it must give the same bits
+/// as `policy_into` and leave `update` unchanged, whether or not the dictionary changed in
+/// between (atoms kept, pruned, or episodes restarting elsewhere).
+#[test]
+fn acting_with_cached_similarities_matches_the_plain_policy_bit_for_bit() {
+    let k = Gaussian::new(vec![0.4, 0.4]).unwrap();
+    let mut cached = Knaf::new(k.clone(), vec![-1.0], vec![1.0], 0.5, 0.3).unwrap();
+    let mut plain = cached.clone();
+    let mut r = Rates {
+        eps: 0.02,
+        ..rates()
+    };
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut s = [0.0, 0.0];
+    let (mut kept, mut unchanged) = (0, 0);
+    for step in 0..600 {
+        // Move the budget around so that some steps keep the new atom and some prune.
+        r.eps = if step % 50 < 25 { 0.002 } else { 0.2 };
+        let (mut a1, mut a2) = ([0.0], [0.0]);
+        cached.act_into(&s, &mut a1);
+        plain.policy_into(&s, &mut a2);
+        assert_eq!(a1[0].to_bits(), a2[0].to_bits(), "action at step {step}");
+        let a = [(a1[0] + 0.6 * (uniform() - 0.5)).clamp(-1.0, 1.0)];
+        let s_next = [s[0] + 0.2 * a[0], s[1] + 0.1 * (uniform() - 0.5)];
+        let terminal = s_next[0].abs() > 1.5;
+        let reward = 1.0 - s_next[0] * s_next[0];
+        let i1 = cached
+            .update(&s, &a, reward, &s_next, terminal, &r)
+            .unwrap();
+        let i2 = plain.update(&s, &a, reward, &s_next, terminal, &r).unwrap();
+        assert_eq!(
+            i1.delta.to_bits(),
+            i2.delta.to_bits(),
+            "delta at step {step}"
+        );
+        kept += usize::from(i1.kept);
+        unchanged += usize::from(i1.removed == 1 && !i1.kept);
+        // Restart away from s' now and then, so the cached row does not match.
+        s = if terminal || step % 37 == 0 {
+            [uniform() - 0.5, uniform() - 0.5]
+        } else {
+            s_next
+        };
+    }
+    assert!(
+        kept > 20 && unchanged > 20,
+        "kept {kept}, unchanged {unchanged}"
+    );
+    assert_eq!(encode(&cached), encode(&plain));
+}
