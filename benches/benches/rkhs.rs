@@ -226,5 +226,54 @@ const EPS_1000: f64 = 9e-4;
 /// Steps streamed before measuring, enough for the order to settle.
 const WARMUP_STEPS: usize = 20_000;
 
-criterion_group!(benches, eval, eval_batch, append_and_prune);
+/// The machine's f64 fused multiply-add peak: `FMA_CHAINS` independent chains of 4-wide FMAs
+/// (enough to cover the FMA latency), nothing loaded from memory. Every O(N^2) product with the
+/// inverse Gram matrix needs N^2 multiply-adds, so N^2 / this rate is a floor on one
+/// append-and-prune step (and on one KNAF training step) at model order N.
+fn fma_peak(c: &mut Criterion) {
+    const FMA_CHAINS: usize = 10;
+    const ROUNDS: usize = 25_000;
+    let mut group = c.benchmark_group("floor");
+    group.throughput(Throughput::Elements((ROUNDS * FMA_CHAINS * 4) as u64));
+    group.bench_function("fma_peak/f64", |b| {
+        b.iter(|| {
+            let mut acc = [[1.0f64; 4]; FMA_CHAINS];
+            let (a, c) = (black_box(0.999_999), black_box(1e-9));
+            fma_rounds(&mut acc, a, c, ROUNDS);
+            black_box(acc)
+        })
+    });
+    group.finish();
+}
+
+/// `ROUNDS` rounds of acc = acc * a + c on every lane; compiled for AVX2 + FMA when available,
+/// where the lanes of one chain become one 256-bit `vfmadd`.
+fn fma_rounds<const C: usize>(acc: &mut [[f64; 4]; C], a: f64, c: f64, rounds: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn wide<const C: usize>(acc: &mut [[f64; 4]; C], a: f64, c: f64, rounds: usize) {
+            for _ in 0..rounds {
+                for chain in acc.iter_mut() {
+                    for v in chain.iter_mut() {
+                        *v = v.mul_add(a, c);
+                    }
+                }
+            }
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            return unsafe { wide(acc, a, c, rounds) };
+        }
+    }
+    for _ in 0..rounds {
+        for chain in acc.iter_mut() {
+            for v in chain.iter_mut() {
+                *v = v.mul_add(a, c);
+            }
+        }
+    }
+}
+
+criterion_group!(benches, eval, eval_batch, append_and_prune, fma_peak);
 criterion_main!(benches);
