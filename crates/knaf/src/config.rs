@@ -35,6 +35,12 @@ pub struct TrainConfig {
     pub eps: Schedule,
     /// Standard deviation of the Gaussian exploration noise added to pi(s). Default 0.2.
     pub noise: Schedule,
+    /// Correlation rho in [0, 1) of the exploration noise from one step to the next: the noise
+    /// is the AR(1) process n_t = rho n_(t-1) + sqrt(1 - rho^2) z_t (z_t standard normal, n
+    /// carried across episodes), so each step's noise is still N(0, noise^2) but it persists
+    /// for about 1 / (1 - rho) steps (the Ornstein-Uhlenbeck exploration of NAF and DDPG).
+    /// Default 0: white noise, the paper's a = pi(s) + N(0, noise^2) exactly.
+    pub noise_correlation: f64,
     /// Tolerance of the learned density rho (see `Density`). Default 0.7.
     pub density_tolerance: f64,
     /// Step cap. Default 700,000.
@@ -69,6 +75,7 @@ impl Default for TrainConfig {
             zeta: 0.001.into(),
             eps: 3.0.into(),
             noise: 0.2.into(),
+            noise_correlation: 0.0,
             density_tolerance: 0.7,
             max_steps: 700_000,
             test_interval: 10_000,
@@ -132,6 +139,12 @@ impl TrainConfig {
             ("noise", &self.noise),
         ] {
             s.validate(what)?;
+        }
+        if !(0.0..1.0).contains(&self.noise_correlation) {
+            return bad(
+                "noise_correlation",
+                format!("must be in [0, 1), got {}", self.noise_correlation),
+            );
         }
         if self.test_steps == 0
             || self.test_interval == 0

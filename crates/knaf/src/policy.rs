@@ -15,7 +15,7 @@ pub const POLICY_VERSION: u32 = 1;
 /// The kind tag of checkpoint files.
 pub const CHECKPOINT_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFCKPT");
 /// The payload version of checkpoint files.
-pub const CHECKPOINT_VERSION: u32 = 1;
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// Where a policy came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

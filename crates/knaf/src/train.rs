@@ -190,6 +190,8 @@ pub struct Checkpoint {
     pub rng_word_pos: u128,
     /// The current observation.
     pub obs: Vec<f64>,
+    /// The state of the exploration noise process (one value per action dimension).
+    pub noise_state: Vec<f64>,
     /// Environment state to restore (for `sim2d`: the pose x, y, yaw).
     pub env_state: Vec<f64>,
     /// Steps and reward of the episode in progress.
@@ -259,6 +261,7 @@ pub struct Trainer<E> {
     obs: Vec<f64>,
     next_obs: Vec<f64>,
     action: Vec<f64>,
+    noise_state: Vec<f64>,
     episode_steps: u64,
     episode_reward: f64,
     ring: Vec<f64>,
@@ -310,6 +313,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             next_obs: vec![0.0; p],
             obs,
             action: vec![0.0; q],
+            noise_state: vec![0.0; q],
             episode_steps: 0,
             episode_reward: 0.0,
             ring_sum: 0.0,
@@ -322,7 +326,10 @@ impl<E: Resumable + Clone> Trainer<E> {
     /// Continues a run from a checkpoint, in an environment built like the original.
     pub fn resume(ck: Checkpoint, env: E) -> Result<Self> {
         let mut t = Trainer::new(ck.config.clone(), env, Some(ck.model))?;
-        if ck.obs.len() != t.obs.len() || ck.bellman_ring.len() != t.ring.len() {
+        if ck.obs.len() != t.obs.len()
+            || ck.bellman_ring.len() != t.ring.len()
+            || ck.noise_state.len() != t.noise_state.len()
+        {
             return Err(Error::Mismatch {
                 what: "checkpoint sizes",
                 expected: t.obs.len().to_string(),
@@ -333,6 +340,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         t.rng.set_word_pos(ck.rng_word_pos);
         t.step = ck.step;
         t.obs = ck.obs;
+        t.noise_state = ck.noise_state;
         t.episode_steps = ck.episode_steps;
         t.episode_reward = ck.episode_reward;
         t.ring_sum = ck.bellman_sum;
@@ -351,6 +359,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             step: self.step,
             rng_word_pos: self.rng.get_word_pos(),
             obs: self.obs.clone(),
+            noise_state: self.noise_state.clone(),
             env_state: self.env.save_state(),
             episode_steps: self.episode_steps,
             episode_reward: self.episode_reward,
@@ -429,6 +438,8 @@ impl<E: Resumable + Clone> Trainer<E> {
             (l.to_vec(), h.to_vec())
         };
         let window = self.ring.len() as u64;
+        let rho = self.cfg.noise_correlation;
+        let innovation = (1.0 - rho * rho).sqrt();
         while self.step < self.cfg.max_steps {
             let t = self.step;
             let rates = self.cfg.rates(t);
@@ -436,7 +447,10 @@ impl<E: Resumable + Clone> Trainer<E> {
             self.model.act_into(&self.obs, &mut self.action);
             for i in 0..q {
                 let z: f64 = StandardNormal.sample(&mut self.rng);
-                self.action[i] = (self.action[i] + sd * z).clamp(low[i], high[i]);
+                // rho = 0: n = z exactly (white noise, the paper's exploration).
+                let n = rho * self.noise_state[i] + innovation * z;
+                self.noise_state[i] = n;
+                self.action[i] = (self.action[i] + sd * n).clamp(low[i], high[i]);
             }
             let tr = self.env.step(&self.action, &mut self.next_obs);
             let info = self

@@ -285,6 +285,34 @@ fn same_seed_same_policy_bytes_with_one_thread_or_many() {
 
 #[test]
 fn checkpoint_and_resume_equal_an_uninterrupted_run() {
+    resume_equals_uninterrupted(small_config(4_500));
+}
+
+#[test]
+fn resume_with_correlated_noise_equals_an_uninterrupted_run() {
+    // The checkpoint (at step 1,500, mid-episode) must carry the noise process's state.
+    let cfg = TrainConfig {
+        noise_correlation: 0.9,
+        ..small_config(4_500)
+    };
+    resume_equals_uninterrupted(cfg.clone());
+    // And the correlation changes the run.
+    let mut white = Trainer::new(small_config(3_000), round_env(), None).unwrap();
+    white.run(&mut knaf::Silent).unwrap();
+    let mut ar = Trainer::new(
+        TrainConfig {
+            max_steps: 3_000,
+            ..cfg
+        },
+        round_env(),
+        None,
+    )
+    .unwrap();
+    ar.run(&mut knaf::Silent).unwrap();
+    assert!(encode(white.model()) != encode(ar.model()));
+}
+
+fn resume_equals_uninterrupted(cfg: TrainConfig) {
     struct Grab(Option<Checkpoint>);
     impl Observer for Grab {
         fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
@@ -294,7 +322,7 @@ fn checkpoint_and_resume_equal_an_uninterrupted_run() {
             Ok(())
         }
     }
-    let mut full = Trainer::new(small_config(4_500), round_env(), None).unwrap();
+    let mut full = Trainer::new(cfg, round_env(), None).unwrap();
     let mut grab = Grab(None);
     full.run(&mut grab).unwrap();
     let ck = grab.0.unwrap();
@@ -426,6 +454,13 @@ fn config_files_reject_unknown_keys_and_bad_values() {
     .unwrap();
     let c = TrainConfig::load(&p).unwrap();
     assert!((c.noise.at(3000) - 0.1).abs() < 1e-12);
+    std::fs::write(&p, "noise_correlation = 1.0\n").unwrap();
+    assert!(
+        TrainConfig::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("noise_correlation")
+    );
     // The repository's configs all load.
     for w in ["round", "maze", "circuit1", "circuit2"] {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
