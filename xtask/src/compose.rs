@@ -64,7 +64,7 @@ pub struct ComposeArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Normalized)]
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Dictionary)]
     pub resolution: ResolutionArg,
     /// Seed of the visiting order.
     #[arg(long, default_value_t = 0)]
@@ -85,7 +85,7 @@ pub struct CrossvalArgs {
     pub seeds: u64,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Normalized)]
+    #[arg(long, value_enum, default_value_t = ResolutionArg::Dictionary)]
     pub resolution: ResolutionArg,
     /// KOMP budget of each composite's final compression.
     #[arg(long, default_value_t = 3.0)]

@@ -97,7 +97,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         runs: args.out.clone(),
         seeds: args.seeds,
         method: compose::MethodArg::Sequential,
-        resolution: compose::ResolutionArg::Normalized,
+        resolution: compose::ResolutionArg::Dictionary,
         eps: 3.0,
     })?;
     figures::figures(figures::FiguresArgs {

@@ -15,12 +15,15 @@ use crate::error::{Error, Result};
 pub enum Resolution {
     /// The learned density of visited states rho, as a count of visits.
     Learned,
-    /// The paper's proxy: the sum of kernels over each policy's own dictionary.
+    /// The paper's proxy: the sum of kernels over each policy's own dictionary, i.e. where the
+    /// policy placed atoms. The default: over 16 independently trained policy sets (`cargo
+    /// xtask train-all --seeds 16`, then `cargo xtask crossval --seeds 16`), composites kept
+    /// their components' skill in 345 of 448 (set, cell) pairs with it, against 295 for
+    /// [`Resolution::Learned`] and 276 for [`Resolution::Normalized`].
+    #[default]
     Dictionary,
     /// The learned density divided by its mass (the number of training steps): a probability
-    /// density, so a policy that trained longer does not outvote the others everywhere. The
-    /// default (measured: 27 of 28 skill cells in the cross-validation against 23 for counts).
-    #[default]
+    /// density, so a policy that trained longer does not outvote the others everywhere.
     Normalized,
 }
 
@@ -44,7 +47,7 @@ pub enum Method {
 pub struct ComposeOptions {
     /// How the weights are found. Default [`Method::Sequential`] (Algorithm 2).
     pub method: Method,
-    /// How conflicts are resolved. Default [`Resolution::Learned`].
+    /// How conflicts are resolved. Default [`Resolution::Dictionary`], the paper's proxy.
     pub resolution: Resolution,
     /// KOMP budget of the final compression. Default 3.0 (the training budget).
     pub eps: f64,
@@ -62,7 +65,7 @@ impl Default for ComposeOptions {
     fn default() -> Self {
         ComposeOptions {
             method: Method::Sequential,
-            resolution: Resolution::Learned,
+            resolution: Resolution::default(),
             eps: 3.0,
             seed: 0,
             ridge: 1e-9,
