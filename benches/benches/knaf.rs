@@ -39,7 +39,7 @@ fn bench_steps(c: &mut Criterion) {
     let mut group = c.benchmark_group("knaf_step");
     group.throughput(Throughput::Elements(1));
     group.measurement_time(Duration::from_secs(8));
-    for (target, eps, bw) in [(250usize, 0.005, 0.75), (1000, 0.002, 0.3)] {
+    for (target, eps, bw) in [(250usize, 0.005, 0.75), (1000, 0.002, 0.35)] {
         let base = grown(target, eps, bw);
         let order = base.model().model_order();
         eprintln!(

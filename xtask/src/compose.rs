@@ -280,6 +280,21 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// The composite cells of one policy set that keep their components' skill.
+fn skill_cells(set: &[Row]) -> usize {
+    PAPER_TABLE2
+        .iter()
+        .zip(set)
+        .filter(|((lab, _), _)| lab.contains('/'))
+        .map(|((lab, _), row)| {
+            lab.split('/')
+                .filter_map(|c| c.parse::<usize>().ok())
+                .filter(|w| row.rewards[w - 1] >= 1000.0)
+                .count()
+        })
+        .sum()
+}
+
 fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
     let n = sets.len() as f64;
     let mut csv = String::from("policy,round,maze,circuit2,circuit1\n");
@@ -350,6 +365,25 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
             "Cells counted above need all {} sets at 1000; counting each set's cells separately: {pairs_kept} of {}.",
             sets.len(),
             cells * sets.len()
+        );
+        let per_set: Vec<usize> = sets.iter().map(|s| skill_cells(s)).collect();
+        let all4 = PAPER_TABLE2.iter().position(|(lab, _)| *lab == "1/2/3/4");
+        let full = all4.map_or(0, |r| {
+            sets.iter()
+                .filter(|s| s[r].rewards.iter().all(|v| *v >= 1000.0))
+                .count()
+        });
+        let _ = writeln!(
+            md,
+            "Per set: {} of {cells} cells; {} of {} sets keep all {cells}; the 1/2/3/4 composite scores 1000 on all four worlds in {full} of {} sets.",
+            per_set
+                .iter()
+                .map(|k| k.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            per_set.iter().filter(|k| **k == cells).count(),
+            sets.len(),
+            sets.len(),
         );
     }
     sim2d::write_atomic(dir.join("crossval.csv"), csv.as_bytes())?;
