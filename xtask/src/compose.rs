@@ -51,6 +51,8 @@ pub enum ResolutionArg {
     Dictionary,
     /// The learned density divided by its mass (a probability density).
     Normalized,
+    /// The policy with the nearest atom (switching only).
+    Nearest,
 }
 
 /// Arguments of `cargo xtask compose`.
@@ -64,14 +66,19 @@ pub struct ComposeArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Dictionary)]
-    pub resolution: ResolutionArg,
+    /// Conflict resolution [default: dictionary].
+    #[arg(long, value_enum)]
+    pub resolution: Option<ResolutionArg>,
     /// Seed of the visiting order.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// KOMP budget of the final compression.
     #[arg(long, default_value_t = 3.0)]
     pub eps: f64,
+    /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
+    /// `ComposeOptions::ridge`).
+    #[arg(long, default_value_t = 1e-9)]
+    pub ridge: f64,
 }
 
 /// Arguments of `cargo xtask crossval`.
@@ -85,14 +92,30 @@ pub struct CrossvalArgs {
     pub seeds: u64,
     #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
     pub method: MethodArg,
-    #[arg(long, value_enum, default_value_t = ResolutionArg::Dictionary)]
-    pub resolution: ResolutionArg,
+    /// Conflict resolution [default: nearest for switching, dictionary otherwise].
+    #[arg(long, value_enum)]
+    pub resolution: Option<ResolutionArg>,
     /// KOMP budget of each composite's final compression.
     #[arg(long, default_value_t = 3.0)]
     pub eps: f64,
+    /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
+    /// `ComposeOptions::ridge`).
+    #[arg(long, default_value_t = 1e-9)]
+    pub ridge: f64,
 }
 
-fn options(method: MethodArg, resolution: ResolutionArg, seed: u64, eps: f64) -> ComposeOptions {
+fn options(
+    method: MethodArg,
+    resolution: Option<ResolutionArg>,
+    seed: u64,
+    eps: f64,
+    ridge: f64,
+) -> ComposeOptions {
+    let resolution = resolution.unwrap_or(if method == MethodArg::Switching {
+        ResolutionArg::Nearest
+    } else {
+        ResolutionArg::Dictionary
+    });
     ComposeOptions::default()
         .method(match method {
             MethodArg::LeastSquares => Method::LeastSquares,
@@ -103,9 +126,11 @@ fn options(method: MethodArg, resolution: ResolutionArg, seed: u64, eps: f64) ->
             ResolutionArg::Learned => Resolution::Learned,
             ResolutionArg::Dictionary => Resolution::Dictionary,
             ResolutionArg::Normalized => Resolution::Normalized,
+            ResolutionArg::Nearest => Resolution::Nearest,
         })
         .seed(seed)
         .eps(eps)
+        .ridge(ridge)
 }
 
 pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
@@ -123,7 +148,13 @@ pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
     let start = Instant::now();
     let composite = compose::compose(
         &models,
-        &options(args.method, args.resolution, args.seed, args.eps),
+        &options(
+            args.method,
+            args.resolution,
+            args.seed,
+            args.eps,
+            args.ridge,
+        ),
     )
     .with_context(|| format!("composing {:?}", args.policies))?;
     let ms = start.elapsed().as_secs_f64() * 1e3;
@@ -251,7 +282,7 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    let opts = options(args.method, args.resolution, 0, args.eps);
+    let opts = options(args.method, args.resolution, 0, args.eps, args.ridge);
     let mut sets = Vec::new();
     for k in 0..args.seeds {
         let dir = if args.seeds == 1 {
@@ -268,7 +299,12 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
             .collect::<Result<_>>()?;
         let rows = crossval_set(&dir, &policies, &opts, args.method == MethodArg::Switching)?;
         if k == 0 {
-            draw_composite(&args.runs, &policies, &opts)?;
+            draw_composite(
+                &args.runs,
+                &policies,
+                &opts,
+                args.method == MethodArg::Switching,
+            )?;
         }
         sets.push(rows);
     }
@@ -391,29 +427,53 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
     Ok(())
 }
 
-/// The 1/2/3/4 composite's test drive on each world, and its atoms in a 2-D projection.
-fn draw_composite(dir: &Path, policies: &[PolicyFile], opts: &ComposeOptions) -> Result<()> {
+/// The 1/2/3/4 composite's test drive on each world, and its atoms in a 2-D projection; with
+/// `switching`, the switching controller's drives instead (it has no atoms of its own).
+fn draw_composite(
+    dir: &Path,
+    policies: &[PolicyFile],
+    opts: &ComposeOptions,
+    switching: bool,
+) -> Result<()> {
     let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
-    let composite = compose::compose(&models, opts)?;
     let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
         .map(|c| c.sim)
         .unwrap_or_default();
     let pics = dir.join("pictures");
     std::fs::create_dir_all(&pics)?;
+    if switching {
+        let sw = compose::Switching::new(
+            models.iter().map(|m| (*m).clone()).collect(),
+            opts.resolution,
+        )?;
+        return draw_drives(&pics, &sim, &sw, "switching");
+    }
+    let composite = compose::compose(&models, opts)?;
+    draw_drives(&pics, &sim, &composite, "composite")?;
+    crate::atoms::write_atoms_svg(&pics.join("atoms-1-2-3-4.svg"), &models, &composite)?;
+    Ok(())
+}
+
+/// `c`'s 1,000-step test drive in every world, as pictures/<what>-1-2-3-4-<world>.svg.
+fn draw_drives<C: knaf::Controller>(
+    pics: &Path,
+    sim: &knaf::SimSettings,
+    c: &C,
+    what: &str,
+) -> Result<()> {
     for world in WORLDS {
-        let mut env = make_env(&world_file(world), &sim, 0)?;
-        let r = knaf::evaluate(&composite, &mut env, 1000, 0)?;
+        let mut env = make_env(&world_file(world), sim, 0)?;
+        let r = knaf::evaluate(c, &mut env, 1000, 0)?;
         let title = format!(
-            "composite 1/2/3/4 in {world}: reward {:.0}, {} crashes",
+            "{what} 1/2/3/4 in {world}: reward {:.0}, {} crashes",
             r.reward, r.crashes
         );
         crate::train::write_test_drive(
             &world_file(world),
             &r,
             &title,
-            &pics.join(format!("composite-1-2-3-4-{world}.svg")),
+            &pics.join(format!("{what}-1-2-3-4-{world}.svg")),
         )?;
     }
-    crate::atoms::write_atoms_svg(&pics.join("atoms-1-2-3-4.svg"), &models, &composite)?;
     Ok(())
 }

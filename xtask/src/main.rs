@@ -97,8 +97,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         runs: args.out.clone(),
         seeds: args.seeds,
         method: compose::MethodArg::Sequential,
-        resolution: compose::ResolutionArg::Dictionary,
+        resolution: None,
         eps: 3.0,
+        ridge: 1e-9,
     })?;
     figures::figures(figures::FiguresArgs {
         seeds: 10,

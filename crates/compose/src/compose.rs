@@ -25,6 +25,12 @@ pub enum Resolution {
     /// The learned density divided by its mass (the number of training steps): a probability
     /// density, so a policy that trained longer does not outvote the others everywhere.
     Normalized,
+    /// The policy with the nearest atom: max_n k(d_n, s) over each policy's own dictionary.
+    /// For [`Switching`](crate::Switching) only, where it is the best rule measured (408 of
+    /// 448 skill pairs over 16 policy sets, against 382 for the dictionary proxy). It cannot
+    /// resolve conflicts at pooled atoms, where every atom is its own nearest atom, so
+    /// [`compose`] rejects it.
+    Nearest,
 }
 
 /// How the composite's weights are found.
@@ -32,9 +38,9 @@ pub enum Resolution {
 pub enum Method {
     /// Algorithm 2: visit the pooled atoms in seeded random order; where the atom's own policy
     /// has the highest density, set Pi <- Pi + (f_i(s) - Pi(s)) k(s, .); then KOMP. With
-    /// [`ComposeOptions::refine`] the weights are then solved so that Pi interpolates each
-    /// winning atom's own policy exactly, the paper's stated goal and the limit of repeating
-    /// the loop (each repetition is a Gauss-Seidel sweep on K W = Y).
+    /// [`ComposeOptions::refine`] the weights are then solved so that Pi fits each winning
+    /// atom's own policy, the paper's stated goal and (at a vanishing ridge) the limit of
+    /// repeating the loop (each repetition is a Gauss-Seidel sweep on K W = Y).
     #[default]
     Sequential,
     /// The authors' first approach: a least-squares interpolation of every policy at all of
@@ -53,7 +59,12 @@ pub struct ComposeOptions {
     pub eps: f64,
     /// Seed of the visiting order. Default 0.
     pub seed: u64,
-    /// Ridge added to the Gram matrix by the solving methods. Default 1e-9.
+    /// Ridge added to the Gram matrix by the solving methods (kernel ridge regression; the
+    /// kernel is 1 on the diagonal). Default 1e-9: an exact interpolant, so that composing one
+    /// policy gives it back. Winning atoms of different policies can lie close together with
+    /// different targets, and the exact interpolant then swings between them; a larger ridge
+    /// smooths it at the price of shrinking every value a little. Measured over 16 policy sets
+    /// (skill pairs of 448): 345 at 1e-9, 346 at 1e-4, 365 at 1e-2, 360 at 1e-1.
     pub ridge: f64,
     /// After Algorithm 2's single pass, solve for the interpolating weights on its dictionary
     /// (one Cholesky solve). Default true; false is the paper's loop exactly, which leaves the
@@ -99,6 +110,13 @@ impl ComposeOptions {
         self.refine = refine;
         self
     }
+    /// Sets the ridge of the solves.
+    #[must_use]
+    pub fn ridge(mut self, ridge: f64) -> Self {
+        self.ridge = ridge;
+        self
+    }
+
     /// Sets the seed.
     #[must_use]
     pub fn seed(mut self, seed: u64) -> Self {
@@ -111,6 +129,15 @@ impl ComposeOptions {
             return Err(Error::Parameter {
                 what: "eps",
                 message: format!("must be finite and >= 0, got {}", self.eps),
+            });
+        }
+        if self.method == Method::Sequential && self.resolution == Resolution::Nearest {
+            return Err(Error::Parameter {
+                what: "resolution",
+                message: "Nearest cannot resolve conflicts at pooled atoms (each atom is its own \
+                          nearest atom); use it with the Switching controller, and Dictionary, \
+                          Learned or Normalized to compose"
+                    .into(),
             });
         }
         if !(self.ridge.is_finite() && self.ridge > 0.0) {
@@ -129,6 +156,7 @@ pub fn density(p: &Knaf, s: &[f64], resolution: Resolution) -> f64 {
         Resolution::Learned => p.density().value(s),
         Resolution::Dictionary => p.proxy_density(s),
         Resolution::Normalized => p.density().value(s) / p.density().mass().max(1.0),
+        Resolution::Nearest => p.expansion().max_similarity(s),
     }
 }
 

@@ -184,3 +184,50 @@ fn mismatched_policies_are_named_errors() {
         Err(Error::Parameter { .. })
     ));
 }
+
+/// Nearest picks the policy whose own atom is closest to the state, even where another policy's
+/// dictionary-sum proxy is larger; compose rejects it (every pooled atom is its own nearest).
+#[test]
+fn nearest_switches_to_the_closest_atom_and_compose_rejects_it() {
+    let a = policy(1.0, 0.25, 2);
+    let b = policy(4.0, -0.25, 3);
+    let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Nearest).unwrap();
+    let mut checked = 0;
+    for (owner, p) in [&a, &b].into_iter().enumerate() {
+        for (atom, _) in p.expansion().iter() {
+            // An atom is its own nearest atom (similarity 1), unless the other policy has
+            // an atom at the very same place.
+            let other = if owner == 0 { &b } else { &a };
+            if other.expansion().max_similarity(atom) < 1.0 {
+                assert_eq!(sw.choose(atom), owner);
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 20, "too few atoms checked: {checked}");
+    // A policy overlapping a: at one of its atoms inside a's crowd, the proxy prefers a but
+    // the nearest atom is its own.
+    let b = policy(1.5, -0.25, 3);
+    let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Nearest).unwrap();
+    let mut found = false;
+    for (atom, _) in b.expansion().iter() {
+        let near_a = a.expansion().max_similarity(atom);
+        if a.proxy_density(atom) > b.proxy_density(atom) && near_a < 0.99 {
+            assert_eq!(sw.choose(atom), 1);
+            let proxy = Switching::new(vec![a.clone(), b.clone()], Resolution::Dictionary).unwrap();
+            assert_eq!(proxy.choose(atom), 0);
+            found = true;
+            break;
+        }
+    }
+    let err = compose(
+        &[&a, &b],
+        &ComposeOptions::default().resolution(Resolution::Nearest),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("Nearest"), "{err}");
+    assert!(
+        found,
+        "no state where the proxy and the nearest atom disagree"
+    );
+}

@@ -399,6 +399,17 @@ impl<K: Kernel> Expansion<K> {
         total
     }
 
+    /// max_n k(d_n, x): how close the nearest atom is, in kernel terms (0 for no atoms).
+    /// Allocation-free, O(N d).
+    pub fn max_similarity(&self, x: &[f64]) -> f64 {
+        assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
+        let mut best = 0.0f64;
+        self.for_each_similarity_chunk(x, |_, s| {
+            best = s.iter().copied().fold(best, f64::max);
+        });
+        best
+    }
+
     /// The Gram matrix K_ij = k(d_i, d_j) (N x N). O(N^2 d).
     pub fn gram(&self) -> faer::Mat<f64> {
         let n = self.len();

@@ -157,6 +157,16 @@ fn norm_density_shrink_and_removal() {
     let x = [0.1, -0.2, 0.3];
     let dens: f64 = atoms.iter().map(|a| f.kernel().similarity(&x, a)).sum();
     assert!((f.density(&x) - dens).abs() < 1e-13);
+    // The nearest atom, over more than one 128-atom chunk.
+    let g = random_expansion(13, 300, 3, 2, 0.8, 1.0);
+    for q in [x, [1.0, 0.5, -0.7], [9.0, 9.0, 9.0]] {
+        let want = atoms_of(&g)
+            .iter()
+            .map(|a| g.kernel().similarity(&q, a))
+            .fold(0.0, f64::max);
+        assert_eq!(g.max_similarity(&q), want);
+    }
+    assert_eq!(g.max_similarity(g.atom(250)), 1.0);
     let before = f.eval(&x);
     f.scale_weights(0.5);
     let after = f.eval(&x);
