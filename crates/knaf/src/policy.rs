@@ -65,8 +65,31 @@ impl Checkpoint {
         )?)
     }
 
-    /// Reads a checkpoint.
+    /// Reads a checkpoint. Only the current payload version resumes: version 1 did not hold
+    /// the exploration-noise state, and reading it as version 2 would misplace every field.
     pub fn load(path: &Path) -> Result<Self> {
-        Ok(rkhs::file::load(path, CHECKPOINT_KIND, CHECKPOINT_VERSION)?.0)
+        let bytes = std::fs::read(path).map_err(|source| rkhs::Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let bad = |problem| rkhs::Error::BadFile {
+            path: path.to_path_buf(),
+            problem,
+        };
+        let (header, _) = rkhs::file::split(&bytes).map_err(bad)?;
+        if header.kind == CHECKPOINT_KIND && header.version < CHECKPOINT_VERSION {
+            return Err(bad(rkhs::FileProblem::Invalid(format!(
+                "checkpoint format version {} predates this build's version {CHECKPOINT_VERSION} \
+                 (which also saves the exploration-noise state) and cannot be resumed; train \
+                 again, or start from the run's policy.knaf with --init",
+                header.version
+            )))
+            .into());
+        }
+        Ok(
+            rkhs::file::decode(&bytes, CHECKPOINT_KIND, CHECKPOINT_VERSION)
+                .map_err(bad)?
+                .0,
+        )
     }
 }

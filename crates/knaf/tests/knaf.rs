@@ -388,6 +388,19 @@ fn bad_policy_files_are_clear_errors() {
             "expected {want:?} in {e:?}"
         );
     }
+    // A version-1 checkpoint (before the noise state was saved) is refused by name, not
+    // misread: here any payload under the version-1 header.
+    let old = dir.join("old-checkpoint.knaf");
+    std::fs::write(
+        &old,
+        rkhs::file::encode(knaf::CHECKPOINT_KIND, 1, &m).unwrap(),
+    )
+    .unwrap();
+    let e = Checkpoint::load(&old).unwrap_err().to_string();
+    assert!(
+        e.contains("old-checkpoint.knaf") && e.contains("version 1 predates"),
+        "{e}"
+    );
     let e = PolicyFile::load(&dir.join("missing.knaf"))
         .unwrap_err()
         .to_string();
