@@ -83,11 +83,12 @@ impl SimCache {
         (self.valid && self.sims.len() == n && self.state == s).then_some(&self.sims[..])
     }
 
-    /// Takes `sims` as the row of state `s`, giving the old buffer back in its place.
-    fn store(&mut self, s: &[f64], sims: &mut Vec<f64>) {
+    /// Computes and keeps the row of state `s` against `f`'s dictionary.
+    fn fill(&mut self, f: &SparseExpansion<Gaussian>, s: &[f64]) {
+        self.sims.resize(f.len(), 0.0);
+        f.similarities_into(s, &mut self.sims);
         self.state.clear();
         self.state.extend_from_slice(s);
-        std::mem::swap(&mut self.sims, sims);
         self.valid = true;
     }
 }
@@ -337,9 +338,7 @@ impl Knaf {
         let mut sc = std::mem::take(&mut self.scratch);
         sc.out.resize(m, 0.0);
         if sc.cache.get(s, n).is_none() {
-            sc.sims.resize(n, 0.0);
-            self.f.similarities_into(s, &mut sc.sims);
-            sc.cache.store(s, &mut sc.sims);
+            sc.cache.fill(&self.f, s);
         }
         self.f.eval_from_similarities(&sc.cache.sims, &mut sc.out);
         self.clip_policy(&sc.out, out);
@@ -449,13 +448,9 @@ impl Knaf {
             0.0
         } else {
             // Same bits as eval_into; the row is kept for acting at s' next.
-            sc.cache.sims.resize(n, 0.0);
-            self.f.similarities_into(s_next, &mut sc.cache.sims);
+            sc.cache.fill(&self.f, s_next);
             self.f
                 .eval_from_similarities(&sc.cache.sims, &mut sc.out_next);
-            sc.cache.state.clear();
-            sc.cache.state.extend_from_slice(s_next);
-            sc.cache.valid = true;
             sc.out_next[0]
         };
         let y = r + rates.gamma * v_next;
