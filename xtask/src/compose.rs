@@ -33,6 +33,8 @@ pub const PAPER_TABLE2: [(&str, [i64; 4]); 15] = [
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
+    /// The policies mixed by density (tilted by value) at every pooled atom, then interpolated.
+    Blend,
     /// Algorithm 2, refined to the exact interpolant of its winning atoms.
     Sequential,
     /// Algorithm 2 exactly as the paper's loop (one pass, no refinement).
@@ -64,21 +66,24 @@ pub struct ComposeArgs {
     /// Output policy file.
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
+    #[arg(long, value_enum, default_value_t = MethodArg::Blend)]
     pub method: MethodArg,
     /// Conflict resolution [default: dictionary].
     #[arg(long, value_enum)]
     pub resolution: Option<ResolutionArg>,
-    /// Seed of the visiting order.
+    /// Seed of the visiting order (`--method sequential` and `single-pass` only).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// KOMP budget of the final compression.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = ComposeOptions::default().eps)]
     pub eps: f64,
     /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
     /// `ComposeOptions::ridge`).
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(long, default_value_t = ComposeOptions::default().ridge)]
     pub ridge: f64,
+    /// Temperature T of the blend's shares rho exp(V / T) (`inf`: by density alone).
+    #[arg(long, default_value_t = ComposeOptions::default().temperature)]
+    pub temperature: f64,
 }
 
 /// Arguments of `cargo xtask crossval`.
@@ -90,18 +95,21 @@ pub struct CrossvalArgs {
     /// Independently trained policy sets to average over.
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
-    #[arg(long, value_enum, default_value_t = MethodArg::Sequential)]
+    #[arg(long, value_enum, default_value_t = MethodArg::Blend)]
     pub method: MethodArg,
     /// Conflict resolution [default: nearest for switching, dictionary otherwise].
     #[arg(long, value_enum)]
     pub resolution: Option<ResolutionArg>,
     /// KOMP budget of each composite's final compression.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = ComposeOptions::default().eps)]
     pub eps: f64,
     /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
     /// `ComposeOptions::ridge`).
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(long, default_value_t = ComposeOptions::default().ridge)]
     pub ridge: f64,
+    /// Temperature T of the blend's shares rho exp(V / T) (`inf`: by density alone).
+    #[arg(long, default_value_t = ComposeOptions::default().temperature)]
+    pub temperature: f64,
 }
 
 fn options(
@@ -109,7 +117,7 @@ fn options(
     resolution: Option<ResolutionArg>,
     seed: u64,
     eps: f64,
-    ridge: f64,
+    (ridge, temperature): (f64, f64),
 ) -> ComposeOptions {
     let resolution = resolution.unwrap_or(if method == MethodArg::Switching {
         ResolutionArg::Nearest
@@ -118,8 +126,11 @@ fn options(
     });
     ComposeOptions::default()
         .method(match method {
+            MethodArg::Blend => Method::Blend,
             MethodArg::LeastSquares => Method::LeastSquares,
-            _ => Method::Sequential,
+            MethodArg::Sequential | MethodArg::SinglePass | MethodArg::Switching => {
+                Method::Sequential
+            }
         })
         .refine(method != MethodArg::SinglePass)
         .resolution(match resolution {
@@ -131,6 +142,7 @@ fn options(
         .seed(seed)
         .eps(eps)
         .ridge(ridge)
+        .temperature(temperature)
 }
 
 pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
@@ -153,7 +165,7 @@ pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
             args.resolution,
             args.seed,
             args.eps,
-            args.ridge,
+            (args.ridge, args.temperature),
         ),
     )
     .with_context(|| format!("composing {:?}", args.policies))?;
@@ -221,9 +233,24 @@ fn crossval_set(
     let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
         .map(|c| c.sim)
         .unwrap_or_default();
-    subsets()
+    // Compose one subset at a time so that each compose time is measured alone (compose runs
+    // its two independent halves on two threads), then test them all in parallel.
+    let subsets = subsets();
+    let mut composites = Vec::with_capacity(subsets.len());
+    for s in &subsets {
+        let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
+        composites.push(if switching || models.len() == 1 {
+            None
+        } else {
+            let start = Instant::now();
+            let c = compose::compose(&models, opts)?;
+            Some((c, start.elapsed().as_secs_f64() * 1e3))
+        });
+    }
+    subsets
         .par_iter()
-        .map(|s| {
+        .zip(composites)
+        .map(|(s, composite)| {
             let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
             if switching {
                 let sw = compose::Switching::new(
@@ -242,13 +269,7 @@ fn crossval_set(
                     compose_ms: 0.0,
                 });
             }
-            let start = Instant::now();
-            let composite = if models.len() == 1 {
-                models[0].clone()
-            } else {
-                compose::compose(&models, opts)?
-            };
-            let compose_ms = start.elapsed().as_secs_f64() * 1e3;
+            let (composite, compose_ms) = composite.unwrap_or_else(|| (models[0].clone(), 0.0));
             let mut rewards = [0.0; 4];
             for (w, world) in WORLDS.iter().enumerate() {
                 let mut env = make_env(&world_file(world), &sim, 0)?;
@@ -282,7 +303,13 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
     if args.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    let opts = options(args.method, args.resolution, 0, args.eps, args.ridge);
+    let opts = options(
+        args.method,
+        args.resolution,
+        0,
+        args.eps,
+        (args.ridge, args.temperature),
+    );
     let mut sets = Vec::new();
     for k in 0..args.seeds {
         let dir = if args.seeds == 1 {
@@ -423,6 +450,16 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
         );
     }
     sim2d::write_atomic(dir.join("crossval.csv"), csv.as_bytes())?;
+    if sets.len() > 1 {
+        let mut per = String::from("set,policy,round,maze,circuit2,circuit1\n");
+        for (k, set) in sets.iter().enumerate() {
+            for ((lab, _), row) in PAPER_TABLE2.iter().zip(set) {
+                let cells: Vec<String> = row.rewards.iter().map(|v| v.to_string()).collect();
+                let _ = writeln!(per, "{k},{lab},{}", cells.join(","));
+            }
+        }
+        sim2d::write_atomic(dir.join("crossval-sets.csv"), per.as_bytes())?;
+    }
     sim2d::write_atomic(dir.join("crossval.md"), md.as_bytes())?;
     Ok(())
 }

@@ -96,10 +96,11 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     compose::crossval(compose::CrossvalArgs {
         runs: args.out.clone(),
         seeds: args.seeds,
-        method: compose::MethodArg::Sequential,
+        method: compose::MethodArg::Blend,
         resolution: None,
-        eps: 3.0,
-        ridge: 1e-9,
+        eps: ::compose::ComposeOptions::default().eps,
+        ridge: ::compose::ComposeOptions::default().ridge,
+        temperature: ::compose::ComposeOptions::default().temperature,
     })?;
     figures::figures(figures::FiguresArgs {
         seeds: 10,

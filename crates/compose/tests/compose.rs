@@ -69,7 +69,7 @@ fn composing_one_policy_returns_it_within_the_budget() {
         "the test policy should have a real dictionary: {}",
         p.model_order()
     );
-    for method in [Method::Sequential, Method::LeastSquares] {
+    for method in [Method::Blend, Method::Sequential, Method::LeastSquares] {
         let eps = 0.5;
         let c = compose(&[&p], &ComposeOptions::default().method(method).eps(eps)).unwrap();
         let d = distance_sq(c.expansion(), p.expansion());
@@ -88,7 +88,10 @@ fn where_a_policy_dominates_the_composite_acts_like_it() {
     for (refine, tol) in [(true, 0.02), (false, 0.05)] {
         let c = compose(
             &[&a, &b],
-            &ComposeOptions::default().refine(refine).eps(1e-3),
+            &ComposeOptions::default()
+                .method(Method::Sequential)
+                .refine(refine)
+                .eps(1e-3),
         )
         .unwrap();
         let mut checked = 0;
@@ -123,7 +126,10 @@ fn composition_is_deterministic_for_a_seed() {
     let b = policy(2.0, -0.25, 5);
     let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
     // The visiting order matters for the paper's single pass.
-    let o = ComposeOptions::default().seed(7).refine(false);
+    let o = ComposeOptions::default()
+        .method(Method::Sequential)
+        .seed(7)
+        .refine(false);
     let x = compose(&[&a, &b], &o).unwrap();
     let y = compose(&[&a, &b], &o).unwrap();
     assert!(enc(&x) == enc(&y));
@@ -145,6 +151,81 @@ fn composition_is_deterministic_for_a_seed() {
         let x = [1.5, 1.5, 1.5];
         assert!((p.value(&x) - q.value(&x)).abs() < 1e-6 * (1.0 + p.value(&x).abs()));
     }
+}
+
+/// The blend fits, at every pooled atom, the policies' whole outputs mixed by their shares; where
+/// one policy has (nearly) all the share, the composite acts like it.
+#[test]
+fn the_blend_is_the_shares_mixture_at_every_pooled_atom() {
+    let a = policy(1.0, 0.25, 2);
+    let b = policy(2.0, -0.25, 3);
+    let (pa, pb) = (&a, &b);
+    for t in [f64::INFINITY, 100.0, 0.5] {
+        let opts = ComposeOptions::default().temperature(t).eps(0.0);
+        let c = compose(&[pa, pb], &opts).unwrap();
+        assert_eq!(c.model_order(), a.model_order() + b.model_order());
+        let (mut both, mut dominated) = (0, 0);
+        for (atom, _) in a.expansion().iter().chain(b.expansion().iter()) {
+            let g = compose::shares(&[pa, pb], atom, &opts);
+            assert!((g[0] + g[1] - 1.0).abs() < 1e-12 && g.iter().all(|x| *x >= 0.0));
+            let (fa, fb) = (a.expansion().eval(atom), b.expansion().eval(atom));
+            let got = c.expansion().eval(atom);
+            for o in 0..got.len() {
+                let want = g[0] * fa[o] + g[1] * fb[o];
+                assert!(
+                    (got[o] - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                    "T {t}, output {o}: {} vs the mixture {want}",
+                    got[o]
+                );
+            }
+            if g[0].min(g[1]) > 0.2 {
+                both += 1;
+            }
+            for (i, p) in [pa, pb].into_iter().enumerate() {
+                if g[i] > 0.99 {
+                    let (want, got) = (p.policy(atom)[0], c.policy(atom)[0]);
+                    assert!((want - got).abs() <= 0.01, "{got} vs {want}");
+                    dominated += 1;
+                }
+            }
+        }
+        assert!(
+            both > 10,
+            "T {t}: the policies should overlap: {both} atoms"
+        );
+        assert!(
+            dominated > 10,
+            "T {t}: too few dominated atoms: {dominated}"
+        );
+    }
+    // A lower temperature shifts the shares toward the policy that expects more reward.
+    let x = [1.5, 1.5, 1.5];
+    let hi = usize::from(b.value(&x) > a.value(&x));
+    let s = |t: f64| compose::shares(&[pa, pb], &x, &ComposeOptions::default().temperature(t));
+    assert!(
+        s(0.5)[hi] > s(f64::INFINITY)[hi] + 0.01,
+        "{:?} vs {:?}",
+        s(0.5),
+        s(f64::INFINITY)
+    );
+}
+
+/// The blend does not depend on the seed (it visits no order) or on the number of threads.
+#[test]
+fn the_blend_is_the_same_on_any_number_of_threads() {
+    let a = policy(1.0, 0.25, 4);
+    let b = policy(2.0, -0.25, 5);
+    let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
+    let run = |threads: usize, seed: u64| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| compose(&[&a, &b], &ComposeOptions::default().seed(seed)).unwrap())
+    };
+    let one = enc(&run(1, 0));
+    assert!(one == enc(&run(4, 0)));
+    assert!(one == enc(&run(2, 9)));
 }
 
 #[test]
@@ -179,10 +260,20 @@ fn mismatched_policies_are_named_errors() {
         compose(&[], &ComposeOptions::default()),
         Err(Error::Empty)
     ));
-    assert!(matches!(
-        compose(&[&a], &ComposeOptions::default().eps(f64::NAN)),
-        Err(Error::Parameter { .. })
-    ));
+    for (opts, what) in [
+        (ComposeOptions::default().eps(f64::NAN), "eps"),
+        (ComposeOptions::default().ridge(0.0), "ridge"),
+        (ComposeOptions::default().temperature(0.0), "temperature"),
+        (
+            ComposeOptions::default().temperature(f64::NAN),
+            "temperature",
+        ),
+    ] {
+        match compose(&[&a], &opts) {
+            Err(Error::Parameter { what: w, .. }) => assert_eq!(w, what),
+            other => panic!("expected a {what} error, got {other:?}"),
+        }
+    }
 }
 
 /// Nearest picks the policy whose own atom is closest to the state, even where another policy's
