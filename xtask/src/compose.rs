@@ -488,6 +488,9 @@ fn draw_composite(
     let composite = compose::compose(&models, opts)?;
     draw_drives(&pics, &sim, &composite, "composite")?;
     crate::atoms::write_atoms_svg(&pics.join("atoms-1-2-3-4.svg"), &models, &composite)?;
+    if opts.method == Method::Blend {
+        crate::atoms::write_shares_svg(&pics.join("shares-1-2-3-4.svg"), &models, opts)?;
+    }
     Ok(())
 }
 
