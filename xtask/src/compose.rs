@@ -43,6 +43,40 @@ pub enum MethodArg {
     LeastSquares,
     /// No merging: act with the densest policy.
     Switching,
+    /// No merging: the blend's mixture of the policies' actions, evaluated at run time.
+    Mixture,
+}
+
+/// A controller that acts with several policies without merging them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Runtime {
+    Switching,
+    Mixture,
+}
+
+impl Runtime {
+    fn of(method: MethodArg) -> Option<Runtime> {
+        match method {
+            MethodArg::Switching => Some(Runtime::Switching),
+            MethodArg::Mixture => Some(Runtime::Mixture),
+            _ => None,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Runtime::Switching => "switching",
+            Runtime::Mixture => "mixture",
+        }
+    }
+
+    fn build(self, models: &[&Knaf], opts: &ComposeOptions) -> Result<Box<dyn knaf::Controller>> {
+        let owned: Vec<Knaf> = models.iter().map(|m| (*m).clone()).collect();
+        Ok(match self {
+            Runtime::Switching => Box::new(compose::Switching::new(owned, opts.resolution)?),
+            Runtime::Mixture => Box::new(compose::Mixture::new(owned, *opts)?),
+        })
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -128,6 +162,7 @@ fn options(
         .method(match method {
             MethodArg::Blend => Method::Blend,
             MethodArg::LeastSquares => Method::LeastSquares,
+            MethodArg::Mixture => Method::Blend,
             MethodArg::Sequential | MethodArg::SinglePass | MethodArg::Switching => {
                 Method::Sequential
             }
@@ -152,9 +187,10 @@ pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
         .map(|p| PolicyFile::load(p))
         .collect::<knaf::Result<_>>()?;
     let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
-    if args.method == MethodArg::Switching {
+    if let Some(r) = Runtime::of(args.method) {
         bail!(
-            "switching does not merge policies into one file; use `cargo xtask crossval --method switching` to test it"
+            "{0} does not merge policies into one file; use `cargo xtask crossval --method {0}` to test it",
+            r.name()
         );
     }
     let start = Instant::now();
@@ -226,7 +262,7 @@ fn crossval_set(
     dir: &Path,
     policies: &[PolicyFile],
     opts: &ComposeOptions,
-    switching: bool,
+    runtime: Option<Runtime>,
 ) -> Result<Vec<Row>> {
     let comp_dir = dir.join("composites");
     std::fs::create_dir_all(&comp_dir)?;
@@ -239,7 +275,7 @@ fn crossval_set(
     let mut composites = Vec::with_capacity(subsets.len());
     for s in &subsets {
         let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
-        composites.push(if switching || models.len() == 1 {
+        composites.push(if runtime.is_some() || models.len() == 1 {
             None
         } else {
             let start = Instant::now();
@@ -252,15 +288,12 @@ fn crossval_set(
         .zip(composites)
         .map(|(s, composite)| {
             let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
-            if switching {
-                let sw = compose::Switching::new(
-                    models.iter().map(|m| (*m).clone()).collect(),
-                    opts.resolution,
-                )?;
+            if let Some(r) = runtime {
+                let c = r.build(&models, opts)?;
                 let mut rewards = [0.0; 4];
                 for (w, world) in WORLDS.iter().enumerate() {
                     let mut env = make_env(&world_file(world), &sim, 0)?;
-                    rewards[w] = knaf::evaluate(&sw, &mut env, 1000, 0)?.reward;
+                    rewards[w] = knaf::evaluate(&*c, &mut env, 1000, 0)?.reward;
                 }
                 let order = models.iter().map(|m| m.model_order()).sum();
                 return Ok(Row {
@@ -324,14 +357,9 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
                 PolicyFile::load(&p).with_context(|| format!("crossval needs trained policies (run `cargo xtask train-all --out {}` first)", args.runs.display()))
             })
             .collect::<Result<_>>()?;
-        let rows = crossval_set(&dir, &policies, &opts, args.method == MethodArg::Switching)?;
+        let rows = crossval_set(&dir, &policies, &opts, Runtime::of(args.method))?;
         if k == 0 {
-            draw_composite(
-                &args.runs,
-                &policies,
-                &opts,
-                args.method == MethodArg::Switching,
-            )?;
+            draw_composite(&args.runs, &policies, &opts, Runtime::of(args.method))?;
         }
         sets.push(rows);
     }
@@ -465,12 +493,12 @@ fn write_tables(dir: &Path, sets: &[Vec<Row>]) -> Result<()> {
 }
 
 /// The 1/2/3/4 composite's test drive on each world, and its atoms in a 2-D projection; with
-/// `switching`, the switching controller's drives instead (it has no atoms of its own).
+/// a `runtime` controller, its drives instead (it has no atoms of its own).
 fn draw_composite(
     dir: &Path,
     policies: &[PolicyFile],
     opts: &ComposeOptions,
-    switching: bool,
+    runtime: Option<Runtime>,
 ) -> Result<()> {
     let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
     let sim = toml::from_str::<TrainConfig>(&policies[0].provenance.config)
@@ -478,12 +506,9 @@ fn draw_composite(
         .unwrap_or_default();
     let pics = dir.join("pictures");
     std::fs::create_dir_all(&pics)?;
-    if switching {
-        let sw = compose::Switching::new(
-            models.iter().map(|m| (*m).clone()).collect(),
-            opts.resolution,
-        )?;
-        return draw_drives(&pics, &sim, &sw, "switching");
+    if let Some(r) = runtime {
+        let c = r.build(&models, opts)?;
+        return draw_drives(&pics, &sim, &*c, r.name());
     }
     let composite = compose::compose(&models, opts)?;
     draw_drives(&pics, &sim, &composite, "composite")?;
@@ -495,7 +520,7 @@ fn draw_composite(
 }
 
 /// `c`'s 1,000-step test drive in every world, as pictures/<what>-1-2-3-4-<world>.svg.
-fn draw_drives<C: knaf::Controller>(
+fn draw_drives<C: knaf::Controller + ?Sized>(
     pics: &Path,
     sim: &knaf::SimSettings,
     c: &C,

@@ -19,7 +19,7 @@
 //!   Densities come from the dictionary proxy (default), the learned rho as a count, or rho as
 //!   a probability density ([`Resolution`]).
 //! - [`Switching`]: the no-merge baseline, acting with the densest policy (by default the one
-//!   with the nearest atom).
+//!   with the nearest atom); [`Mixture`]: the blend evaluated at run time instead of merged.
 #![warn(missing_docs)]
 
 mod compose;
@@ -28,4 +28,4 @@ mod switching;
 
 pub use compose::{ComposeOptions, Method, Resolution, check_compatible, compose, density, shares};
 pub use error::{Error, Result};
-pub use switching::Switching;
+pub use switching::{Mixture, Switching};

@@ -1,7 +1,7 @@
 //! Composition: identity on one policy, agreement where a policy dominates, determinism,
 //! mismatch errors.
 
-use compose::{ComposeOptions, Error, Method, Resolution, Switching, compose};
+use compose::{ComposeOptions, Error, Method, Mixture, Resolution, Switching, compose};
 use knaf::{Controller, Knaf, Rates};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -208,6 +208,57 @@ fn the_blend_is_the_shares_mixture_at_every_pooled_atom() {
         s(0.5),
         s(f64::INFINITY)
     );
+}
+
+/// The run-time mixture acts with the share-weighted sum of the unclipped policies, clipped; of
+/// one policy it is that policy.
+#[test]
+fn the_mixture_mixes_the_actions_by_their_shares() {
+    let a = policy(1.0, 0.25, 2);
+    let b = policy(2.0, -0.25, 3);
+    let opts = ComposeOptions::default();
+    let mix = Mixture::new(vec![a.clone(), b.clone()], opts).unwrap();
+    let alone = Mixture::new(vec![a.clone()], opts).unwrap();
+    let mut r = ChaCha8Rng::seed_from_u64(11);
+    let (mut out, mut one, mut mixed) = ([0.0], [0.0], 0);
+    for _ in 0..200 {
+        let s: Vec<f64> = (0..3).map(|_| r.random_range(0.0..3.0)).collect();
+        let g = compose::shares(&[&a, &b], &s, &opts);
+        assert_eq!(g, mix.shares(&s));
+        let raw = g[0] * a.expansion().eval(&s)[1] + g[1] * b.expansion().eval(&s)[1];
+        mix.act(&s, &mut out);
+        assert!(
+            (out[0] - raw.clamp(-0.3, 0.3)).abs() < 1e-12,
+            "{} vs {raw}",
+            out[0]
+        );
+        alone.act(&s, &mut one);
+        assert!((one[0] - a.policy(&s)[0]).abs() < 1e-12);
+        mixed += usize::from(g[0].min(g[1]) > 0.1);
+    }
+    assert!(
+        mixed > 20,
+        "too few states where both policies speak: {mixed}"
+    );
+    let c = Knaf::new(
+        Gaussian::isotropic(3, 0.75).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    assert!(matches!(
+        Mixture::new(vec![a.clone(), c], opts),
+        Err(Error::Mismatch { .. })
+    ));
+    assert!(matches!(
+        Mixture::new(vec![a], opts.temperature(-1.0)),
+        Err(Error::Parameter {
+            what: "temperature",
+            ..
+        })
+    ));
 }
 
 /// The blend does not depend on the seed (it visits no order) or on the number of threads.
