@@ -28,10 +28,11 @@ pub enum Resolution {
     /// density, so a policy that trained longer does not outvote the others everywhere.
     Normalized,
     /// The policy with the nearest atom: max_n k(d_n, s) over each policy's own dictionary.
-    /// For [`Switching`](crate::Switching) only, where it is the best rule measured (845 of
-    /// 896 skill pairs over 32 policy sets, against 781 for the dictionary proxy). It cannot
-    /// resolve conflicts at pooled atoms, where every atom is its own nearest atom, so
-    /// [`compose`] rejects it.
+    /// For the run-time controllers only. With [`Switching`](crate::Switching) it is the best
+    /// rule measured (845 of 896 skill pairs over 32 policy sets, against 781 for the
+    /// dictionary proxy); with [`Mixture`](crate::Mixture) it scores 836. It cannot resolve
+    /// conflicts at pooled atoms, where every atom is its own nearest atom, so [`compose`]
+    /// rejects it.
     Nearest,
 }
 
@@ -165,8 +166,8 @@ impl ComposeOptions {
             return Err(Error::Parameter {
                 what: "resolution",
                 message: "Nearest cannot resolve conflicts at pooled atoms (each atom is its own \
-                          nearest atom); use it with the Switching controller, and Dictionary, \
-                          Learned or Normalized to compose"
+                          nearest atom); use it with the Switching or Mixture controllers, and \
+                          Dictionary, Learned or Normalized to compose"
                     .into(),
             });
         }
