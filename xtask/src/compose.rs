@@ -542,3 +542,112 @@ fn draw_drives<C: knaf::Controller + ?Sized>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A set in which every cell scores 1000 except the listed (row label, world) cells.
+    fn set(misses: &[(&str, usize)]) -> Vec<Row> {
+        PAPER_TABLE2
+            .iter()
+            .map(|(lab, _)| {
+                let mut rewards = [1000.0; 4];
+                for (l, w) in misses {
+                    if l == lab {
+                        rewards[*w] = 799.0;
+                    }
+                }
+                Row {
+                    rewards,
+                    order: 10,
+                    compose_ms: 1.0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn tables_count_the_cells_that_keep_their_components_skill() {
+        let dir = std::env::temp_dir().join(format!("crossval-tables-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Set 0 misses two own cells and one foreign cell (2 is not in 1/3); set 1 misses 1/2/3/4
+        // in Maze only.
+        let sets = vec![
+            set(&[("1/4", 3), ("2/3/4", 1), ("1/3", 1)]),
+            set(&[("1/2/3/4", 1)]),
+        ];
+        write_tables(&dir, &sets).unwrap();
+        let md = std::fs::read_to_string(dir.join("crossval.md")).unwrap();
+        // Both sets at 1000 in 25 own cells; pairs 26 + 27 = 53 of 56.
+        assert!(md.contains("they contain): 25 of 28 cells"), "{md}");
+        assert!(
+            md.contains("counting each set's cells separately: 53 of 56"),
+            "{md}"
+        );
+        assert!(
+            md.contains("Per set: 26, 27 of 28 cells; 0 of 2 sets keep all 28"),
+            "{md}"
+        );
+        assert!(md.contains("all four worlds in 1 of 2 sets"), "{md}");
+        let csv = std::fs::read_to_string(dir.join("crossval.csv")).unwrap();
+        assert!(csv.starts_with("policy,round,maze,circuit2,circuit1\n"));
+        assert!(csv.contains("\n1/4,1000,1000,1000,899.5\n"), "{csv}");
+        let per = std::fs::read_to_string(dir.join("crossval-sets.csv")).unwrap();
+        assert_eq!(per.lines().count(), 1 + 2 * 15);
+        assert!(per.contains("\n1,1/2/3/4,1000,799,1000,1000\n"), "{per}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// train-all for a few steps, then crossval end to end: the tables, every composite as a
+    /// policy file that loads, and the pictures; then the run-time mixture.
+    #[test]
+    fn crossval_writes_its_tables_composites_and_pictures() {
+        let dir = std::env::temp_dir().join(format!("crossval-e2e-{}", std::process::id()));
+        crate::train::train_all(crate::train::TrainAllArgs {
+            seeds: 1,
+            max_steps: Some(3000),
+            out: dir.clone(),
+        })
+        .unwrap();
+        let args = |method| CrossvalArgs {
+            runs: dir.clone(),
+            seeds: 1,
+            method,
+            resolution: None,
+            eps: ComposeOptions::default().eps,
+            ridge: ComposeOptions::default().ridge,
+            temperature: ComposeOptions::default().temperature,
+        };
+        crossval(args(MethodArg::Blend)).unwrap();
+        let csv = std::fs::read_to_string(dir.join("crossval.csv")).unwrap();
+        let labels: Vec<&str> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
+        let want: Vec<&str> = PAPER_TABLE2.iter().map(|(l, _)| *l).collect();
+        assert_eq!(labels, want);
+        for (lab, _) in PAPER_TABLE2.iter().filter(|(l, _)| l.contains('/')) {
+            let f = dir
+                .join("composites")
+                .join(format!("{}.knaf", lab.replace('/', "-")));
+            let p = PolicyFile::load(&f).unwrap();
+            assert_eq!(p.provenance.source, format!("composite {lab}"));
+        }
+        for pic in [
+            "atoms-1-2-3-4.svg",
+            "shares-1-2-3-4.svg",
+            "composite-1-2-3-4-maze.svg",
+        ] {
+            let svg = std::fs::read_to_string(dir.join("pictures").join(pic)).unwrap();
+            assert!(
+                svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+                "{pic}"
+            );
+        }
+        crossval(args(MethodArg::Mixture)).unwrap();
+        assert!(dir.join("pictures/mixture-1-2-3-4-round.svg").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
