@@ -155,6 +155,17 @@ impl ComposeOptions {
         self
     }
 
+    /// The temperature must be > 0 (or infinite).
+    pub(crate) fn check_temperature(&self) -> Result<()> {
+        if self.temperature.is_nan() || self.temperature <= 0.0 {
+            return Err(Error::Parameter {
+                what: "temperature",
+                message: format!("must be > 0 (or infinite), got {}", self.temperature),
+            });
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<()> {
         if !(self.eps.is_finite() && self.eps >= 0.0) {
             return Err(Error::Parameter {
@@ -171,12 +182,7 @@ impl ComposeOptions {
                     .into(),
             });
         }
-        if self.temperature.is_nan() || self.temperature <= 0.0 {
-            return Err(Error::Parameter {
-                what: "temperature",
-                message: format!("must be > 0 (or infinite), got {}", self.temperature),
-            });
-        }
+        self.check_temperature()?;
         if !(self.ridge.is_finite() && self.ridge > 0.0) {
             return Err(Error::Parameter {
                 what: "ridge",
@@ -435,22 +441,10 @@ fn solve_blend(policies: &[&Knaf], pooled: &[Pooled], opts: &ComposeOptions) -> 
             }
         }
     }
-    if n == 0 {
-        return Ok(y);
-    }
     for i in 0..n {
         k[(i, i)] += opts.ridge;
     }
-    let llt = k
-        .as_ref()
-        .llt(faer::Side::Lower)
-        .map_err(|_| Error::Parameter {
-            what: "ridge",
-            message: format!(
-                "the Gram matrix of {n} pooled atoms is not positive definite; increase the ridge"
-            ),
-        })?;
-    Ok(llt.solve(y.as_ref()))
+    solve_ridged(&k, y)
 }
 
 /// W = (K + ridge I)^{-1} Y over the chosen atoms.
@@ -466,6 +460,12 @@ fn solve_interpolation(
         kernel.similarity(&chosen[i].atom, &chosen[j].atom) + if i == j { ridge } else { 0.0 }
     });
     let y = Mat::from_fn(n, m, |i, j| chosen[i].target[j]);
+    solve_ridged(&k, y)
+}
+
+/// K^{-1} Y for the ridged Gram matrix K of the pooled atoms, by Cholesky.
+fn solve_ridged(k: &Mat<f64>, y: Mat<f64>) -> Result<Mat<f64>> {
+    let n = k.nrows();
     if n == 0 {
         return Ok(y);
     }

@@ -4,7 +4,7 @@
 use knaf::{Controller, Knaf};
 
 use crate::compose::{ComposeOptions, Resolution, check_compatible, density, shares};
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// Switches between policies by density.
 #[derive(Debug, Clone)]
@@ -64,12 +64,7 @@ impl Mixture {
     /// A mixture of `policies` with the shares of `opts` (its resolution and temperature).
     pub fn new(policies: Vec<Knaf>, opts: ComposeOptions) -> Result<Self> {
         check_compatible(&policies.iter().collect::<Vec<_>>())?;
-        if opts.temperature.is_nan() || opts.temperature <= 0.0 {
-            return Err(Error::Parameter {
-                what: "temperature",
-                message: format!("must be > 0 (or infinite), got {}", opts.temperature),
-            });
-        }
+        opts.check_temperature()?;
         Ok(Mixture { policies, opts })
     }
 
