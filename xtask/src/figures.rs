@@ -5,11 +5,10 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use knaf::{Silent, TrainConfig, Trainer};
-use rayon::prelude::*;
+use knaf::TrainConfig;
 
 use crate::repo_root;
-use crate::train::{make_env, world_file, write_curves};
+use crate::train::worlds_dir;
 
 /// Arguments of `cargo xtask figures`.
 #[derive(Debug, Args)]
@@ -26,36 +25,26 @@ pub struct FiguresArgs {
 }
 
 pub fn figures(args: FiguresArgs) -> Result<()> {
+    let base = TrainConfig::load(&repo_root().join("configs/round.toml"))?;
+    let world = lab::paper::world_file(&worlds_dir(), "round");
+    let runs = lab::figures::fig3(&world, &base, args.seeds, args.steps)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let base = TrainConfig::load(&repo_root().join("configs/round.toml"))?;
-    let runs: Vec<Trainer<sim2d::Env>> = (0..args.seeds)
-        .into_par_iter()
-        .map(|seed| {
-            let cfg = TrainConfig {
-                seed,
-                max_steps: args.steps,
-                tests_to_pass: 0,
-                ..base.clone()
-            };
-            let env = make_env(&world_file("round"), &cfg.sim, seed)?;
-            let mut t = Trainer::new(cfg, env, None)?;
-            t.run(&mut Silent)?;
-            Ok(t)
-        })
-        .collect::<Result<_>>()?;
-    let series: Vec<_> = runs.iter().map(|t| (t.episodes(), t.tests())).collect();
+    let series: Vec<_> = runs
+        .iter()
+        .map(|c| (c.episodes.as_slice(), c.tests.as_slice()))
+        .collect();
     let path = args.out.join("fig3-round.svg");
-    write_curves(&path, &format!("Round, {} seeds", args.seeds), &series)?;
-    for t in &runs {
-        let last = t.episodes().last();
+    let svg = lab::plot::curves_svg(&format!("Round, {} seeds", args.seeds), &series);
+    sim2d::write_atomic(&path, svg.as_bytes())?;
+    for c in &runs {
         println!(
             "seed {}: {} episodes, last episode reward {:.0}, model order {}, Bellman error {:.2}",
-            t.config().seed,
-            t.episodes().len(),
-            last.map_or(0.0, |e| e.reward),
-            t.model().model_order(),
-            t.bellman_error()
+            c.seed,
+            c.episodes.len(),
+            c.episodes.last().map_or(0.0, |e| e.reward),
+            c.model_order,
+            c.bellman_error
         );
     }
     println!("wrote {}", path.display());

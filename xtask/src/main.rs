@@ -7,10 +7,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-mod atoms;
 mod compose;
 mod figures;
-mod plot;
 mod sim;
 mod train;
 
@@ -96,16 +94,12 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     compose::crossval(compose::CrossvalArgs {
         runs: args.out.clone(),
         seeds: args.seeds,
-        method: compose::MethodArg::Blend,
-        resolution: None,
-        eps: ::compose::ComposeOptions::default().eps,
-        ridge: ::compose::ComposeOptions::default().ridge,
-        temperature: ::compose::ComposeOptions::default().temperature,
+        combine: compose::CombineArgs::default(),
     })?;
     figures::figures(figures::FiguresArgs {
         seeds: 10,
         steps: 100_000,
-        out: args.out.join("figures"),
+        out: lab::RunLayout::new(&args.out, args.seeds).figures(),
     })
 }
 

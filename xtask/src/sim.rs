@@ -93,11 +93,12 @@ pub fn render(args: RenderArgs) -> Result<()> {
         return render_with_trajectory(&args, &[], &[]);
     };
     let file = knaf::PolicyFile::load(policy)?;
-    let sim = toml::from_str::<knaf::TrainConfig>(&file.provenance.config)
-        .map(|c| c.sim)
-        .unwrap_or_default();
-    let mut env = crate::train::make_env(&args.world, &sim, 0)?;
-    let r = knaf::evaluate(&file.model, &mut env, args.steps, 0)?;
+    let sim = lab::paper::sim_settings(&file);
+    let protocol = lab::Protocol {
+        steps: args.steps,
+        seed: 0,
+    };
+    let r = lab::crossval::test_in(&file.model, &args.world, &sim, protocol)?;
     let poses: Vec<Pose> = r
         .trajectory
         .iter()

@@ -3,9 +3,8 @@
 //! and coloured by the blend's shares.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use anyhow::Result;
+use crate::error::{Error, Result};
 use compose::ComposeOptions;
 use knaf::Knaf;
 
@@ -46,7 +45,10 @@ impl Plane {
         let eig = cov
             .as_ref()
             .self_adjoint_eigen(faer::Side::Lower)
-            .map_err(|e| anyhow::anyhow!("eigen-decomposition failed: {e:?}"))?;
+            .map_err(|e| Error::Invalid {
+                what: "atoms picture",
+                message: format!("eigen-decomposition of the atoms' covariance failed: {e:?}"),
+            })?;
         let u = eig.U();
         // Eigenvalues come in ascending order: the last two columns are the principal axes.
         let axis = |c: usize| (0..d).map(|r| u[(r, c)]).collect::<Vec<f64>>();
@@ -117,7 +119,7 @@ impl Plane {
 }
 
 /// The pooled atoms coloured by the policy they came from, the composite's atoms circled.
-pub fn write_atoms_svg(path: &Path, policies: &[&Knaf], composite: &Knaf) -> Result<()> {
+pub fn atoms_svg(policies: &[&Knaf], composite: &Knaf) -> Result<String> {
     let plane = Plane::new(policies)?;
     let mut s = Plane::header(
         "Atoms of the four policies, first two principal components of the laser state",
@@ -140,13 +142,12 @@ pub fn write_atoms_svg(path: &Path, policies: &[&Knaf], composite: &Knaf) -> Res
     }
     Plane::legend(&mut s, policies);
     s.push_str("</svg>\n");
-    sim2d::write_atomic(path, s.as_bytes())?;
-    Ok(())
+    Ok(s)
 }
 
 /// Who speaks where in the blend: every pooled atom in the colour of the policy with the
 /// largest share there, as opaque as that share (faded atoms are shared between policies).
-pub fn write_shares_svg(path: &Path, policies: &[&Knaf], opts: &ComposeOptions) -> Result<()> {
+pub fn shares_svg(policies: &[&Knaf], opts: &ComposeOptions) -> Result<String> {
     let plane = Plane::new(policies)?;
     let mut s = Plane::header(
         "Shares of the 1/2/3/4 blend at the pooled atoms, first two principal components",
@@ -180,6 +181,5 @@ pub fn write_shares_svg(path: &Path, policies: &[&Knaf], opts: &ComposeOptions) 
         plane.all.len()
     );
     s.push_str("</svg>\n");
-    sim2d::write_atomic(path, s.as_bytes())?;
-    Ok(())
+    Ok(s)
 }

@@ -1,20 +1,32 @@
-//! Minimal SVG line charts for training curves (hand-written SVG, no dependency).
+//! SVG line charts (hand-written SVG, no dependency) and the training curves drawn with them.
 
 use std::fmt::Write;
 
+use knaf::{EpisodeRecord, TestRecord};
+
 /// One series of (x, y) points.
+#[derive(Debug, Clone)]
 pub struct Series<'a> {
+    /// The points, in drawing order.
     pub points: Vec<(f64, f64)>,
+    /// An SVG colour.
     pub color: &'a str,
+    /// Line width in pixels.
     pub width: f64,
+    /// Line opacity in [0, 1].
     pub opacity: f64,
 }
 
 /// One panel: a title, axis labels and series.
+#[derive(Debug, Clone)]
 pub struct Panel<'a> {
+    /// The title above the panel.
     pub title: &'a str,
+    /// The label of the x axis.
     pub x_label: &'a str,
+    /// The series drawn.
     pub series: Vec<Series<'a>>,
+    /// A logarithmic y axis.
     pub log_y: bool,
 }
 
@@ -170,4 +182,85 @@ fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
             ser.color, ser.width, ser.opacity
         );
     }
+}
+
+const PALETTE: [&str; 10] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+];
+
+/// Reward, Bellman error and model order against steps, one line per run (and their mean when
+/// there are several), as one SVG of three panels.
+pub fn curves_svg(title: &str, runs: &[(&[EpisodeRecord], &[TestRecord])]) -> String {
+    let many = runs.len() > 1;
+    let metrics: [fn(&EpisodeRecord) -> f64; 3] =
+        [|e| e.reward, |e| e.bellman_error, |e| e.model_order as f64];
+    let mut series: [Vec<Series<'_>>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for (i, (eps, _)) in runs.iter().enumerate() {
+        let color = if many {
+            "#888"
+        } else {
+            PALETTE[i % PALETTE.len()]
+        };
+        let (width, opacity) = if many { (1.0, 0.5) } else { (1.5, 1.0) };
+        for (out, f) in series.iter_mut().zip(metrics) {
+            out.push(Series {
+                points: eps.iter().map(|e| (e.step as f64, f(e))).collect(),
+                color,
+                width,
+                opacity,
+            });
+        }
+    }
+    if many {
+        // Means on a common grid of steps (last value of each run at or before the grid point).
+        let max_step = runs
+            .iter()
+            .filter_map(|(e, _)| e.last().map(|r| r.step))
+            .max()
+            .unwrap_or(1);
+        let grid: Vec<u64> = (1..=100).map(|k| max_step * k / 100).collect();
+        let mean_of = |f: fn(&EpisodeRecord) -> f64| -> Vec<(f64, f64)> {
+            grid.iter()
+                .filter_map(|&g| {
+                    let vals: Vec<f64> = runs
+                        .iter()
+                        .filter_map(|(e, _)| e.iter().rev().find(|r| r.step <= g).map(f))
+                        .collect();
+                    (!vals.is_empty())
+                        .then(|| (g as f64, vals.iter().sum::<f64>() / vals.len() as f64))
+                })
+                .collect()
+        };
+        for (out, f) in series.iter_mut().zip(metrics) {
+            out.push(Series {
+                points: mean_of(f),
+                color: "black",
+                width: 2.5,
+                opacity: 1.0,
+            });
+        }
+    }
+    let t1 = format!("{title}: episode reward");
+    let [rew, bel, ord] = series;
+    panels_svg(&[
+        Panel {
+            title: &t1,
+            x_label: "training steps",
+            series: rew,
+            log_y: false,
+        },
+        Panel {
+            title: "Bellman error (windowed)",
+            x_label: "training steps",
+            series: bel,
+            log_y: true,
+        },
+        Panel {
+            title: "model order",
+            x_label: "training steps",
+            series: ord,
+            log_y: false,
+        },
+    ])
 }

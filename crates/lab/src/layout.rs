@@ -1,0 +1,143 @@
+//! Where an experiment's files live: [`RunLayout`] for a directory of many runs (train-all,
+//! crossval, figures), [`RunDir`] for one training run. Every path an experiment writes or
+//! reads is built here and nowhere else.
+
+use std::path::{Path, PathBuf};
+
+/// The files of one training run, all in one directory.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunDir {
+    dir: PathBuf,
+}
+
+impl RunDir {
+    /// A run writing into `dir`.
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        RunDir { dir: dir.into() }
+    }
+    /// The directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+    /// The trained policy.
+    pub fn policy(&self) -> PathBuf {
+        self.dir.join("policy.knaf")
+    }
+    /// The latest checkpoint.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoint.knaf")
+    }
+    /// One row per training episode.
+    pub fn metrics(&self) -> PathBuf {
+        self.dir.join("metrics.csv")
+    }
+    /// One row per periodic test.
+    pub fn tests(&self) -> PathBuf {
+        self.dir.join("tests.csv")
+    }
+    /// Reward, Bellman error and model order against steps.
+    pub fn curves(&self) -> PathBuf {
+        self.dir.join("curves.svg")
+    }
+    /// The final test drive.
+    pub fn trajectory(&self) -> PathBuf {
+        self.dir.join("trajectory.svg")
+    }
+}
+
+/// A directory of runs: one policy set per seed, each set holding one run per world, plus the
+/// cross-validation of every set.
+///
+/// With one seed, runs live in `<root>/<world>/` and the set's composites in
+/// `<root>/composites/`; with several, in `<root>/<world>/seed<k>/` and
+/// `<root>/seed<k>/composites/`. Tables are at the root.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunLayout {
+    root: PathBuf,
+    seeds: u64,
+}
+
+impl RunLayout {
+    /// A layout of `seeds` policy sets under `root`.
+    pub fn new(root: impl Into<PathBuf>, seeds: u64) -> Self {
+        RunLayout {
+            root: root.into(),
+            seeds,
+        }
+    }
+    /// The root directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+    /// The number of policy sets.
+    pub fn seeds(&self) -> u64 {
+        self.seeds
+    }
+    /// The run of `world` with seed `seed`.
+    pub fn run(&self, world: &str, seed: u64) -> RunDir {
+        let dir = self.root.join(world);
+        RunDir::new(if self.seeds == 1 {
+            dir
+        } else {
+            dir.join(format!("seed{seed}"))
+        })
+    }
+    /// The directory of policy set `seed`'s cross-validation outputs.
+    pub fn set_dir(&self, seed: u64) -> PathBuf {
+        if self.seeds == 1 {
+            self.root.clone()
+        } else {
+            self.root.join(format!("seed{seed}"))
+        }
+    }
+    /// Where set `seed`'s composite of the policies in `label` (such as `1/2/4`) is written.
+    pub fn composite(&self, seed: u64, label: &str) -> PathBuf {
+        self.set_dir(seed)
+            .join("composites")
+            .join(format!("{}.knaf", label.replace('/', "-")))
+    }
+    /// Pictures of the first set's full composite.
+    pub fn pictures(&self) -> PathBuf {
+        self.root.join("pictures")
+    }
+    /// The paper's Fig. 3.
+    pub fn figures(&self) -> PathBuf {
+        self.root.join("figures")
+    }
+    /// Table I as Markdown and CSV.
+    pub fn train_all(&self) -> (PathBuf, PathBuf) {
+        (
+            self.root.join("train-all.md"),
+            self.root.join("train-all.csv"),
+        )
+    }
+    /// Table II as Markdown and CSV, and every set's cells as CSV.
+    pub fn crossval(&self) -> (PathBuf, PathBuf, PathBuf) {
+        (
+            self.root.join("crossval.md"),
+            self.root.join("crossval.csv"),
+            self.root.join("crossval-sets.csv"),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_seed_keeps_runs_at_the_top_and_several_nest_them() {
+        let one = RunLayout::new("r", 1);
+        assert_eq!(one.run("maze", 0).policy(), Path::new("r/maze/policy.knaf"));
+        assert_eq!(one.composite(0, "1/2"), Path::new("r/composites/1-2.knaf"));
+        let many = RunLayout::new("r", 3);
+        assert_eq!(
+            many.run("maze", 2).checkpoint(),
+            Path::new("r/maze/seed2/checkpoint.knaf")
+        );
+        assert_eq!(
+            many.composite(2, "1/2/3/4"),
+            Path::new("r/seed2/composites/1-2-3-4.knaf")
+        );
+    }
+}

@@ -1,0 +1,30 @@
+//! The experiments as a library, shared by the `cargo xtask` runner, the tests and (later) the
+//! Python package.
+//!
+//! - [`RunLayout`] and [`RunDir`]: where every file of an experiment lives.
+//! - [`train`](mod@train): one training run or many side by side ([`train_many`]), reporting to a
+//!   [`knaf::Observer`]; [`paper_jobs`] is the paper's four worlds.
+//! - [`crossval`](mod@crossval): every subset of a policy set combined ([`Combine`]: merged by
+//!   `compose`, switching or the run-time mixture) and tested in every world ([`Table2`]).
+//! - [`paper`]: the paper's worlds, its Table I and II, and the test [`Protocol`].
+//! - [`report`]: Table I, Table II and per-run metrics as Markdown and CSV text; [`plot`] and
+//!   [`atoms`]: SVG pictures as text. This crate never prints and writes only policy files and
+//!   checkpoints; the caller writes the text where the layout says.
+//! - [`figures`]: the data behind the paper's Fig. 3.
+#![warn(missing_docs)]
+
+pub mod atoms;
+pub mod crossval;
+mod error;
+pub mod figures;
+mod layout;
+pub mod paper;
+pub mod plot;
+pub mod report;
+pub mod train;
+
+pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};
+pub use error::{Error, Result};
+pub use layout::{RunDir, RunLayout};
+pub use paper::Protocol;
+pub use train::{RunOutput, RunSummary, Start, TrainJob, paper_jobs, train, train_many};

@@ -1,0 +1,184 @@
+//! Tables and CSV files as text: Table I, Table II, per-run metrics. The caller writes them
+//! (atomically) where a [`crate::RunLayout`] says.
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+
+use knaf::{EpisodeRecord, Finish, TestRecord};
+
+use crate::crossval::{Table2, label};
+use crate::paper;
+use crate::train::RunSummary;
+
+/// `metrics.csv`: one row per episode; `rates` holds the steps per second of wall time of
+/// episodes timed by the caller (by the step at which each ended), blank for the others.
+pub fn metrics_csv(episodes: &[EpisodeRecord], rates: &HashMap<u64, f64>) -> String {
+    let mut s = String::from(
+        "step,episode,reward,length,bellman_error,model_order,density_order,steps_per_s\n",
+    );
+    for e in episodes {
+        let rate = rates
+            .get(&e.step)
+            .map_or(String::new(), |r| format!("{r:.0}"));
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{:.6},{},{},{rate}",
+            e.step, e.episode, e.reward, e.length, e.bellman_error, e.model_order, e.density_order
+        );
+    }
+    s
+}
+
+/// `tests.csv`: one row per periodic test.
+pub fn tests_csv(tests: &[TestRecord]) -> String {
+    let mut t = String::from("step,test_reward,crashes,model_order,bellman_error\n");
+    for r in tests {
+        let _ = writeln!(
+            t,
+            "{},{},{},{},{:.6}",
+            r.step, r.reward, r.crashes, r.model_order, r.bellman_error
+        );
+    }
+    t
+}
+
+/// Table I as (Markdown, CSV), beside the paper's numbers; `total_s` is the wall time of all
+/// runs together on `threads` threads.
+pub fn table1(runs: &[RunSummary], total_s: f64, threads: usize) -> (String, String) {
+    let mut csv = String::from("world,seed,steps,model_order,loss,test_reward,wall_s\n");
+    let mut md = String::from("# Table I: training to a perfect 1,000-step test\n\n");
+    md.push_str("| world | seed | steps | model order | loss | test reward | wall time | paper: steps | model order | loss | test reward |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in runs {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{:.4},{},{:.2}",
+            r.world, r.seed, r.steps, r.model_order, r.loss, r.test_reward, r.wall_s
+        );
+        let paper = paper::table1(&r.world).map_or("- | - | - | -".to_string(), |(s, o, l)| {
+            format!("{}K | {o} | {l:.2} | 1000", s / 1000)
+        });
+        let _ = writeln!(
+            md,
+            "| {} | {} | {}K{} | {} | {:.2} | {:.0} | {:.1} s | {paper} |",
+            r.world,
+            r.seed,
+            r.steps / 1000,
+            if r.finish == Finish::StepCap {
+                " (cap)"
+            } else {
+                ""
+            },
+            r.model_order,
+            r.loss,
+            r.test_reward,
+            r.wall_s,
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nAll runs together: {total_s:.1} s of wall time on {threads} threads."
+    );
+    (md, csv)
+}
+
+/// Table II as (Markdown, CSV of the means, CSV of every set's cells or `None` for one set),
+/// for the paper's four policies (beside its numbers, in brackets).
+pub fn table2(t: &Table2) -> (String, String, Option<String>) {
+    let sets = &t.sets;
+    let n = sets.len() as f64;
+    let perfect = t.protocol.steps as f64;
+    let mut csv = String::from("policy,round,maze,circuit2,circuit1\n");
+    let mut md = String::from("# Table II: cross-validation of single and composed policies\n\n");
+    let _ = writeln!(
+        md,
+        "Each cell: our 1,000-step test reward (mean over {} policy set{}), then the paper's. Policies: 1 Round, 2 Maze, 3 Circuit 2, 4 Circuit 1.\n",
+        sets.len(),
+        if sets.len() > 1 {
+            "s, ± standard deviation"
+        } else {
+            ""
+        }
+    );
+    md.push_str("| policy | Round | Maze | Circuit 2 | Circuit 1 | model order | compose time |\n|---|---|---|---|---|---|---|\n");
+    let mut pairs_kept = 0;
+    for (r, row) in sets[0].iter().enumerate() {
+        let lab = label(&row.subset);
+        let paper_row = paper::TABLE2
+            .iter()
+            .find(|(l, _)| *l == lab)
+            .map(|(_, p)| p);
+        let composite = row.subset.len() > 1;
+        let mut cols = String::new();
+        let mut csv_cells = Vec::new();
+        for w in 0..row.rewards.len() {
+            let vals: Vec<f64> = sets.iter().map(|s| s[r].rewards[w]).collect();
+            let mean = vals.iter().sum::<f64>() / n;
+            let sd = (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+            csv_cells.push(format!("{mean}"));
+            let own = row.subset.contains(&w);
+            let bold = own && mean >= perfect;
+            let ours = if sets.len() > 1 {
+                format!("{mean:.0} ± {sd:.0}")
+            } else {
+                format!("{mean:.0}")
+            };
+            let b = if bold { "**" } else { "" };
+            let paper_cell = paper_row.map_or("-".to_string(), |p| p[w].to_string());
+            let _ = write!(cols, " {b}{ours}{b} ({paper_cell}) |");
+            if own && composite {
+                pairs_kept += vals.iter().filter(|v| **v >= perfect).count();
+            }
+        }
+        let _ = writeln!(csv, "{lab},{}", csv_cells.join(","));
+        let order = sets.iter().map(|s| s[r].order as f64).sum::<f64>() / n;
+        let ms = sets.iter().map(|s| s[r].compose_ms).sum::<f64>() / n;
+        let _ = writeln!(
+            md,
+            "| {lab} |{cols} {order:.0} | {} |",
+            if composite {
+                format!("{ms:.1} ms")
+            } else {
+                "-".into()
+            }
+        );
+    }
+    let cells = t.cells();
+    let _ = writeln!(
+        md,
+        "\nComposites that keep their components' skill (1000 on every world whose policy they contain): {} of {cells} cells (the paper: 17 of 28).",
+        t.kept_in_all_sets()
+    );
+    let mut per = None;
+    if sets.len() > 1 {
+        let _ = writeln!(
+            md,
+            "Cells counted above need all {} sets at 1000; counting each set's cells separately: {pairs_kept} of {}.",
+            sets.len(),
+            cells * sets.len()
+        );
+        let per_set: Vec<usize> = (0..sets.len()).map(|k| t.skill_cells(k)).collect();
+        let _ = writeln!(
+            md,
+            "Per set: {} of {cells} cells; {} of {} sets keep all {cells}; the 1/2/3/4 composite scores 1000 on all four worlds in {} of {} sets.",
+            per_set
+                .iter()
+                .map(|k| k.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            per_set.iter().filter(|k| **k == cells).count(),
+            sets.len(),
+            t.full_sets(),
+            sets.len(),
+        );
+        let mut s = String::from("set,policy,round,maze,circuit2,circuit1\n");
+        for (k, set) in sets.iter().enumerate() {
+            for row in set {
+                let cells: Vec<String> = row.rewards.iter().map(|v| v.to_string()).collect();
+                let _ = writeln!(s, "{k},{},{}", label(&row.subset), cells.join(","));
+            }
+        }
+        per = Some(s);
+    }
+    (md, csv, per)
+}
