@@ -1,0 +1,172 @@
+//! The held-out benchmark on a tiny synthetic suite with answers worked out by hand.
+
+use std::path::PathBuf;
+
+use knaf::{Controller, SimSettings};
+use lab::Protocol;
+use lab::heldout::{self, CONDITIONS, Cell, Entry, Outcome, SuiteWorld};
+use sim2d::Pose;
+
+/// A constant turn rate.
+struct Constant(f64);
+
+impl Controller for Constant {
+    fn state_dim(&self) -> usize {
+        5
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn act(&self, _s: &[f64], out: &mut [f64]) {
+        out[0] = self.0;
+    }
+}
+
+/// A 3 x 3 m box (walls 0.1 m thick centred on x, y = +-1.5, inner faces at +-1.45).
+fn box_world(dir: &std::path::Path) -> PathBuf {
+    let path = dir.join("box.toml");
+    let wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        format!("[[segment]]\nx0 = {x0}\ny0 = {y0}\nx1 = {x1}\ny1 = {y1}\nthickness = 0.1\n")
+    };
+    let text = format!(
+        "name = \"box\"\n{}{}{}{}",
+        wall(-1.55, -1.5, 1.55, -1.5),
+        wall(-1.55, 1.5, 1.55, 1.5),
+        wall(-1.5, -1.55, -1.5, 1.55),
+        wall(1.5, -1.55, 1.5, 1.55)
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn suite(dir: &std::path::Path) -> Vec<SuiteWorld> {
+    vec![SuiteWorld {
+        name: "box".into(),
+        family: "test".into(),
+        path: box_world(dir),
+        starts: vec![
+            Pose::new(0.0, 0.0, 0.0),
+            Pose::new(0.0, 0.0, std::f64::consts::PI),
+        ],
+    }]
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lab-heldout-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
+    let dir = tmp("known");
+    let worlds = suite(&dir);
+    let (circle, straight) = (Constant(0.3), Constant(0.0));
+    let entries = [
+        Entry {
+            name: "circle",
+            controller: &circle,
+        },
+        Entry {
+            name: "straight",
+            controller: &straight,
+        },
+    ];
+    let protocol = Protocol {
+        steps: 300,
+        seed: 0,
+    };
+    let out = heldout::run(
+        &worlds,
+        &entries,
+        &SimSettings::default(),
+        &CONDITIONS[..1],
+        protocol,
+    )
+    .unwrap();
+    assert_eq!(out.cells.len(), 4);
+    // Turning at 0.3 rad/s at 0.15 m/s: a circle of radius 0.5 m, 0.95 m from every wall.
+    let c = out.summary(0, 0, |_| true).unwrap();
+    assert_eq!((c.mean, c.driven, c.pairs), (300.0, 2, 2));
+    // Straight ahead: clearance 1.45 - 0.015 n < 0.2 first at n = 84, so 3 crashes in 300
+    // steps from either start, each costing the step's +1 and 200.
+    let s = out.summary(1, 0, |_| true).unwrap();
+    assert_eq!(s.mean, 300.0 - 3.0 * 201.0);
+    assert_eq!((s.worst.crashes, s.driven), (3, 0));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn actuation_noise_is_seeded_and_changes_the_drive() {
+    let dir = tmp("noise");
+    let worlds = suite(&dir);
+    let straight = Constant(0.0);
+    let run = |cond| {
+        heldout::test_from(
+            &straight,
+            &worlds[0].path,
+            worlds[0].starts[0],
+            &SimSettings::default(),
+            cond,
+            Protocol {
+                steps: 200,
+                seed: 3,
+            },
+        )
+        .unwrap()
+    };
+    let clean = run(&CONDITIONS[0]);
+    let noisy = run(&CONDITIONS[2]);
+    assert_eq!(run(&CONDITIONS[2]).trajectory, noisy.trajectory);
+    assert_ne!(clean.trajectory, noisy.trajectory);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn summaries_count_driven_pairs_per_controller_and_condition() {
+    let cell = |controller, world, start, reward| Cell {
+        controller,
+        condition: 0,
+        world,
+        start,
+        reward,
+        crashes: 0,
+    };
+    let w = |name: &str, family: &str| SuiteWorld {
+        name: name.into(),
+        family: family.into(),
+        path: PathBuf::new(),
+        starts: vec![Pose::new(0.0, 0.0, 0.0); 2],
+    };
+    let out = Outcome {
+        names: vec!["a".into(), "b".into()],
+        conditions: CONDITIONS[..1].to_vec(),
+        worlds: vec![w("x", "open-room"), w("y", "paper")],
+        cells: vec![
+            cell(0, 0, 0, 1000.0),
+            cell(0, 0, 1, 799.0),
+            cell(0, 1, 0, 798.0),
+            cell(0, 1, 1, -203.0),
+            cell(1, 0, 0, 1000.0),
+            cell(1, 0, 1, 1000.0),
+            cell(1, 1, 0, 1000.0),
+            cell(1, 1, 1, 1000.0),
+        ],
+        protocol: Protocol {
+            steps: 1000,
+            seed: 0,
+        },
+    };
+    let a = out.summary(0, 0, |_| true).unwrap();
+    assert_eq!((a.driven, a.pairs), (2, 4));
+    assert_eq!(a.mean, (1000.0 + 799.0 + 798.0 - 203.0) / 4.0);
+    assert_eq!(
+        (a.worst.world, a.worst.start, a.worst.reward),
+        (1, 1, -203.0)
+    );
+    assert_eq!(a.share(), 0.5);
+    let held_out = out.summary(0, 0, |w| w.family != "paper").unwrap();
+    assert_eq!((held_out.driven, held_out.pairs), (2, 2));
+    assert_eq!(out.summary(1, 0, |_| true).unwrap().driven, 4);
+    assert!(out.summary(0, 1, |_| true).is_none());
+}
