@@ -19,6 +19,7 @@ mod error;
 pub mod figures;
 pub mod heldout;
 mod layout;
+pub mod multiworld;
 pub mod paper;
 pub mod plot;
 pub mod report;

@@ -182,3 +182,94 @@ pub fn table2(t: &Table2) -> (String, String, Option<String>) {
     }
     (md, csv, per)
 }
+
+/// The held-out benchmark as (Markdown, CSV): per condition, each controller's mean, worst and
+/// share of driven (world, start) pairs over the held-out worlds (family other than `paper`)
+/// and over the paper's worlds as a control; then each world's mean reward per controller
+/// (clean). The CSV has one row per test.
+pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
+    use crate::heldout::driven_threshold;
+    let held = |w: &crate::heldout::SuiteWorld| w.family != "paper";
+    let paper = |w: &crate::heldout::SuiteWorld| w.family == "paper";
+    let n_held = out.worlds.iter().filter(|w| held(w)).count();
+    let starts = out.worlds.first().map_or(0, |w| w.starts.len());
+    let mut md = String::from("# Held-out benchmark\n\n");
+    let _ = writeln!(
+        md,
+        "{n_held} held-out worlds and {} control worlds (the paper's), each from {starts} starts; {}-step tests; a pair is driven when its reward is at least {:.0} (at most one crash).\n",
+        out.worlds.len() - n_held,
+        out.protocol.steps,
+        driven_threshold(out.protocol)
+    );
+    for (k, cond) in out.conditions.iter().enumerate() {
+        let _ = writeln!(
+            md,
+            "## {} (range noise {} m, turn-rate noise {} rad/s)\n",
+            cond.name, cond.range_noise, cond.turn_noise
+        );
+        md.push_str("| controller | held-out: mean | worst | driven | control: mean | driven |\n|---|---|---|---|---|---|\n");
+        for (c, name) in out.names.iter().enumerate() {
+            let h = out.summary(c, k, held);
+            let p = out.summary(c, k, paper);
+            let held_cols = h.map_or("- | - | -".into(), |s| {
+                format!(
+                    "{:.0} | {:.0} ({} start {}) | {} of {} ({:.0}%)",
+                    s.mean,
+                    s.worst.reward,
+                    out.worlds[s.worst.world].name,
+                    s.worst.start,
+                    s.driven,
+                    s.pairs,
+                    100.0 * s.share()
+                )
+            });
+            let paper_cols = p.map_or("- | -".into(), |s| {
+                format!("{:.0} | {} of {}", s.mean, s.driven, s.pairs)
+            });
+            let _ = writeln!(md, "| {name} | {held_cols} | {paper_cols} |");
+        }
+        md.push('\n');
+    }
+    md.push_str("## Per world (clean): mean reward over the starts, worst in brackets\n\n| world | family |");
+    for name in &out.names {
+        let _ = write!(md, " {name} |");
+    }
+    md.push_str("\n|---|---|");
+    md.push_str(&"---|".repeat(out.names.len()));
+    md.push('\n');
+    for (w, world) in out.worlds.iter().enumerate() {
+        let _ = write!(md, "| {} | {} |", world.name, world.family);
+        for c in 0..out.names.len() {
+            let r: Vec<f64> = out
+                .cells
+                .iter()
+                .filter(|x| x.controller == c && x.condition == 0 && x.world == w)
+                .map(|x| x.reward)
+                .collect();
+            let mean = r.iter().sum::<f64>() / r.len().max(1) as f64;
+            let worst = r.iter().copied().fold(f64::INFINITY, f64::min);
+            let _ = write!(md, " {mean:.0} ({worst:.0}) |");
+        }
+        md.push('\n');
+    }
+    let mut csv = String::from("controller,condition,world,family,start,x,y,yaw,reward,crashes\n");
+    for c in &out.cells {
+        let w = &out.worlds[c.world];
+        let p = w.starts[c.start];
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{}",
+            out.names[c.controller],
+            out.conditions[c.condition].name,
+            w.name,
+            w.family,
+            c.start,
+            p.x,
+            p.y,
+            p.yaw,
+            c.reward,
+            c.crashes
+        );
+    }
+    (md, csv)
+}
