@@ -40,6 +40,9 @@ pub enum Error {
     /// A simulation parameter is invalid.
     #[error("invalid parameter: {0}")]
     InvalidParam(#[from] ParamProblem),
+    /// World generation failed: bad parameters, or no valid world within the retry budget.
+    #[error("{0}")]
+    Generate(#[from] GenProblem),
 }
 
 impl Error {
@@ -262,7 +265,93 @@ pub enum ParamProblem {
     /// Interpolating the scan needs at least two rays in increasing angle order.
     #[error("interpolated scans need >= 2 rays with strictly increasing angles and >= 2 ranges")]
     Interpolation,
+    /// A number is outside its allowed range.
+    #[error("{name} must be in [{min}, {max}], got {value}")]
+    OutOfRange {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The smallest allowed value.
+        min: f64,
+        /// The largest allowed value.
+        max: f64,
+    },
     /// The step limit is zero.
     #[error("max_steps must be >= 1 when set")]
     ZeroStepLimit,
+}
+
+/// What went wrong generating a world ([`crate::generate`]).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GenProblem {
+    /// No family has this name.
+    #[error("unknown world family {name:?} (known: {known})")]
+    UnknownFamily {
+        /// The name given.
+        name: String,
+        /// The known names, comma-separated.
+        known: String,
+    },
+    /// The family has no parameter of this name.
+    #[error("{family}: unknown parameter {name:?} (known: {known})")]
+    UnknownParam {
+        /// The family.
+        family: &'static str,
+        /// The name given.
+        name: String,
+        /// The family's parameter names, comma-separated.
+        known: String,
+    },
+    /// A parameter value is not a number (or not a whole number where one is needed).
+    #[error("{family}: parameter {name} = {value:?} is not {expected}")]
+    BadValue {
+        /// The family.
+        family: &'static str,
+        /// The parameter.
+        name: &'static str,
+        /// The text given.
+        value: String,
+        /// `a number` or `a whole number`.
+        expected: &'static str,
+    },
+    /// A parameter is outside its allowed range.
+    #[error("{family}: parameter {name} = {value} is outside its allowed range [{min}, {max}]")]
+    OutOfRange {
+        /// The family.
+        family: &'static str,
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The smallest allowed value.
+        min: f64,
+        /// The largest allowed value.
+        max: f64,
+    },
+    /// Parameters that are each in range but impossible together.
+    #[error("{family}: parameter {name}: {reason}")]
+    Infeasible {
+        /// The family.
+        family: &'static str,
+        /// The parameter to change.
+        name: &'static str,
+        /// Why, with the bound it must meet.
+        reason: String,
+    },
+    /// Every attempt produced a world that failed validation.
+    #[error(
+        "{family} seed {seed}: no valid world in {attempts} attempts (last failure: {last})"
+    )]
+    GaveUp {
+        /// The family.
+        family: &'static str,
+        /// The seed.
+        seed: u64,
+        /// Attempts made.
+        attempts: u32,
+        /// Why the last attempt failed.
+        last: String,
+    },
 }

@@ -105,23 +105,33 @@
 
 #![warn(missing_docs)]
 
+mod drivability;
 mod env;
 mod error;
 mod fsio;
+mod generate;
 mod lidar;
 mod polygon;
 mod pose;
 mod svg;
 mod world;
 
+pub use drivability::{Drivability, LatticeParams, Report};
 pub use env::{
     Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, RobotParams, Step, StepOutcome,
 };
-pub use error::{Error, Item, ObstacleId, ObstacleKind, ParamProblem, Result, WorldProblem};
+pub use error::{
+    Error, GenProblem, Item, ObstacleId, ObstacleKind, ParamProblem, Result, WorldProblem,
+};
 pub use fsio::write_atomic;
+pub use generate::{
+    CorridorLoopParams, ENCLOSURE_RAYS, Family, FamilyParams, FurnishedParams, Generated,
+    JunctionsParams, MAX_ATTEMPTS, MixedParams, OpenRoomParams, ParamInfo, PolygonRoomParams,
+    SPAWN_MARGIN, ZigzagParams, generate,
+};
 pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
 pub use pose::{Pose, sinc, wrap_angle};
-pub use svg::Picture;
+pub use svg::{Picture, contact_sheet};
 pub use world::{
     BoxSpec, CircleSpec, DEFAULT_CRASH_DISTANCE, DiscSpec, Obstacle, Outline, PolygonSpec,
     PoseSpec, RectSpec, SPAWN_REGION_TRIES, SegmentSpec, SpawnArea, SpawnRegion, SpawnRegionSpec,

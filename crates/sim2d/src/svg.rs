@@ -148,6 +148,16 @@ impl<'a> Picture<'a> {
     /// The SVG document.
     #[must_use]
     pub fn to_svg(&self) -> String {
+        let (w, h, body) = self.render(true);
+        format!(
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">
+{body}</svg>
+"#
+        )
+    }
+
+    /// The picture's width and height in pixels and its elements (no `<svg>` wrapper).
+    fn render(&self, with_title: bool) -> (f64, f64, String) {
         let [bx0, by0, bx1, by1] = self.world.bounds();
         let m = self.margin_m;
         let (x0, y1) = (bx0 - m, by1 + m);
@@ -161,20 +171,14 @@ impl<'a> Picture<'a> {
         let pt = |x: f64, y: f64| format!("{:.2},{:.2}", px(x), py(y));
 
         let mut o = String::with_capacity(16 * 1024);
-        let _ = writeln!(
-            o,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#
-        );
         let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-        let title = self
-            .title
-            .clone()
-            .unwrap_or_else(|| self.world.name().to_owned());
-        let _ = writeln!(
-            o,
-            r##"<text x="8" y="19" font-size="15" fill="#222">{}</text>"##,
-            escape(&title)
-        );
+        if with_title {
+            let _ = writeln!(
+                o,
+                r##"<text x="8" y="19" font-size="15" fill="#222">{}</text>"##,
+                escape(&self.title_text())
+            );
+        }
 
         // Spawn region.
         if let Some(region) = self.world.spawn_region() {
@@ -383,8 +387,13 @@ impl<'a> Picture<'a> {
                 traj.len()
             );
         }
-        o.push_str("</svg>\n");
-        o
+        (w, h, o)
+    }
+
+    fn title_text(&self) -> String {
+        self.title
+            .clone()
+            .unwrap_or_else(|| self.world.name().to_owned())
     }
 
     /// Writes the SVG to `path` atomically (temporary file in the same directory, renamed).
@@ -394,6 +403,63 @@ impl<'a> Picture<'a> {
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
         crate::fsio::write_atomic(path, self.to_svg().as_bytes())
     }
+}
+
+/// Many pictures in one SVG: a grid of `columns` columns of square cells `cell_px` pixels wide,
+/// each picture scaled to fit its cell (aspect kept, centred) below its title, drawn at a
+/// fixed 14 px whatever the picture's scale.
+///
+/// ```
+/// # use sim2d::{Picture, World, contact_sheet};
+/// let world = World::from_toml_str(
+///     "name = \"wall\"\n[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.1\n",
+///     "wall.toml",
+/// )?;
+/// let svg = contact_sheet(&[Picture::new(&world), Picture::new(&world)], 2, 300.0);
+/// assert_eq!(svg.matches("<svg").count(), 3);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[must_use]
+pub fn contact_sheet(pictures: &[Picture<'_>], columns: usize, cell_px: f64) -> String {
+    let columns = columns.max(1);
+    let cell = if cell_px.is_finite() && cell_px > 0.0 {
+        cell_px
+    } else {
+        300.0
+    };
+    let rows = pictures.len().div_ceil(columns).max(1);
+    let (w, h) = (cell * columns as f64, cell * rows as f64);
+    let mut o = String::with_capacity(64 * 1024 * pictures.len().max(1));
+    let _ = writeln!(
+        o,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#
+    );
+    let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    for (i, picture) in pictures.iter().enumerate() {
+        let (pw, ph, body) = picture.render(false);
+        let (x, y) = ((i % columns) as f64 * cell, (i / columns) as f64 * cell);
+        let _ = writeln!(
+            o,
+            r##"<text x="{:.1}" y="{:.1}" font-size="14" fill="#222">{}</text>"##,
+            x + 6.0,
+            y + 18.0,
+            escape(&picture.title_text())
+        );
+        let _ = writeln!(
+            o,
+            r#"<svg x="{x}" y="{:.1}" width="{cell}" height="{:.1}" viewBox="0 0 {pw} {ph}" preserveAspectRatio="xMidYMid meet">"#,
+            y + 22.0,
+            cell - 22.0
+        );
+        o.push_str(&body);
+        let _ = writeln!(o, "</svg>");
+        let _ = writeln!(
+            o,
+            r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="none" stroke="#bbb"/>"##
+        );
+    }
+    o.push_str("</svg>\n");
+    o
 }
 
 /// A robot: a circle of its radius and an arrow along its heading.
