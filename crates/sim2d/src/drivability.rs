@@ -122,21 +122,22 @@ pub struct Report {
 
 /// The viability kernel of a world on a state lattice.
 ///
-/// Poses are discretised ([`LatticeParams`]); a transition from a state is *safe* when every
-/// point of its arc (the exact unicycle arc of `Pose::advance`, at every simulator step,
-/// including the start) has clearance at least `crash_distance + margin` and it ends inside
-/// the lattice. The kernel is what remains after repeatedly removing states with no safe
-/// transition into a remaining state: from a kernel state the robot can drive forever. It is
-/// computed with a work list (each state is removed once), so the cost is linear in the number
-/// of free states; clearance comes from a grid at half-cell spacing, filled once with
-/// [`World::clearance_capped`].
+/// Poses are discretised ([`LatticeParams`]). A transition from a state is *safe* when every
+/// point of its arc (the exact unicycle arc of `Pose::advance` at every simulator step,
+/// including the start, from the state's cell centre and bin heading) has clearance at least
+/// `crash_distance + margin`, and every cell its end may fall in is on the lattice: a start
+/// anywhere in the state's cell and yaw bin shifts the end by up to half a cell plus the
+/// heading's sweep, so the end's nearest cell is one of a small set (1 to 9 cells). The kernel
+/// is what remains after repeatedly removing every state that has no safe transition all of
+/// whose end states remain. It is robust: a robot that, at each transition, looks up the state
+/// nearest its true pose and holds one of that state's [`Drivability::viable_turn_rates`] never
+/// leaves the kernel and never crashes (up to `f32` rounding). The computation is a work list
+/// (each state removed once), linear in the number of free states; clearance comes from a grid
+/// at half-cell spacing filled once with [`World::clearance_capped`].
 ///
 /// The kernel covers the spawn's free region only: the cells connected to the spawn's cell
 /// (8-connected, see [`Report::enclosed`]), so free space outside a world's outer walls does
 /// not count.
-///
-/// This is a discretised approximation: the margin covers a pose's offset from its state's
-/// centre over one transition, not the snapping accumulated over many.
 #[derive(Clone, Debug)]
 pub struct Drivability {
     params: LatticeParams,
@@ -271,9 +272,10 @@ impl Drivability {
                                 && (ej as usize) < ny
                                 && component[ej as usize * nx + ei as usize]
                                 && safe(2 * ei, 2 * ej)
-                        }) && t.points.iter().all(|&(di, dj)| {
-                                safe(fi + i64::from(di), fj + i64::from(dj))
-                            });
+                        }) && t
+                            .points
+                            .iter()
+                            .all(|&(di, dj)| safe(fi + i64::from(di), fj + i64::from(dj)));
                         if ok {
                             mask |= 1 << a;
                         }

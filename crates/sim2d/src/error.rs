@@ -341,9 +341,7 @@ pub enum GenProblem {
         reason: String,
     },
     /// Every attempt produced a world that failed validation.
-    #[error(
-        "{family} seed {seed}: no valid world in {attempts} attempts (last failure: {last})"
-    )]
+    #[error("{family} seed {seed}: no valid world in {attempts} attempts (last failure: {last})")]
     GaveUp {
         /// The family.
         family: &'static str,

@@ -545,10 +545,7 @@ impl FamilyParams {
             }
             Self::Zigzag(p) => {
                 if p.bend_deg != 45 && p.bend_deg != 90 {
-                    return infeasible(
-                        "bend_deg",
-                        format!("must be 45 or 90, got {}", p.bend_deg),
-                    );
+                    return infeasible("bend_deg", format!("must be 45 or 90, got {}", p.bend_deg));
                 }
                 let need = zigzag_min_amplitude(p);
                 if p.amplitude < need {
@@ -1016,8 +1013,20 @@ fn region_spec(r: Rect) -> SpawnRegionSpec {
 
 fn bounds_of(pts: &[P]) -> Rect {
     pts.iter().fold(
-        [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
-        |b, p| [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])],
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ]
+        },
     )
 }
 
@@ -1169,8 +1178,20 @@ fn zigzag(p: &ZigzagParams, rng: &mut ChaCha8Rng) -> Result<Candidate, String> {
 /// equal runs of consecutive rows merged into one box.
 fn walls_around(free: &[Rect], wall: f64) -> Vec<BoxSpec> {
     let bb = free.iter().fold(
-        [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
-        |b, r| [b[0].min(r[0]), b[1].min(r[1]), b[2].max(r[2]), b[3].max(r[3])],
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, r| {
+            [
+                b[0].min(r[0]),
+                b[1].min(r[1]),
+                b[2].max(r[2]),
+                b[3].max(r[3]),
+            ]
+        },
     );
     let outer = [bb[0] - wall, bb[1] - wall, bb[2] + wall, bb[3] + wall];
     let mut xs: Vec<f64> = free.iter().flat_map(|r| [r[0], r[2]]).collect();
@@ -1344,7 +1365,10 @@ fn room_walls(w: f64, h: f64, t: [f64; 4]) -> (Vec<BoxSpec>, Vec<Shape>) {
             )
         })
         .collect();
-    (boxes, rects.iter().map(|&r| Shape::Poly(rect_poly(r))).collect())
+    (
+        boxes,
+        rects.iter().map(|&r| Shape::Poly(rect_poly(r))).collect(),
+    )
 }
 
 /// The pose of the largest clearance among `tries` random points of `area` accepted by
@@ -1409,7 +1433,11 @@ fn open_room(p: &OpenRoomParams, rng: &mut ChaCha8Rng) -> Result<Candidate, Stri
     };
     let (rmin, rmax) = (p.radius_min, p.radius_max);
     let rnd = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
-        if hi > lo { rng.random_range(lo..hi) } else { lo }
+        if hi > lo {
+            rng.random_range(lo..hi)
+        } else {
+            lo
+        }
     };
     let cylinders = scatter(p.cylinders, p.gap, &mut shapes, rng, |rng| {
         let r = rnd(rng, rmin, rmax);
@@ -1422,16 +1450,18 @@ fn open_room(p: &OpenRoomParams, rng: &mut ChaCha8Rng) -> Result<Candidate, Stri
     });
     for (i, s) in cylinders.iter().enumerate() {
         if let Shape::Circle(c, r) = s {
-            spec.circles.push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
+            spec.circles
+                .push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
         }
     }
     for (i, s) in obstacles.iter().enumerate() {
         if let Shape::Poly(q) = s {
-            spec.polygons.push(spec_polygon(format!("box_{}", i + 1), q));
+            spec.polygons
+                .push(spec_polygon(format!("box_{}", i + 1), q));
         }
     }
-    let spawn = roomy_spawn([0.0, 0.0, w, h], &shapes, |_| true, 64, rng)
-        .ok_or("no spawn point found")?;
+    let spawn =
+        roomy_spawn([0.0, 0.0, w, h], &shapes, |_| true, 64, rng).ok_or("no spawn point found")?;
     spec.spawn = Some(spawn_spec(spawn));
     spec.spawn_region = Some(region_spec([0.2, 0.2, w - 0.2, h - 0.2]));
     Ok(Candidate { spec, lane: None })
@@ -1515,10 +1545,16 @@ fn furnished(p: &FurnishedParams, rng: &mut ChaCha8Rng) -> Result<Candidate, Str
         }
     }
     for (i, &(c, length, depth, yaw)) in pieces.iter().enumerate() {
-        boxes.push(spec_box(format!("furniture_{}", i + 1), c, length, depth, yaw));
+        boxes.push(spec_box(
+            format!("furniture_{}", i + 1),
+            c,
+            length,
+            depth,
+            yaw,
+        ));
     }
-    let spawn = roomy_spawn([0.0, 0.0, w, h], &shapes, |_| true, 96, rng)
-        .ok_or("no spawn point found")?;
+    let spawn =
+        roomy_spawn([0.0, 0.0, w, h], &shapes, |_| true, 96, rng).ok_or("no spawn point found")?;
     Ok(Candidate {
         spec: WorldSpec {
             spawn: Some(spawn_spec(spawn)),
@@ -1577,11 +1613,12 @@ fn polygon_room(p: &PolygonRoomParams, rng: &mut ChaCha8Rng) -> Result<Candidate
     });
     for (i, s) in cylinders.iter().enumerate() {
         if let Shape::Circle(c, r) = s {
-            spec.circles.push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
+            spec.circles
+                .push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
         }
     }
-    let spawn = roomy_spawn(b, &shapes, |q| inside(q, &room), 128, rng)
-        .ok_or("no spawn point found")?;
+    let spawn =
+        roomy_spawn(b, &shapes, |q| inside(q, &room), 128, rng).ok_or("no spawn point found")?;
     spec.spawn = Some(spawn_spec(spawn));
     spec.spawn_region = Some(region_spec(b));
     Ok(Candidate { spec, lane: None })
@@ -1634,7 +1671,8 @@ fn mixed(p: &MixedParams, rng: &mut ChaCha8Rng) -> Result<Candidate, String> {
     };
     for (i, s) in cylinders.iter().enumerate() {
         if let Shape::Circle(c, r) = s {
-            spec.circles.push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
+            spec.circles
+                .push(spec_circle(format!("cylinder_{}", i + 1), *c, *r));
         }
     }
     let spawn = roomy_spawn([0.0, 0.0, rw, rh], &shapes, |_| true, 96, rng)
