@@ -23,6 +23,7 @@ pub mod multiworld;
 pub mod paper;
 pub mod plot;
 pub mod report;
+pub mod suite;
 pub mod train;
 
 pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};

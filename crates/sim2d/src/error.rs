@@ -262,6 +262,18 @@ pub enum ParamProblem {
         /// The scan length.
         len: usize,
     },
+    /// A sector around an observed index reaches past the scan.
+    #[error(
+        "the sector of observation index {index} (+-{half_width} ranges) reaches past a scan of {len} ranges"
+    )]
+    SectorWindow {
+        /// The observed index.
+        index: usize,
+        /// The sector's half width, in ranges.
+        half_width: usize,
+        /// The scan length.
+        len: usize,
+    },
     /// Interpolating the scan needs at least two rays in increasing angle order.
     #[error("interpolated scans need >= 2 rays with strictly increasing angles and >= 2 ranges")]
     Interpolation,

@@ -22,6 +22,11 @@ pub enum SensorProfile {
     /// `RaySensor`), observation = ranges 0, 4, 8, 12, 16 (-135, -78.16, -21.32, +35.53,
     /// +92.37 degrees).
     GymGazebo,
+    /// The paper's 5 sectors seen densely: 41 rays every 4.25 degrees over +-85 degrees, and
+    /// each of the 5 observations is the minimum of the 9 rays of its 34-degree sector, centred
+    /// on the paper's beam (-68, -34, 0, 34, 68 degrees). A thin obstacle between two of the
+    /// paper's beams is seen.
+    SectorMin,
 }
 
 impl SensorProfile {
@@ -31,6 +36,7 @@ impl SensorProfile {
         match self {
             Self::Paper => "paper",
             Self::GymGazebo => "gym-gazebo",
+            Self::SectorMin => "sector-min",
         }
     }
 
@@ -40,6 +46,7 @@ impl SensorProfile {
         match name {
             "paper" => Some(Self::Paper),
             "gym-gazebo" | "gym_gazebo" | "gymgazebo" => Some(Self::GymGazebo),
+            "sector-min" | "sector_min" => Some(Self::SectorMin),
             _ => None,
         }
     }
@@ -72,6 +79,9 @@ pub struct LidarParams {
     pub interpolate_to: Option<usize>,
     /// Indices into the scan that make up the observation, in order.
     pub observation: Vec<usize>,
+    /// 0: each observation is its scan range. `k > 0`: each is the minimum of the `2k + 1`
+    /// scan ranges centred on its index (a sector minimum); the window must lie in the scan.
+    pub sector_half_width: usize,
     /// Longest range, metres (20 by default).
     pub max_range: f64,
     /// What a ray that hits nothing reads.
@@ -102,6 +112,22 @@ impl LidarParams {
         match profile {
             SensorProfile::Paper => Self::paper(),
             SensorProfile::GymGazebo => Self::gym_gazebo(),
+            SensorProfile::SectorMin => Self::sector_min(),
+        }
+    }
+
+    /// [`SensorProfile::SectorMin`]: 41 rays every 4.25 degrees over +-85 degrees; observation
+    /// `j` is the minimum of rays `8j .. 8j + 8`, the 34-degree sector centred on the paper's
+    /// beam `j`.
+    #[must_use]
+    pub fn sector_min() -> Self {
+        let angles = (0..41)
+            .map(|i| (-85.0 + 4.25 * f64::from(i)) * DEG)
+            .collect();
+        Self {
+            observation: vec![4, 12, 20, 28, 36],
+            sector_half_width: 4,
+            ..Self::with_angles(angles)
         }
     }
 
@@ -148,6 +174,7 @@ impl LidarParams {
             ray_angles,
             interpolate_to: None,
             observation,
+            sector_half_width: 0,
             max_range: 20.0,
             miss: MissReading::MaxRange,
             noise_std: 0.0,
@@ -285,6 +312,14 @@ impl Lidar {
         let len = scan_angles.len();
         if let Some(&index) = params.observation.iter().find(|&&i| i >= len) {
             return Err(ParamProblem::ObservationIndex { index, len });
+        }
+        let k = params.sector_half_width;
+        if let Some(&index) = params.observation.iter().find(|&&i| i < k || i + k >= len) {
+            return Err(ParamProblem::SectorWindow {
+                index,
+                half_width: k,
+                len,
+            });
         }
         let dirs = params
             .ray_angles
@@ -462,14 +497,24 @@ impl Lidar {
             self.params.observation.len(),
             "observation buffer length"
         );
-        for (o, &i) in obs.iter_mut().zip(&self.params.observation) {
-            let r = scan[i];
-            *o = if r.is_nan() {
+        let map = |r: f64| {
+            if r.is_nan() {
                 self.params.nan_value
             } else if r.is_infinite() {
                 self.params.inf_value
             } else {
                 r
+            }
+        };
+        let k = self.params.sector_half_width;
+        for (o, &i) in obs.iter_mut().zip(&self.params.observation) {
+            *o = if k == 0 {
+                map(scan[i])
+            } else {
+                scan[i - k..=i + k]
+                    .iter()
+                    .map(|&r| map(r))
+                    .fold(f64::INFINITY, f64::min)
             };
         }
     }
@@ -487,6 +532,33 @@ impl Lidar {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sector_min_sees_the_nearest_ray_of_each_sector() {
+        let l = Lidar::profile(SensorProfile::SectorMin);
+        assert_eq!((l.ray_count(), l.observation_len()), (41, 5));
+        for (k, &i) in l.observation_indices().iter().enumerate() {
+            let centre = l.scan_angles()[i] / DEG;
+            assert!(
+                (centre - (-68.0 + 34.0 * k as f64)).abs() < 1e-9,
+                "{centre}"
+            );
+        }
+        // Everything at 5 m but ray 15 (-21.25 degrees, sector 1) at 1 m and ray 16 (the
+        // boundary of sectors 1 and 2) at 2 m.
+        let mut scan = vec![5.0; 41];
+        scan[15] = 1.0;
+        scan[16] = 2.0;
+        let mut obs = [0.0; 5];
+        l.observe_into(&scan, &mut obs);
+        assert_eq!(obs, [5.0, 1.0, 2.0, 5.0, 5.0]);
+        let bad = LidarParams {
+            sector_half_width: 5,
+            ..LidarParams::sector_min()
+        };
+        let e = Lidar::new(bad).unwrap_err().to_string();
+        assert!(e.contains("sector of observation index 4"), "{e}");
+    }
 
     #[test]
     fn gym_gazebo_layout_matches_upstream_angles() {
