@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod compose;
 mod figures;
+mod heldout;
 mod sim;
 mod train;
 
@@ -43,6 +44,12 @@ enum Command {
     Crossval(compose::CrossvalArgs),
     /// The paper's Fig. 3: 10 seeds on Round, reward, Bellman error and model order.
     Figures(figures::FiguresArgs),
+    /// Test policies in worlds none of them trained in (the held-out suite), from several
+    /// starts, clean and with noise.
+    Heldout(heldout::HeldoutArgs),
+    /// Train specialists in generated worlds, compose them, and test the composite on the
+    /// held-out suite beside every baseline.
+    Generalist(heldout::GeneralistArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -67,6 +74,8 @@ fn main() -> Result<()> {
         Command::Compose(args) => compose::compose_cmd(args),
         Command::Crossval(args) => compose::crossval(args),
         Command::Figures(args) => figures::figures(args),
+        Command::Heldout(args) => heldout::heldout(args),
+        Command::Generalist(args) => heldout::generalist(args),
         Command::Ci => ci(),
     }
 }

@@ -107,7 +107,7 @@ pub fn write_test_drive(
 
 /// A progress bar per run; it also times each episode (for metrics.csv's steps per second, so
 /// that the policy files themselves stay deterministic).
-struct BarObserver {
+pub(crate) struct BarObserver {
     bar: ProgressBar,
     start: Instant,
     start_step: u64,
@@ -117,21 +117,33 @@ struct BarObserver {
 
 impl BarObserver {
     fn new(bars: &MultiProgress, job: &TrainJob, t: &Trainer<sim2d::Env>) -> Self {
-        let bar = bars.add(ProgressBar::new(t.config().max_steps));
-        bar.set_style(
-            ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos:>7}/{len:7} {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
+        let mut o = bar(
+            bars,
+            &format!("{}/{}", job.name, t.config().seed),
+            t.config().max_steps,
         );
-        bar.set_prefix(format!("{}/{}", job.name, t.config().seed));
-        let start = Instant::now();
-        BarObserver {
-            bar,
-            start,
-            start_step: t.step(),
-            rates: HashMap::new(),
-            last: (t.step(), start),
-        }
+        o.start_step = t.step();
+        o.last.0 = t.step();
+        o
+    }
+}
+
+/// A progress bar for a run of `total` steps, labelled `prefix`.
+pub(crate) fn bar(bars: &MultiProgress, prefix: &str, total: u64) -> BarObserver {
+    let bar = bars.add(ProgressBar::new(total));
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos:>7}/{len:7} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix.to_string());
+    let start = Instant::now();
+    BarObserver {
+        bar,
+        start,
+        start_step: 0,
+        rates: HashMap::new(),
+        last: (0, start),
     }
 }
 
@@ -167,7 +179,7 @@ impl Observer for BarObserver {
 
 /// Trains `jobs` side by side with a progress bar each, then writes each run's metrics, tests,
 /// curves and final test drive into its directory.
-fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
+pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
     let bars = MultiProgress::new();
     let mut outs = Vec::new();
     for r in lab::train_many(jobs, |job, t| BarObserver::new(&bars, job, t)) {

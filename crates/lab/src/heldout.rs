@@ -157,13 +157,16 @@ pub fn test_from<C: Controller + ?Sized>(
     })
 }
 
-/// A controller under test, by name.
+/// A controller under test, by name, with the simulator settings it was trained with (its
+/// sensor profile, crash rule and robot; the benchmark's conditions set the noise).
 #[derive(Clone, Copy)]
 pub struct Entry<'a> {
     /// Its name in the tables.
     pub name: &'a str,
     /// The controller.
     pub controller: &'a (dyn Controller + Sync),
+    /// Its simulator settings.
+    pub sim: &'a SimSettings,
 }
 
 impl std::fmt::Debug for Entry<'_> {
@@ -259,7 +262,6 @@ impl Outcome {
 pub fn run(
     worlds: &[SuiteWorld],
     entries: &[Entry<'_>],
-    sim: &SimSettings,
     conditions: &[Condition],
     protocol: Protocol,
 ) -> Result<Outcome> {
@@ -281,7 +283,7 @@ pub fn run(
                 entries[controller].controller,
                 &w.path,
                 w.starts[start],
-                sim,
+                entries[controller].sim,
                 &conditions[condition],
                 protocol,
             )?;

@@ -17,6 +17,7 @@ pub mod atoms;
 pub mod crossval;
 mod error;
 pub mod figures;
+pub mod generalist;
 pub mod heldout;
 mod layout;
 pub mod multiworld;

@@ -62,28 +62,24 @@ fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
     let dir = tmp("known");
     let worlds = suite(&dir);
     let (circle, straight) = (Constant(0.3), Constant(0.0));
+    let sim = SimSettings::default();
     let entries = [
         Entry {
             name: "circle",
             controller: &circle,
+            sim: &sim,
         },
         Entry {
             name: "straight",
             controller: &straight,
+            sim: &sim,
         },
     ];
     let protocol = Protocol {
         steps: 300,
         seed: 0,
     };
-    let out = heldout::run(
-        &worlds,
-        &entries,
-        &SimSettings::default(),
-        &CONDITIONS[..1],
-        protocol,
-    )
-    .unwrap();
+    let out = heldout::run(&worlds, &entries, &CONDITIONS[..1], protocol).unwrap();
     assert_eq!(out.cells.len(), 4);
     // Turning at 0.3 rad/s at 0.15 m/s: a circle of radius 0.5 m, 0.95 m from every wall.
     let c = out.summary(0, 0, |_| true).unwrap();

@@ -1,0 +1,321 @@
+//! `cargo xtask heldout` and `cargo xtask generalist`: controllers tested in worlds none of
+//! them trained in, and the composite of specialists that is meant to drive them.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::MultiProgress;
+use knaf::{Controller, Knaf, PolicyFile, TrainConfig};
+use lab::generalist::{self, GeneralistLayout, Plan};
+use lab::heldout::{CONDITIONS, Entry, Outcome, SuiteWorld};
+use lab::{Protocol, suite};
+
+use crate::repo_root;
+use crate::train::{run_jobs, worlds_dir};
+
+/// Start poses per world besides the spawn.
+const RANDOM_STARTS: usize = 4;
+
+/// Which worlds the benchmark runs on.
+#[derive(Debug, Clone, Args)]
+pub struct SuiteArgs {
+    /// The held-out suite's manifest (its world files lie beside it).
+    #[arg(long, default_value = "worlds/heldout/manifest.toml")]
+    pub suite: PathBuf,
+    /// Leave out the paper's four worlds (the control).
+    #[arg(long)]
+    pub no_control: bool,
+}
+
+impl SuiteArgs {
+    fn worlds(&self) -> Result<Vec<SuiteWorld>> {
+        let manifest = lab::suite::Manifest::load(&self.suite)?;
+        let mut worlds = suite::load(&self.suite, RANDOM_STARTS)?;
+        if !self.no_control {
+            worlds.extend(suite::paper_worlds(
+                &worlds_dir(),
+                RANDOM_STARTS,
+                manifest.start_seed,
+            )?);
+        }
+        Ok(worlds)
+    }
+}
+
+/// Arguments of `cargo xtask heldout`.
+#[derive(Debug, Args)]
+pub struct HeldoutArgs {
+    /// Policy files to test.
+    #[arg(long, num_args = 1.., required = true)]
+    pub policies: Vec<PathBuf>,
+    /// Their names in the tables (default: the file stems).
+    #[arg(long, num_args = 1..)]
+    pub names: Vec<String>,
+    /// Also test the policies together without merging them: switching, mixture or both.
+    #[arg(long, value_parser = ["switching", "mixture"], num_args = 1..)]
+    pub runtime: Vec<String>,
+    #[command(flatten)]
+    pub suite: SuiteArgs,
+    /// Output directory (heldout.md, heldout.csv, pictures/).
+    #[arg(long, default_value = "runs/heldout")]
+    pub out: PathBuf,
+}
+
+/// Arguments of `cargo xtask generalist`.
+#[derive(Debug, Args)]
+pub struct GeneralistArgs {
+    /// The specialists' training worlds' manifest (never the held-out suite).
+    #[arg(long, default_value = "worlds/train/manifest.toml")]
+    pub train: PathBuf,
+    /// The specialists' config [default: configs/generalist.toml].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub suite: SuiteArgs,
+    /// Output directory.
+    #[arg(long, default_value = "runs/generalist")]
+    pub out: PathBuf,
+}
+
+/// Tests `entries` on `worlds` under every condition, then writes the tables and the clean
+/// worst case of every controller as a picture.
+fn bench(
+    worlds: &[SuiteWorld],
+    entries: &[Entry<'_>],
+    md_csv: (PathBuf, PathBuf),
+    pictures: &Path,
+) -> Result<Outcome> {
+    let protocol = Protocol::default();
+    let out = lab::heldout::run(worlds, entries, &CONDITIONS, protocol)?;
+    let (md, csv) = lab::report::heldout(&out);
+    std::fs::create_dir_all(pictures)
+        .with_context(|| format!("creating {}", pictures.display()))?;
+    sim2d::write_atomic(&md_csv.1, csv.as_bytes())?;
+    sim2d::write_atomic(&md_csv.0, md.as_bytes())?;
+    for (c, e) in entries.iter().enumerate() {
+        let Some(s) = out.summary(c, 0, |w| w.family != "paper") else {
+            continue;
+        };
+        let w = &worlds[s.worst.world];
+        let start = w.starts[s.worst.start];
+        let r = lab::heldout::test_from(
+            e.controller,
+            &w.path,
+            start,
+            e.sim,
+            &CONDITIONS[0],
+            protocol,
+        )?;
+        let title = format!(
+            "{}: worst held-out case, {} from start {}: reward {:.0}, {} crashes",
+            e.name, w.name, s.worst.start, r.reward, r.crashes
+        );
+        let world = lab::heldout::world_from(&w.path, start)?;
+        let poses: Vec<sim2d::Pose> = r
+            .trajectory
+            .iter()
+            .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
+            .collect();
+        sim2d::Picture::new(&world)
+            .title(&title)
+            .trajectory(&poses)
+            .crashes(&r.crash_indices)
+            .write(pictures.join(format!("worst-{}.svg", e.name)))?;
+    }
+    println!("{md}");
+    Ok(out)
+}
+
+/// Run-time controllers over `models`, by name.
+fn runtimes(
+    names: &[String],
+    models: &[&Knaf],
+) -> Result<Vec<(String, Box<dyn Controller + Send + Sync>)>> {
+    let opts = compose::ComposeOptions::default();
+    names
+        .iter()
+        .map(|n| {
+            let combine = match n.as_str() {
+                "switching" => {
+                    lab::Combine::Switching(opts.resolution(compose::Resolution::Nearest))
+                }
+                _ => lab::Combine::Mixture(opts),
+            };
+            let c = combine.runtime(models)?.expect("a run-time controller");
+            Ok((n.clone(), c))
+        })
+        .collect()
+}
+
+pub fn heldout(args: HeldoutArgs) -> Result<()> {
+    if !args.names.is_empty() && args.names.len() != args.policies.len() {
+        bail!(
+            "--names gives {} names for {} policies",
+            args.names.len(),
+            args.policies.len()
+        );
+    }
+    let files: Vec<PolicyFile> = args
+        .policies
+        .iter()
+        .map(|p| PolicyFile::load(p))
+        .collect::<knaf::Result<_>>()?;
+    let names: Vec<String> = if args.names.is_empty() {
+        args.policies
+            .iter()
+            .map(|p| {
+                p.file_stem()
+                    .map_or("policy".into(), |s| s.to_string_lossy().into_owned())
+            })
+            .collect()
+    } else {
+        args.names.clone()
+    };
+    let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
+    let sims: Vec<knaf::SimSettings> = files.iter().map(lab::paper::sim_settings).collect();
+    let extra = runtimes(&args.runtime, &models)?;
+    let mut entries: Vec<Entry<'_>> = names
+        .iter()
+        .zip(&models)
+        .zip(&sims)
+        .map(|((name, m), sim)| Entry {
+            name,
+            controller: *m,
+            sim,
+        })
+        .collect();
+    for (name, c) in &extra {
+        entries.push(Entry {
+            name,
+            controller: c.as_ref(),
+            sim: &sims[0],
+        });
+    }
+    bench(
+        &args.suite.worlds()?,
+        &entries,
+        (args.out.join("heldout.md"), args.out.join("heldout.csv")),
+        &args.out.join("pictures"),
+    )?;
+    Ok(())
+}
+
+pub fn generalist(args: GeneralistArgs) -> Result<()> {
+    let layout = GeneralistLayout::new(&args.out);
+    let config_path = args
+        .config
+        .clone()
+        .unwrap_or_else(|| repo_root().join("configs/generalist.toml"));
+    let config = TrainConfig::load(&config_path)?;
+    let manifest = lab::suite::Manifest::load(&args.train)?;
+    let dir = args.train.parent().unwrap_or(Path::new("."));
+    let plan = Plan {
+        worlds: manifest
+            .world
+            .iter()
+            .map(|e| (e.name.clone(), dir.join(format!("{}.toml", e.name))))
+            .collect(),
+        config,
+        compose: compose::ComposeOptions::default(),
+    };
+    // The specialists and the paper's four, side by side.
+    let mut jobs = generalist::specialist_jobs(&plan, &layout);
+    let k = jobs.len();
+    jobs.extend(lab::paper_jobs(
+        &worlds_dir(),
+        |_| Ok(TrainConfig::default()),
+        &layout.paper(),
+    )?);
+    let outs = run_jobs(jobs)?;
+    let specialist_steps: u64 = outs[..k].iter().map(|o| o.summary.steps).sum();
+    let mut specialists = Vec::new();
+    for o in &outs[..k] {
+        let p = PolicyFile::load(&o.job.dir.policy())?;
+        let path = layout.specialist(&o.job.name);
+        std::fs::create_dir_all(path.parent().expect("in a directory"))?;
+        p.save(&path)?;
+        specialists.push(p);
+    }
+    let paper_files: Vec<PolicyFile> = outs[k..]
+        .iter()
+        .map(|o| PolicyFile::load(&o.job.dir.policy()))
+        .collect::<knaf::Result<_>>()?;
+    let (composite, secs) = generalist::compose_specialists(&plan, &specialists, &layout)?;
+    println!(
+        "composed {k} specialists ({} atoms) into {} atoms in {secs:.2} s",
+        specialists
+            .iter()
+            .map(|p| p.model.model_order())
+            .sum::<usize>(),
+        composite.model_order()
+    );
+    let bars = MultiProgress::new();
+    let mut obs = crate::train::bar(&bars, "randomized", specialist_steps);
+    let dr = generalist::train_randomized(&plan, specialist_steps, &layout, &mut obs)?;
+    println!(
+        "domain randomisation: {} steps, model order {}",
+        dr.steps, dr.model_order
+    );
+    let randomized = PolicyFile::load(&layout.randomized())?;
+    let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
+    let paper_composite = compose::compose(&paper_models, &compose::ComposeOptions::default())?;
+    let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
+    let extra = runtimes(&["switching".into(), "mixture".into()], &spec_models)?;
+    let mut names = vec![
+        "composite".to_string(),
+        "randomized".into(),
+        "paper-1/2/3/4".into(),
+    ];
+    names.extend(paper::names());
+    names.extend(plan.worlds.iter().map(|(n, _)| format!("specialist-{n}")));
+    let spec_sim = lab::paper::sim_settings(&specialists[0]);
+    let paper_sim = lab::paper::sim_settings(&paper_files[0]);
+    let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> = vec![
+        (&composite, &spec_sim),
+        (&randomized.model, &spec_sim),
+        (&paper_composite, &paper_sim),
+    ];
+    controllers.extend(
+        paper_models
+            .iter()
+            .map(|m| (*m as &(dyn Controller + Sync), &paper_sim)),
+    );
+    controllers.extend(
+        spec_models
+            .iter()
+            .map(|m| (*m as &(dyn Controller + Sync), &spec_sim)),
+    );
+    let mut entries: Vec<Entry<'_>> = names
+        .iter()
+        .zip(controllers)
+        .map(|(name, (controller, sim))| Entry {
+            name,
+            controller,
+            sim,
+        })
+        .collect();
+    for (name, c) in &extra {
+        entries.push(Entry {
+            name,
+            controller: c.as_ref(),
+            sim: &spec_sim,
+        });
+    }
+    bench(
+        &args.suite.worlds()?,
+        &entries,
+        layout.heldout(),
+        &layout.pictures(),
+    )?;
+    Ok(())
+}
+
+mod paper {
+    /// The paper's four policies' names in the tables.
+    pub fn names() -> Vec<String> {
+        ["paper-1", "paper-2", "paper-3", "paper-4"]
+            .map(String::from)
+            .to_vec()
+    }
+}
