@@ -43,6 +43,21 @@ pub enum Error {
         /// Why it was rejected.
         message: String,
     },
+    /// The jittered Gram matrix G = K + jitter I of a dictionary was not numerically positive
+    /// definite: its Cholesky factorisation met a pivot that was not positive. This happens
+    /// when atoms (nearly) coincide and the jitter is too small to tell them apart.
+    #[error(
+        "the jittered Gram matrix of {atoms} atoms is not numerically positive definite \
+         (Cholesky pivot {pivot} is not positive); increase the jitter (now {jitter})"
+    )]
+    NotPositiveDefinite {
+        /// The number of atoms N (the order of G).
+        atoms: usize,
+        /// The index of the first pivot that was not positive (an atom index).
+        pivot: usize,
+        /// The jitter that was added to the diagonal.
+        jitter: f64,
+    },
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

@@ -67,14 +67,27 @@ impl KompParams {
 }
 
 /// What one pruning pass did.
+///
+/// Which atoms went is in [`SparseExpansion::last_removed`] (their stable ids, in the order
+/// they were removed), so that the report stays `Copy` and a pass never allocates.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PruneReport {
-    /// Atoms removed.
+    /// Atoms removed (counting an appended atom that was dropped at once); equal to
+    /// `last_removed().len()`.
     pub removed: usize,
-    /// The squared RKHS distance (in the jittered Gram norm) between the function before and
-    /// after pruning; at most the budget.
+    /// The squared distance between the function before and after pruning, measured in the
+    /// jittered Gram norm in which the budget is spent: with the weights of both functions
+    /// written over the atoms before pruning (a removed atom's weights are 0 after),
+    /// error_sq = sum_m dw_m^T (K + jitter I) dw_m = ||f_before - f_after||^2 +
+    /// jitter * sum_n ||dw_n||^2, where the first term is the plain RKHS norm of
+    /// [`Expansion::norm_sq`]. At most the budget.
     pub error_sq: f64,
-    /// For [`SparseExpansion::append_and_prune`]: whether the appended atom is still there.
+    /// Whether the most recently appended atom (the one with id
+    /// [`SparseExpansion::next_atom_id`] - 1) is in the expansion after the call. For
+    /// [`SparseExpansion::append_and_prune`] this is the atom just appended; for
+    /// [`SparseExpansion::prune`] it is the newest atom (after
+    /// [`SparseExpansion::from_expansion`], the last one), and `false` if it was already gone
+    /// before the call or there are no atoms.
     pub kept_new: bool,
 }
 
@@ -91,6 +104,21 @@ pub struct PruneReport {
 /// O(N^2) per removed atom otherwise. V is recomputed from scratch (O(N^3)) only every
 /// `refresh_interval * N` structural changes.
 ///
+/// Atom ids: every atom carries a stable id (a `u64`), given in the order atoms arrive:
+/// [`SparseExpansion::new`] starts at 0, [`SparseExpansion::from_expansion`] (and
+/// deserialisation) numbers the given atoms 0..N in slot order, and each [`SparseExpansion::push`]
+/// or `append_and_prune*` call consumes the next id, [`SparseExpansion::next_atom_id`], whether
+/// or not the atom is kept. An atom keeps its id while removals move it between slots;
+/// [`SparseExpansion::atom_id`] maps a slot to its id and [`SparseExpansion::last_removed`]
+/// lists the ids a pruning call removed. Ids are not saved: a loaded expansion is numbered
+/// afresh.
+///
+/// Norms: [`Expansion::norm_sq`] (reached through `Deref`) is the plain RKHS norm
+/// sum_m w_m^T K w_m, without the jitter; the budget of a prune and
+/// [`PruneReport::error_sq`] are measured in the jittered Gram norm
+/// sum_m w_m^T (K + jitter I) w_m, which [`SparseExpansion::jittered_norm_sq`] gives for the
+/// whole function.
+///
 /// Dereferences to the [`Expansion`] for evaluation.
 #[derive(Debug, Clone)]
 pub struct SparseExpansion<K = Gaussian> {
@@ -98,6 +126,12 @@ pub struct SparseExpansion<K = Gaussian> {
     inv: GramInverse,
     params: KompParams,
     changes_since_refresh: usize,
+    /// ids[n]: the stable id of the atom in slot n.
+    ids: Vec<u64>,
+    /// The id the next appended atom gets.
+    next_id: u64,
+    /// Ids removed by the last pruning call, in order.
+    removed: Vec<u64>,
     u: Vec<f64>,
     sims: Vec<f64>,
     scratch: Vec<f64>,
@@ -127,11 +161,15 @@ impl<K: Kernel> SparseExpansion<K> {
 
     /// `f` with an empty inverse and scratch (the inverse is valid only for an empty `f`).
     fn wrap(f: Expansion<K>, params: KompParams) -> Self {
+        let n = f.len() as u64;
         SparseExpansion {
             f,
             inv: GramInverse::default(),
             params,
             changes_since_refresh: 0,
+            ids: (0..n).collect(),
+            next_id: n,
+            removed: Vec::new(),
             u: Vec::new(),
             sims: Vec::new(),
             scratch: Vec::new(),
@@ -164,12 +202,86 @@ impl<K: Kernel> SparseExpansion<K> {
         self.f.scale_weights(factor);
     }
 
-    /// The maintained inverse Gram matrix as a dense matrix (for diagnostics).
+    /// The stable id of the atom in slot `n` (see the type's docs on atom ids).
+    #[track_caller]
+    pub fn atom_id(&self, n: usize) -> u64 {
+        self.ids[n]
+    }
+
+    /// The stable ids of all atoms, in slot order: `atom_ids()[n]` belongs to `atom(n)`.
+    pub fn atom_ids(&self) -> &[u64] {
+        &self.ids
+    }
+
+    /// The id the next appended atom will get.
+    pub fn next_atom_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// The ids of the atoms removed by the most recent call to [`SparseExpansion::prune`],
+    /// [`SparseExpansion::append_and_prune`] or
+    /// [`SparseExpansion::append_and_prune_with_similarities`], in the order they were removed
+    /// (an appended atom dropped at once comes first). Empty before the first such call.
+    ///
+    /// To keep a caller-side list in step with the dictionary, remove these ids from it; the
+    /// slot each remaining atom now occupies is its position in [`SparseExpansion::atom_ids`].
+    pub fn last_removed(&self) -> &[u64] {
+        &self.removed
+    }
+
+    /// The cost of removing atom `j` alone, in squared jittered Gram norm: ||w_j||^2 / V_jj.
+    #[inline]
+    fn removal_cost(&self, j: usize) -> f64 {
+        norm_sq(self.f.weight(j)) / self.inv.diag(j)
+    }
+
+    /// Writes into `out` (length N) the KOMP cost of removing each atom on its own and
+    /// re-projecting the others onto the rest: `out[j] = ||w_j||^2 / V_jj` with
+    /// V = (K + jitter I)^{-1}, the squared jittered Gram norm (see [`PruneReport::error_sq`])
+    /// by which f would move. [`SparseExpansion::prune`] removes the cheapest first. O(N M)
+    /// time, no allocation, and only the diagonal of V is read.
+    #[track_caller]
+    pub fn removal_costs_into(&self, out: &mut [f64]) {
+        assert_eq!(
+            out.len(),
+            self.f.len(),
+            "removal cost output has the wrong length"
+        );
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = self.removal_cost(j);
+        }
+    }
+
+    /// [`SparseExpansion::removal_costs_into`] into a new vector.
+    pub fn removal_costs(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.f.len()];
+        self.removal_costs_into(&mut out);
+        out
+    }
+
+    /// The squared norm of f in the jittered Gram norm in which pruning budgets are measured:
+    /// sum_m w_m^T (K + jitter I) w_m = [`Expansion::norm_sq`] + jitter * sum_n ||w_n||^2.
+    /// Pruning every atom costs exactly this. O(N^2 (d + M)).
+    pub fn jittered_norm_sq(&self) -> f64 {
+        self.f.norm_sq() + self.params.jitter * norm_sq(self.f.weights())
+    }
+
+    /// The maintained inverse V = (K + jitter I)^{-1} as a dense N x N matrix, for
+    /// diagnostics (O(N^2) memory; the removal costs need only
+    /// [`SparseExpansion::removal_costs_into`]).
+    ///
+    /// Returns a [`faer::Mat`] deliberately: it is a dense matrix meant to be compared with,
+    /// or fed to, dense linear algebra such as [`SparseExpansion::fresh_inverse_gram`], and
+    /// faer is the crate's matrix type (re-exported as [`crate::faer`]).
     pub fn inverse_gram(&self) -> faer::Mat<f64> {
         self.inv.to_dense()
     }
 
     /// A fresh inverse of G = K + jitter I computed from the atoms by Cholesky (O(N^3)).
+    /// A [`faer::Mat`] for the same reason as [`SparseExpansion::inverse_gram`].
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] when G is not numerically positive definite.
     pub fn fresh_inverse_gram(&self) -> Result<faer::Mat<f64>> {
         use faer::linalg::solvers::DenseSolveCore;
         let n = self.f.len();
@@ -177,21 +289,22 @@ impl<K: Kernel> SparseExpansion<K> {
         for i in 0..n {
             g[(i, i)] += self.params.jitter;
         }
-        let llt = g
-            .as_ref()
-            .llt(faer::Side::Lower)
-            .map_err(|_| Error::InvalidParameter {
-                what: "jitter",
-                message: format!(
-                    "the jittered Gram matrix of {n} atoms is not numerically positive definite; \
-                 increase the jitter (now {})",
-                    self.params.jitter
-                ),
-            })?;
+        let llt = g.as_ref().llt(faer::Side::Lower).map_err(|e| {
+            let faer::linalg::solvers::LltError::NonPositivePivot { index } = e;
+            Error::NotPositiveDefinite {
+                atoms: n,
+                pivot: index,
+                jitter: self.params.jitter,
+            }
+        })?;
         Ok(llt.inverse())
     }
 
     /// Recomputes the inverse Gram matrix from scratch.
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] when the jittered Gram matrix is not numerically positive
+    /// definite; the inverse is then left as it was.
     pub fn refresh(&mut self) -> Result<()> {
         let v = self.fresh_inverse_gram()?;
         self.inv = GramInverse::from_dense(v.as_ref());
@@ -220,7 +333,8 @@ impl<K: Kernel> SparseExpansion<K> {
         }
     }
 
-    /// Appends atom `x` with weights `w` without pruning. O(N^2).
+    /// Appends atom `x` with weights `w` without pruning; it gets the id
+    /// [`SparseExpansion::next_atom_id`]. O(N^2).
     #[track_caller]
     pub fn push(&mut self, x: &[f64], w: &[f64]) {
         let n = self.f.len();
@@ -239,6 +353,8 @@ impl<K: Kernel> SparseExpansion<K> {
         let s = self.schur(x, sims);
         self.inv.append(&self.u[..n], s);
         self.f.push(x, w);
+        self.ids.push(self.next_id);
+        self.next_id += 1;
         self.after_append(s);
     }
 
@@ -262,7 +378,9 @@ impl<K: Kernel> SparseExpansion<K> {
         s.max(self.params.jitter)
     }
 
-    /// Appends atom `x` with weights `w`, then prunes with budget `eps`.
+    /// Appends atom `x` with weights `w`, then prunes with budget `eps`. The atom gets the id
+    /// [`SparseExpansion::next_atom_id`] (read it before the call), kept or not; the ids removed
+    /// are in [`SparseExpansion::last_removed`].
     #[track_caller]
     pub fn append_and_prune(&mut self, x: &[f64], w: &[f64], eps: f64) -> PruneReport {
         let n = self.f.len();
@@ -289,6 +407,9 @@ impl<K: Kernel> SparseExpansion<K> {
         assert_eq!(x.len(), self.f.dim(), "atom has the wrong dimension");
         assert_eq!(w.len(), m, "weights have the wrong length");
         assert_eq!(sims.len(), n, "similarities have the wrong length");
+        self.removed.clear();
+        let new_id = self.next_id;
+        self.next_id += 1;
         self.ensure_scratch(n + 1);
         self.inv.mul_vec(sims, &mut self.u[..n]);
         let s = self.schur(x, sims);
@@ -312,20 +433,27 @@ impl<K: Kernel> SparseExpansion<K> {
                     *a += ui * b;
                 }
             }
+            self.removed.push(new_id);
             let mut report = self.prune_from(c_new, eps, None);
             report.removed += 1;
             return report;
         }
         self.inv.append(&self.u[..n], s);
         self.f.push(x, w);
+        self.ids.push(new_id);
         self.after_append(s);
         self.prune_from(0.0, eps, Some(n))
     }
 
     /// Prunes with budget `eps`: removes the cheapest atom while the accumulated squared error
-    /// stays <= eps.
+    /// stays <= eps. The ids removed are in [`SparseExpansion::last_removed`];
+    /// [`PruneReport::kept_new`] says whether the newest atom survived.
     pub fn prune(&mut self, eps: f64) -> PruneReport {
-        self.prune_from(0.0, eps, None)
+        self.removed.clear();
+        // The newest atom, if it is still there: the one with the last id given.
+        let newest = self.next_id.checked_sub(1);
+        let tracked = newest.and_then(|id| self.ids.iter().position(|&i| i == id));
+        self.prune_from(0.0, eps, tracked)
     }
 
     /// The greedy loop, starting with `spent` of the budget used. `tracked` follows one atom's
@@ -345,7 +473,7 @@ impl<K: Kernel> SparseExpansion<K> {
             let mut best = 0;
             let mut best_c = f64::INFINITY;
             for j in 0..n {
-                let c = norm_sq(self.f.weight(j)) / self.inv.diag(j);
+                let c = self.removal_cost(j);
                 if c < best_c {
                     best_c = c;
                     best = j;
@@ -386,6 +514,7 @@ impl<K: Kernel> SparseExpansion<K> {
             }
             self.inv.swap_remove(best, &mut self.scratch);
             self.f.swap_remove(best);
+            self.removed.push(self.ids.swap_remove(best));
             tracked = match tracked {
                 Some(t) if t == best => None,
                 Some(t) if t == n - 1 => Some(best),

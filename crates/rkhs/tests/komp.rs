@@ -260,3 +260,110 @@ fn tiny_and_huge_bandwidths() {
         assert!(s.kernel().similarity(&[0.0, 0.0], &[0.5, 0.5]).is_finite());
     }
 }
+
+/// The naive removal costs: ||w_j||^2 / V_jj with V a fresh dense inverse of K + jitter I.
+fn naive_removal_costs(f: &Expansion, jitter: f64) -> Vec<f64> {
+    let atoms = atoms_of(f);
+    let mut g = cross_gram(f.kernel(), &atoms, &atoms);
+    for i in 0..atoms.len() {
+        g[(i, i)] += jitter;
+    }
+    let v = spd_inverse(&g);
+    (0..f.len())
+        .map(|j| f.weight(j).iter().map(|w| w * w).sum::<f64>() / v[(j, j)])
+        .collect()
+}
+
+fn assert_costs_match(s: &SparseExpansion, what: &str) {
+    let want = naive_removal_costs(s.expansion(), s.params().jitter);
+    let mut got = vec![f64::NAN; s.len()];
+    s.removal_costs_into(&mut got);
+    assert_eq!(got, s.removal_costs(), "{what}: the two tiers differ");
+    let scale = want.iter().fold(0.0f64, |a, &b| a.max(b));
+    let tol = 1e-9 * (1.0 + s.len() as f64) * scale;
+    for (j, (a, b)) in got.iter().zip(&want).enumerate() {
+        assert!((a - b).abs() <= tol, "{what}: cost {j} is {a}, naive {b}");
+    }
+}
+
+#[test]
+fn removal_costs_match_the_naive_formula() {
+    for (n, d) in [(0, 2), (1, 1), (10, 3), (60, 4), (200, 5)] {
+        let f = random_expansion(n as u64 + 40, n, d, 2, 0.9, 2.0);
+        let s = SparseExpansion::from_expansion(f, params()).unwrap();
+        assert_costs_match(&s, &format!("fresh, n = {n}"));
+    }
+    // And from the incrementally maintained inverse, after appends and removals.
+    let kernel = rkhs::Gaussian::isotropic(3, 0.6).unwrap();
+    let mut s = SparseExpansion::new(kernel, 2, params()).unwrap();
+    let mut r = rng(8);
+    for _ in 0..500 {
+        let x: Vec<f64> = (0..3).map(|_| r.random_range(-2.0..2.0)).collect();
+        let w = [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)];
+        s.append_and_prune(&x, &w, 0.05);
+    }
+    assert!(
+        s.len() > 30,
+        "the stream should keep atoms, kept {}",
+        s.len()
+    );
+    assert_costs_match(&s, "incremental");
+    // The prune takes the cheapest first.
+    let costs = s.removal_costs();
+    let (cheapest, &c) = costs
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap();
+    let id = s.atom_id(cheapest);
+    let report = s.prune(c);
+    assert_eq!((report.removed, s.last_removed()), (1, &[id][..]));
+    assert_eq!(report.error_sq, c);
+}
+
+#[test]
+#[should_panic(expected = "removal cost output has the wrong length")]
+fn removal_costs_into_checks_the_length() {
+    let f = random_expansion(1, 5, 2, 1, 0.9, 2.0);
+    let s = SparseExpansion::from_expansion(f, params()).unwrap();
+    s.removal_costs_into(&mut [0.0; 4]);
+}
+
+/// `norm_sq` is the plain RKHS norm (no jitter); the budget and `error_sq` are in the
+/// jittered Gram norm, which `jittered_norm_sq` gives. A large jitter makes the two differ.
+#[test]
+fn norm_sq_has_no_jitter_and_the_budget_has_it() {
+    let jitter = 0.05;
+    for (n, d, m) in [(1, 1, 1), (8, 2, 3), (40, 3, 2)] {
+        let f = random_expansion(n as u64 + 7, n, d, m, 0.8, 2.0);
+        let atoms = atoms_of(&f);
+        let k = cross_gram(f.kernel(), &atoms, &atoms);
+        let w = weights_of(&f);
+        let plain = (w.transpose() * &k * &w).diagonal().column_vector().sum();
+        let sum_w2: f64 = f.weights().iter().map(|v| v * v).sum();
+        let jittered = plain + jitter * sum_w2;
+        assert!(jittered - plain > 1e-3, "the test needs a visible jitter");
+        let tol = 1e-12 * (1.0 + n as f64) * jittered;
+
+        let mut s =
+            SparseExpansion::from_expansion(f, KompParams::default().jitter(jitter)).unwrap();
+        assert!(
+            (s.norm_sq() - plain).abs() <= tol,
+            "norm_sq {} vs {plain}",
+            s.norm_sq()
+        );
+        assert!(
+            (s.jittered_norm_sq() - jittered).abs() <= tol,
+            "jittered_norm_sq {} vs {jittered}",
+            s.jittered_norm_sq()
+        );
+        // Pruning everything moves f to 0 at a cost of its jittered norm, not its plain one.
+        let report = s.prune(f64::MAX);
+        assert_eq!(s.len(), 0);
+        assert!(
+            (report.error_sq - jittered).abs() <= 1e-9 * (1.0 + n as f64) * jittered,
+            "n = {n}: error_sq {} vs jittered norm {jittered} (plain {plain})",
+            report.error_sq
+        );
+    }
+}
