@@ -81,7 +81,7 @@ fn eval(c: &mut Criterion) {
         group.bench_function(format!("vexp_floor/n={n}"), |b| {
             b.iter_batched_ref(
                 || exponents.clone(),
-                |v| rkhs::exp_nonpositive_in_place(black_box(v)),
+                |v| rkhs::bench::exp_nonpositive_in_place(black_box(v)),
                 BatchSize::SmallInput,
             )
         });

@@ -52,9 +52,9 @@ fn exp_is_bit_identical() {
         0.0, -0.0, -1e-300, -1e-17, -0.5, -708.0, -707.9, -709.0, -1e308,
     ]);
     let mut wide = xs.clone();
-    crate::exp_nonpositive_in_place(&mut wide);
+    crate::exp::exp_nonpositive_in_place(&mut wide);
     let mut base = xs;
-    baseline_only(|| crate::exp_nonpositive_in_place(&mut base));
+    baseline_only(|| crate::exp::exp_nonpositive_in_place(&mut base));
     assert_same_bits("exp", &wide, &base);
 }
 

@@ -124,15 +124,40 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
 }
 
 /// Replaces every element `v` of `values` (all `<= 0`) by `exp(v)`: the vectorised `exp` the
-/// kernel loops use, public so that benchmarks can measure the floor of kernel evaluation.
+/// kernel loops use, reachable (as `rkhs::bench::exp_nonpositive_in_place`, with the
+/// `bench-internals` feature) so that benchmarks can measure the floor of kernel evaluation.
+#[cfg(any(test, feature = "bench-internals"))]
 pub fn exp_nonpositive_in_place(values: &mut [f64]) {
     exp_slice(values);
 }
 
 multiversion! {
+    #[cfg(any(test, feature = "bench-internals"))]
     fn exp_slice(values: &mut [f64]) {
         for v in values.iter_mut() {
             *v = exp_nonpos(*v);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn vectorised_exp_matches_libm() {
+        let mut xs: Vec<f64> = (0..200_000)
+            .map(|i| -750.0 * (f64::from(i) / 200_000.0).powi(3))
+            .collect();
+        xs.extend([0.0, -0.0, -1e-300, -708.0, -707.9, -709.0, -1e308]);
+        let mut ys = xs.clone();
+        super::exp_nonpositive_in_place(&mut ys);
+        for (&x, &y) in xs.iter().zip(&ys) {
+            let e = x.exp();
+            if x < super::EXP_CUTOFF {
+                assert!(y == 0.0, "exp({x}) = {y}, expected the cutoff 0");
+            } else {
+                let rel = ((y - e) / e).abs();
+                assert!(rel <= 4e-16, "exp({x}) = {y}, libm {e}, rel {rel:e}");
+            }
         }
     }
 }

@@ -323,6 +323,10 @@ impl<K: Kernel> Expansion<K> {
     }
 
     /// Evaluates f at every row of `queries` (Q x d) into `out` (Q x M).
+    ///
+    /// Takes faer views deliberately: a batch is a dense matrix of queries, and views let the
+    /// caller pass any layout (a sub-matrix, a transposed or strided buffer) without copying.
+    /// Each row gives the same bits as [`Expansion::eval_into`].
     #[track_caller]
     pub fn eval_batch_into(&self, queries: MatRef<'_, f64>, mut out: MatMut<'_, f64>) {
         assert_eq!(
@@ -410,7 +414,11 @@ impl<K: Kernel> Expansion<K> {
         best
     }
 
-    /// The Gram matrix K_ij = k(d_i, d_j) (N x N). O(N^2 d).
+    /// The Gram matrix K_ij = k(d_i, d_j) (N x N), exactly symmetric. O(N^2 d) time and
+    /// O(N^2) memory.
+    ///
+    /// Returns a [`faer::Mat`] deliberately: the Gram matrix is dense and is meant for dense
+    /// linear algebra (a Cholesky factorisation, a solve), which faer provides.
     pub fn gram(&self) -> faer::Mat<f64> {
         let n = self.len();
         let mut sims = vec![0.0; n];

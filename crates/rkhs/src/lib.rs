@@ -17,6 +17,13 @@
 //!   the dictionary), greedily, cheapest first, while the summed cost stays within a budget eps.
 //!   The sum is exactly the squared RKHS distance between the function before and after
 //!   pruning, because each residual is orthogonal to the span that remains.
+//! - Removal costs and atom ids: [`SparseExpansion::removal_costs_into`] gives the cost of
+//!   removing each atom in O(N) memory; every atom carries a stable id
+//!   ([`SparseExpansion::atom_id`]) and a prune lists the ids it removed
+//!   ([`SparseExpansion::last_removed`]), so a caller can keep its own per-atom data in step.
+//! - Norms: [`Expansion::norm_sq`] is the plain RKHS norm; KOMP budgets and
+//!   [`PruneReport::error_sq`] are in the jittered Gram norm
+//!   ([`SparseExpansion::jittered_norm_sq`]).
 //! - [`file`]: a versioned binary format (magic tag, format version, checksum) for expansions
 //!   and for anything else serde can describe; loading a bad file is an error, never a panic.
 //!
@@ -41,6 +48,17 @@
 //! assert!(f.len() < 60, "model order {}", f.len());
 //! Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! # faer in the API
+//!
+//! Dense matrices in the public API are [faer](https://docs.rs/faer) types, deliberately and
+//! only where the object is a dense matrix: batch evaluation takes a `MatRef` of queries and
+//! writes a `MatMut` ([`Expansion::eval_batch_into`]), and the N x N Gram matrix and inverse
+//! Gram matrix are returned as `Mat` ([`Expansion::gram`], [`SparseExpansion::inverse_gram`],
+//! [`SparseExpansion::fresh_inverse_gram`]) for dense linear algebra and diagnostics.
+//! Everything on the per-point hot paths takes and writes plain slices. The crate re-exports
+//! the faer it was built with as [`rkhs::faer`](crate::faer), so callers name the same
+//! version.
 #![warn(missing_docs)]
 
 #[cfg(test)]
@@ -53,8 +71,18 @@ mod gram;
 mod kernel;
 mod sparse;
 
+/// Internals that only the workspace's criterion benchmarks call; not part of the public API
+/// and not covered by semver. Compiled only with the `bench-internals` feature.
+#[cfg(feature = "bench-internals")]
+#[doc(hidden)]
+pub mod bench {
+    pub use crate::exp::exp_nonpositive_in_place;
+}
+
+/// The faer crate this crate's matrix types come from (see "faer in the API" above).
+pub use faer;
+
 pub use error::{Error, FileProblem, Result};
-pub use exp::exp_nonpositive_in_place;
 pub use expansion::{Expansion, MAX_OUTPUTS};
 pub use kernel::{AtomColumns, Gaussian, Kernel};
 pub use sparse::{KompParams, PruneReport, SparseExpansion};

@@ -1,5 +1,5 @@
 //! Kernel and expansion evaluation against naive formulas: values, batches, gradients by
-//! finite differences, norms, densities, the vectorised exp.
+//! finite differences, norms, densities.
 
 mod common;
 
@@ -23,25 +23,6 @@ fn naive_eval(f: &Expansion, x: &[f64]) -> Vec<f64> {
         }
     }
     out
-}
-
-#[test]
-fn vectorised_exp_matches_libm() {
-    let mut xs: Vec<f64> = (0..200_000)
-        .map(|i| -750.0 * (i as f64 / 200_000.0).powi(3))
-        .collect();
-    xs.extend([0.0, -0.0, -1e-300, -708.0, -707.9, -709.0, -1e308]);
-    let mut ys = xs.clone();
-    rkhs::exp_nonpositive_in_place(&mut ys);
-    for (&x, &y) in xs.iter().zip(&ys) {
-        let e = x.exp();
-        if x < -708.0 {
-            assert!(y == 0.0, "exp({x}) = {y}, expected the cutoff 0");
-        } else {
-            let rel = ((y - e) / e).abs();
-            assert!(rel <= 4e-16, "exp({x}) = {y}, libm {e}, rel {rel:e}");
-        }
-    }
 }
 
 #[test]
