@@ -227,7 +227,62 @@ fn atomic_write_leaves_no_temporary_files() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(names.len(), 1, "{names:?}");
-    // Writing into a missing directory is an error naming the file, and nothing is left.
-    let e = sample().save(&d.join("missing/x.rkhs")).unwrap_err();
-    assert!(e.to_string().contains("missing/x.rkhs"));
+}
+
+/// The names in a directory, sorted.
+fn entries(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn atomic_write_into_a_missing_directory_names_the_path_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("missing").join("f.rkhs");
+    let err = sample().save(&path).unwrap_err();
+    match &err {
+        Error::Io { path: p, .. } => assert_eq!(p, &path),
+        other => panic!("expected Io, got {other:?}"),
+    }
+    assert!(err.to_string().contains(&*path.to_string_lossy()), "{err}");
+    assert!(entries(tmp.path()).is_empty(), "{:?}", entries(tmp.path()));
+}
+
+#[test]
+fn atomic_write_that_fails_at_the_rename_removes_its_temporary_file() {
+    // The target is a non-empty directory: the temporary file is written, the rename fails.
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("taken");
+    std::fs::create_dir(&path).unwrap();
+    std::fs::write(path.join("inside"), b"x").unwrap();
+    let err = file::write_atomic(&path, b"new contents").unwrap_err();
+    assert!(
+        matches!(&err, Error::Io { path: p, .. } if p == &path),
+        "{err:?}"
+    );
+    assert_eq!(entries(tmp.path()), ["taken"]);
+    assert_eq!(entries(&path), ["inside"]);
+}
+
+#[test]
+fn atomic_write_replaces_an_existing_file_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("f.bin");
+    file::write_atomic(&path, &[7u8; 10_000]).unwrap();
+    file::write_atomic(&path, b"short").unwrap();
+    assert_eq!(std::fs::read(&path).unwrap(), b"short");
+    assert_eq!(entries(tmp.path()), ["f.bin"]);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // The permissions of a newly created file, not a temporary file's 0o600.
+        let plain = tmp.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode();
+        assert_eq!(mode(&path), mode(&plain));
+    }
 }
