@@ -10,101 +10,182 @@ use rkhs::{Expansion, Gaussian, KompParams, SparseExpansion};
 
 use crate::error::{Error, Result};
 
-/// How conflicts between policies are resolved: whose density is highest at a state (or, for
-/// [`Method::Blend`], how much each policy speaks there).
+/// How conflicts are resolved: whose density is highest at a state, or for the shares of
+/// [`Method::Blend`] and [`Mixture`](crate::Mixture), how much each policy speaks there.
+///
+/// Where each is valid: [`Resolution::Learned`], [`Resolution::Dictionary`] and
+/// [`Resolution::Normalized`] everywhere ([`compose`], [`Switching`](crate::Switching),
+/// [`Mixture`](crate::Mixture), [`density`]). [`Resolution::Nearest`] in the run-time
+/// controllers and [`density`] only: [`compose`] rejects it with
+/// [`Error::NearestAtPooledAtoms`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Resolution {
     /// The learned density of visited states rho, as a count of visits.
     Learned,
     /// The paper's proxy: the sum of kernels over each policy's own dictionary, i.e. where the
-    /// policy placed atoms. The default: over 32 independently trained policy sets (`cargo
-    /// xtask train-all --seeds 32`, then `cargo xtask crossval --seeds 32`), blended
-    /// composites kept their components' skill in 852 of 896 (set, cell) pairs with it,
-    /// against 810 for [`Resolution::Learned`] and 809 for [`Resolution::Normalized`]; with
-    /// [`Method::Sequential`], 714 against 646 for the learned rho.
+    /// policy placed atoms. The default.
     #[default]
     Dictionary,
     /// The learned density divided by its mass (the number of training steps): a probability
     /// density, so a policy that trained longer does not outvote the others everywhere.
     Normalized,
     /// The policy with the nearest atom: max_n k(d_n, s) over each policy's own dictionary.
-    /// For the run-time controllers only. With [`Switching`](crate::Switching) it is the best
-    /// rule measured (845 of 896 skill pairs over 32 policy sets, against 781 for the
-    /// dictionary proxy); with [`Mixture`](crate::Mixture) it scores 836. It cannot resolve
-    /// conflicts at pooled atoms, where every atom is its own nearest atom, so [`compose`]
-    /// rejects it.
+    ///
+    /// Valid at states the policies did not place atoms at, that is in the run-time
+    /// controllers ([`Switching`](crate::Switching), [`Mixture`](crate::Mixture)), which
+    /// evaluate it at the robot's state. [`compose`] evaluates densities at the pooled atoms,
+    /// where every atom is its own nearest atom (similarity 1, the maximum): with
+    /// [`Method::Sequential`] every atom would win (least squares under another name), with
+    /// [`Method::Blend`] every atom's own policy would get the largest density there. So
+    /// [`compose`] rejects it ([`Error::NearestAtPooledAtoms`]).
     Nearest,
 }
 
-/// How the composite's weights are found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How the [`Method::Blend`] and the run-time [`Mixture`](crate::Mixture) weigh the policies at
+/// a state s: g_i(s) ∝ rho_i(s) exp(V_i(s) / T), normalised to sum to 1 (equal shares if no
+/// policy has any density at s). A policy speaks in proportion to how densely it covers s
+/// (the [`Resolution`] rho) and, with the temperature T, to how safe it expects s to be.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shares {
+    /// The density rho_i. Default [`Resolution::Dictionary`].
+    pub resolution: Resolution,
+    /// T, in units of reward; must be > 0, and `f64::INFINITY` shares by density alone.
+    /// Default 100, the value 1 / (1 - gamma) of the robot task's +1 per step at gamma =
+    /// 0.99, so a policy that expects to crash soon (V near -200) speaks e^-3 as loud as one
+    /// that expects to go on (V near 100).
+    pub temperature: f64,
+}
+
+impl Default for Shares {
+    fn default() -> Self {
+        Shares {
+            resolution: Resolution::Dictionary,
+            temperature: 100.0,
+        }
+    }
+}
+
+impl Shares {
+    /// Sets the density.
+    #[must_use]
+    pub fn resolution(mut self, r: Resolution) -> Self {
+        self.resolution = r;
+        self
+    }
+
+    /// Sets the temperature.
+    #[must_use]
+    pub fn temperature(mut self, t: f64) -> Self {
+        self.temperature = t;
+        self
+    }
+
+    /// Checks the temperature: > 0, or infinite ([`Error::InvalidTemperature`]).
+    pub fn validate(&self) -> Result<()> {
+        if self.temperature.is_nan() || self.temperature <= 0.0 {
+            return Err(Error::InvalidTemperature {
+                value: self.temperature,
+            });
+        }
+        Ok(())
+    }
+
+    /// The shares g_i(s) of `policies` at `s`; they sum to 1.
+    pub fn at(&self, policies: &[&Knaf], s: &[f64]) -> Vec<f64> {
+        let d: Vec<f64> = policies
+            .iter()
+            .map(|p| density(p, s, self.resolution))
+            .collect();
+        let v: Vec<f64> = policies.iter().map(|p| p.value(s)).collect();
+        let mut g = vec![0.0; policies.len()];
+        mix(&d, &v, self.temperature, &mut g);
+        g
+    }
+}
+
+/// How the composite's weights are found, with each method's own parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Method {
-    /// A mixture of the policies, fitted at the pooled atoms (the default). At every pooled
-    /// atom s the target is sum_i g_i(s) f_i(s), each policy's whole [V, pi, L] output
-    /// weighted by its [`shares`] g_i(s) ∝ rho_i(s) exp(V_i(s) / T): a policy speaks in
-    /// proportion to how densely it covers s (the [`Resolution`]) and, with the
-    /// [`ComposeOptions::temperature`] T, to how safe it expects s to be. Then the interpolant
-    /// of those targets over every pooled atom, then KOMP. Where one policy dominates, the
-    /// composite is that policy; where several overlap it changes smoothly from one to the
-    /// other, with no winners-take-all seams for the interpolant to swing across. Measured
-    /// over 32 policy sets (skill pairs of 896; `cargo xtask train-all --seeds 32`, then
-    /// `cargo xtask crossval --seeds 32`): 852, against 714 for [`Method::Sequential`] and 845
-    /// for switching by the nearest atom.
-    #[default]
-    Blend,
-    /// Algorithm 2: visit the pooled atoms in seeded random order; where the atom's own policy
-    /// has the highest density, set Pi <- Pi + (f_i(s) - Pi(s)) k(s, .); then KOMP. With
-    /// [`ComposeOptions::refine`] the weights are then solved so that Pi fits each winning
-    /// atom's own policy, the paper's stated goal and (at a vanishing ridge) the limit of
-    /// repeating the loop (each repetition is a Gauss-Seidel sweep on K W = Y).
-    Sequential,
+    /// A mixture of the policies, fitted at the pooled atoms (the default, with
+    /// [`Shares::default`]). At every pooled atom s the target is sum_i g_i(s) f_i(s), each
+    /// policy's whole [V, pi, L] output weighted by its [`Shares`] g_i(s). Then the
+    /// interpolant of those targets over every pooled atom (one ridged solve), then KOMP.
+    /// Where one policy dominates, the composite is that policy; where several overlap it
+    /// changes smoothly from one to the other, with no winners-take-all seams for the
+    /// interpolant to swing across.
+    Blend(Shares),
+    /// Algorithm 2: visit the pooled atoms in the order shuffled by `seed`; where the atom's
+    /// own policy has the highest density (by `resolution`), set
+    /// Pi <- Pi + (f_i(s) - Pi(s)) k(s, .); then KOMP.
+    Sequential {
+        /// Whose density is highest at an atom; [`Resolution::Nearest`] is rejected.
+        resolution: Resolution,
+        /// Seed of the visiting order.
+        seed: u64,
+        /// After the single pass, solve for the weights with which Pi fits each winning
+        /// atom's own policy (one ridged solve): the paper's stated goal and (at a vanishing
+        /// ridge) the limit of repeating the loop (each repetition is a Gauss-Seidel sweep on
+        /// K W = Y). false is the paper's loop exactly, which leaves the early atoms' values
+        /// disturbed by the later corrections.
+        refine: bool,
+    },
     /// The authors' first approach: a least-squares interpolation of every policy at all of
     /// its pooled atoms, with no conflict resolution, then KOMP.
     LeastSquares,
 }
 
-/// Parameters of [`compose`].
+impl Default for Method {
+    fn default() -> Self {
+        Method::Blend(Shares::default())
+    }
+}
+
+impl Method {
+    /// Algorithm 2 refined to the interpolant of its winning atoms, with the dictionary proxy
+    /// and visiting order seed 0.
+    pub fn sequential() -> Self {
+        Method::Sequential {
+            resolution: Resolution::Dictionary,
+            seed: 0,
+            refine: true,
+        }
+    }
+
+    /// The conflict resolution, if the method resolves conflicts.
+    pub fn resolution(&self) -> Option<Resolution> {
+        match self {
+            Method::Blend(s) => Some(s.resolution),
+            Method::Sequential { resolution, .. } => Some(*resolution),
+            Method::LeastSquares => None,
+        }
+    }
+}
+
+/// Parameters of [`compose`]: the method with its own parameters, and the two that every
+/// method shares.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ComposeOptions {
-    /// How the weights are found. Default [`Method::Blend`].
+    /// How the weights are found. Default [`Method::Blend`] with [`Shares::default`].
     pub method: Method,
-    /// How conflicts are resolved. Default [`Resolution::Dictionary`], the paper's proxy.
-    pub resolution: Resolution,
-    /// KOMP budget of the final compression. Default 3.0 (the training budget).
+    /// KOMP budget of the final compression: the squared RKHS distance (summed over the
+    /// outputs) that pruning may move the composite. Must be finite and >= 0 (0 removes only
+    /// atoms that cost nothing). Default 3.0 (the training budget).
     pub eps: f64,
-    /// Seed of [`Method::Sequential`]'s visiting order (the other methods visit no order). Default 0.
-    pub seed: u64,
-    /// Ridge added to the Gram matrix by the solving methods (kernel ridge regression; the
-    /// kernel is 1 on the diagonal). Default 1e-9: an exact interpolant, so that composing one
-    /// policy gives it back. Winning atoms of different policies can lie close together with
-    /// different targets, and the exact interpolant then swings between them; a larger ridge
-    /// smooths it at the price of shrinking every value a little. Measured with
-    /// [`Method::Sequential`] over 16 policy sets (skill pairs of 448): 345 at 1e-9, 346 at
-    /// 1e-4, 365 at 1e-2, 360 at 1e-1. [`Method::Blend`] has no such seams: 852 of 896 over 32
-    /// sets at 1e-9, 849 at 1e-2.
+    /// Ridge added to the Gram matrix (the kernel is 1 on the diagonal) by the methods that
+    /// solve a system (all but the unrefined single pass, which ignores it): kernel ridge
+    /// regression. Must be finite and >= 0. Default 1e-9: an exact interpolant, so that
+    /// composing one policy gives it back. Winning atoms of different policies can lie close
+    /// together with different targets, and the exact interpolant then swings between them;
+    /// a larger ridge smooths it at the price of shrinking every value a little.
     pub ridge: f64,
-    /// After Algorithm 2's single pass, solve for the interpolating weights on its dictionary
-    /// (one Cholesky solve). Default true; false is the paper's loop exactly, which leaves the
-    /// early atoms' values disturbed by the later corrections.
-    pub refine: bool,
-    /// T of [`Method::Blend`]'s shares rho_i exp(V_i / T), in units of reward. Default 100, the
-    /// value 1 / (1 - gamma) of the robot task's +1 per step at gamma = 0.99, so a policy that
-    /// expects to crash soon (V near -200) speaks e^-3 as loud as one that expects to go on
-    /// (V near 100). `f64::INFINITY` shares by density alone. Measured over 32 policy sets
-    /// (skill pairs of 896): 831 by density alone, 850 at T = 50, 852 at 100, 836 at 200.
-    pub temperature: f64,
 }
 
 impl Default for ComposeOptions {
     fn default() -> Self {
         ComposeOptions {
-            method: Method::Blend,
-            resolution: Resolution::default(),
+            method: Method::default(),
             eps: 3.0,
-            seed: 0,
             ridge: 1e-9,
-            refine: true,
-            temperature: 100.0,
         }
     }
 }
@@ -116,22 +197,10 @@ impl ComposeOptions {
         self.method = m;
         self
     }
-    /// Sets the conflict resolution.
-    #[must_use]
-    pub fn resolution(mut self, r: Resolution) -> Self {
-        self.resolution = r;
-        self
-    }
     /// Sets the KOMP budget.
     #[must_use]
     pub fn eps(mut self, eps: f64) -> Self {
         self.eps = eps;
-        self
-    }
-    /// Sets whether [`Method::Sequential`] refines its weights to the exact interpolant.
-    #[must_use]
-    pub fn refine(mut self, refine: bool) -> Self {
-        self.refine = refine;
         self
     }
     /// Sets the ridge of the solves.
@@ -141,53 +210,22 @@ impl ComposeOptions {
         self
     }
 
-    /// Sets the temperature of [`Method::Blend`]'s shares.
-    #[must_use]
-    pub fn temperature(mut self, t: f64) -> Self {
-        self.temperature = t;
-        self
-    }
-
-    /// Sets the seed.
-    #[must_use]
-    pub fn seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
-        self
-    }
-
-    /// The temperature must be > 0 (or infinite).
-    pub(crate) fn check_temperature(&self) -> Result<()> {
-        if self.temperature.is_nan() || self.temperature <= 0.0 {
-            return Err(Error::Parameter {
-                what: "temperature",
-                message: format!("must be > 0 (or infinite), got {}", self.temperature),
-            });
-        }
-        Ok(())
-    }
-
-    fn validate(&self) -> Result<()> {
+    /// Checks every parameter once: eps ([`Error::InvalidEps`]), ridge
+    /// ([`Error::InvalidRidge`]), the blend's temperature ([`Error::InvalidTemperature`]) and
+    /// that the resolution is not [`Resolution::Nearest`] ([`Error::NearestAtPooledAtoms`]).
+    /// [`compose`] calls it first.
+    pub fn validate(&self) -> Result<()> {
         if !(self.eps.is_finite() && self.eps >= 0.0) {
-            return Err(Error::Parameter {
-                what: "eps",
-                message: format!("must be finite and >= 0, got {}", self.eps),
-            });
+            return Err(Error::InvalidEps { value: self.eps });
         }
-        if self.method != Method::LeastSquares && self.resolution == Resolution::Nearest {
-            return Err(Error::Parameter {
-                what: "resolution",
-                message: "Nearest cannot resolve conflicts at pooled atoms (each atom is its own \
-                          nearest atom); use it with the Switching or Mixture controllers, and \
-                          Dictionary, Learned or Normalized to compose"
-                    .into(),
-            });
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
+            return Err(Error::InvalidRidge { value: self.ridge });
         }
-        self.check_temperature()?;
-        if !(self.ridge.is_finite() && self.ridge > 0.0) {
-            return Err(Error::Parameter {
-                what: "ridge",
-                message: format!("must be finite and > 0, got {}", self.ridge),
-            });
+        if let Method::Blend(shares) = &self.method {
+            shares.validate()?;
+        }
+        if self.method.resolution() == Some(Resolution::Nearest) {
+            return Err(Error::NearestAtPooledAtoms);
         }
         Ok(())
     }
@@ -292,24 +330,35 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
     let kernel = first.kernel().clone();
     let m = first.expansion().outputs();
     let mut pooled = pool(policies);
-    if opts.method != Method::Blend {
-        let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    // Algorithm 2 visits the atoms in a seeded random order. Least squares visits no order,
+    // but its atoms are shuffled with seed 0 too: the interpolant does not depend on the
+    // order except by rounding, and this keeps its composites bit for bit what they were
+    // when it shared Algorithm 2's seed (default 0).
+    let order_seed = match opts.method {
+        Method::Blend(_) => None,
+        Method::Sequential { seed, .. } => Some(seed),
+        Method::LeastSquares => Some(0),
+    };
+    if let Some(seed) = order_seed {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         pooled.shuffle(&mut rng);
     }
 
     let mut pi = Expansion::new(kernel.clone(), m)?;
     match opts.method {
-        Method::Blend => {
-            let weights = solve_blend(policies, &pooled, opts)?;
+        Method::Blend(shares) => {
+            let weights = solve_blend(policies, &pooled, &shares, opts.ridge)?;
             for (i, p) in pooled.iter().enumerate() {
                 let w: Vec<f64> = (0..m).map(|j| weights[(i, j)]).collect();
                 pi.try_push(&p.atom, &w)?;
             }
         }
-        Method::Sequential => {
+        Method::Sequential {
+            resolution, refine, ..
+        } => {
             let winners: Vec<&Pooled> = pooled
                 .iter()
-                .filter(|p| wins(policies, p, opts.resolution))
+                .filter(|p| wins(policies, p, resolution))
                 .collect();
             let mut cur = vec![0.0; m];
             let mut delta = vec![0.0; m];
@@ -320,7 +369,7 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
                 }
                 pi.push(&p.atom, &delta);
             }
-            if opts.refine && !winners.is_empty() {
+            if refine && !winners.is_empty() {
                 let weights = solve_interpolation(&kernel, &winners, m, opts.ridge)?;
                 for (i, w) in pi.weights_mut().chunks_exact_mut(m).enumerate() {
                     for (j, v) in w.iter_mut().enumerate() {
@@ -352,20 +401,6 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
     Ok(first.clone().with_expansion(sparse)?.with_density(density))
 }
 
-/// The shares g_i(s) with which [`Method::Blend`] mixes `policies` at `s`: g_i ∝ rho_i(s)
-/// exp(V_i(s) / T), rho by `opts.resolution` and T = `opts.temperature`; they sum to 1 (equal
-/// shares if no policy has any density at s).
-pub fn shares(policies: &[&Knaf], s: &[f64], opts: &ComposeOptions) -> Vec<f64> {
-    let d: Vec<f64> = policies
-        .iter()
-        .map(|p| density(p, s, opts.resolution))
-        .collect();
-    let v: Vec<f64> = policies.iter().map(|p| p.value(s)).collect();
-    let mut g = vec![0.0; policies.len()];
-    mix(&d, &v, opts.temperature, &mut g);
-    g
-}
-
 /// g_i ∝ max(d_i, 0) exp((v_i - max v) / t), normalised; equal shares if they sum to 0.
 fn mix(d: &[f64], v: &[f64], t: f64, g: &mut [f64]) {
     let vmax = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -389,7 +424,12 @@ fn mix(d: &[f64], v: &[f64], t: f64, g: &mut [f64]) {
 /// [`Method::Blend`]'s weights over the pooled atoms (in policy order): one Gram matrix K of
 /// the pooled atoms gives every policy's outputs f_i = K_i W_i and dictionary density at every
 /// atom, then (K + ridge I) W = sum_i g_i f_i.
-fn solve_blend(policies: &[&Knaf], pooled: &[Pooled], opts: &ComposeOptions) -> Result<Mat<f64>> {
+fn solve_blend(
+    policies: &[&Knaf],
+    pooled: &[Pooled],
+    shares: &Shares,
+    ridge: f64,
+) -> Result<Mat<f64>> {
     use rkhs::Kernel;
     let kernel = policies[0].kernel();
     let m = policies[0].expansion().outputs();
@@ -427,14 +467,14 @@ fn solve_blend(policies: &[&Knaf], pooled: &[Pooled], opts: &ComposeOptions) -> 
                     *o += kij * x;
                 }
             }
-            d[b] = if opts.resolution == Resolution::Dictionary {
+            d[b] = if shares.resolution == Resolution::Dictionary {
                 dict
             } else {
-                density(policies[b], &p.atom, opts.resolution)
+                density(policies[b], &p.atom, shares.resolution)
             };
             v[b] = fb[0];
         }
-        mix(&d, &v, opts.temperature, &mut g);
+        mix(&d, &v, shares.temperature, &mut g);
         for (b, gb) in g.iter().enumerate() {
             for o in 0..m {
                 y[(i, o)] += gb * f[b * m + o];
@@ -442,9 +482,9 @@ fn solve_blend(policies: &[&Knaf], pooled: &[Pooled], opts: &ComposeOptions) -> 
         }
     }
     for i in 0..n {
-        k[(i, i)] += opts.ridge;
+        k[(i, i)] += ridge;
     }
-    solve_ridged(&k, y)
+    solve_ridged(&k, y, ridge)
 }
 
 /// W = (K + ridge I)^{-1} Y over the chosen atoms.
@@ -460,11 +500,11 @@ fn solve_interpolation(
         kernel.similarity(&chosen[i].atom, &chosen[j].atom) + if i == j { ridge } else { 0.0 }
     });
     let y = Mat::from_fn(n, m, |i, j| chosen[i].target[j]);
-    solve_ridged(&k, y)
+    solve_ridged(&k, y, ridge)
 }
 
 /// K^{-1} Y for the ridged Gram matrix K of the pooled atoms, by Cholesky.
-fn solve_ridged(k: &Mat<f64>, y: Mat<f64>) -> Result<Mat<f64>> {
+fn solve_ridged(k: &Mat<f64>, y: Mat<f64>, ridge: f64) -> Result<Mat<f64>> {
     let n = k.nrows();
     if n == 0 {
         return Ok(y);
@@ -472,12 +512,7 @@ fn solve_ridged(k: &Mat<f64>, y: Mat<f64>) -> Result<Mat<f64>> {
     let llt = k
         .as_ref()
         .llt(faer::Side::Lower)
-        .map_err(|_| Error::Parameter {
-            what: "ridge",
-            message: format!(
-                "the Gram matrix of {n} pooled atoms is not positive definite; increase the ridge"
-            ),
-        })?;
+        .map_err(|_| Error::NotPositiveDefinite { atoms: n, ridge })?;
     Ok(llt.solve(y.as_ref()))
 }
 

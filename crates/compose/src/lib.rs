@@ -9,23 +9,28 @@
 //! compresses with KOMP. The whole [V, pi, L] output is composed, so the composite is a
 //! complete [`knaf::Knaf`] model: it can be evaluated, composed again and trained further.
 //!
-//! - [`compose`] with [`ComposeOptions`]:
+//! - [`compose`] with [`ComposeOptions`] (a [`Method`] with its own parameters, the KOMP
+//!   budget and the ridge):
 //!   - [`Method::Blend`] (the default): at every pooled atom, the policies mixed by their
-//!     [`shares`] (density, tilted by value), then the interpolant over all pooled atoms;
+//!     [`Shares`] (density, tilted by value), then the interpolant over all pooled atoms;
 //!   - [`Method::Sequential`]: Algorithm 2, by default refined to the exact interpolant of its
 //!     winning atoms;
 //!   - [`Method::LeastSquares`]: the authors' first approach.
 //!
 //!   Densities come from the dictionary proxy (default), the learned rho as a count, or rho as
 //!   a probability density ([`Resolution`]).
-//! - [`Switching`]: the no-merge baseline, acting with the densest policy (by default the one
-//!   with the nearest atom); [`Mixture`]: the blend evaluated at run time instead of merged.
+//! - [`Switching`]: the no-merge baseline, acting with the densest policy; [`Mixture`]: the
+//!   blend evaluated at run time instead of merged. Both borrow the policies, and both also
+//!   accept [`Resolution::Nearest`] (the policy with the nearest atom), which [`compose`]
+//!   rejects.
 #![warn(missing_docs)]
 
 mod compose;
 mod error;
 mod switching;
 
-pub use compose::{ComposeOptions, Method, Resolution, check_compatible, compose, density, shares};
+pub use compose::{
+    ComposeOptions, Method, Resolution, Shares, check_compatible, compose, density,
+};
 pub use error::{Error, Result};
 pub use switching::{Mixture, Switching};

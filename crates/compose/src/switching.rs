@@ -1,24 +1,26 @@
 //! The no-merge baselines: act with whichever policy has the highest density at the current
 //! state ([`Switching`]), or with the policies' actions mixed by their shares ([`Mixture`]).
+//! Both borrow the policies, like [`compose`](crate::compose).
 
 use knaf::{Controller, Knaf};
 
-use crate::compose::{ComposeOptions, Resolution, check_compatible, density, shares};
+use crate::compose::{Resolution, Shares, check_compatible, density};
 use crate::error::Result;
 
-/// Switches between policies by density.
+/// Switches between policies by density: at every state, acts with the policy whose density
+/// (by the [`Resolution`]; every resolution is valid here) is highest, the first on ties.
 #[derive(Debug, Clone)]
-pub struct Switching {
-    policies: Vec<Knaf>,
+pub struct Switching<'a> {
+    policies: Vec<&'a Knaf>,
     resolution: Resolution,
 }
 
-impl Switching {
+impl<'a> Switching<'a> {
     /// A switching controller over `policies`.
-    pub fn new(policies: Vec<Knaf>, resolution: Resolution) -> Result<Self> {
-        check_compatible(&policies.iter().collect::<Vec<_>>())?;
+    pub fn new(policies: &[&'a Knaf], resolution: Resolution) -> Result<Self> {
+        check_compatible(policies)?;
         Ok(Switching {
-            policies,
+            policies: policies.to_vec(),
             resolution,
         })
     }
@@ -38,7 +40,7 @@ impl Switching {
     }
 }
 
-impl Controller for Switching {
+impl Controller for Switching<'_> {
     fn state_dim(&self) -> usize {
         self.policies[0].state_dim()
     }
@@ -52,29 +54,32 @@ impl Controller for Switching {
 
 /// [`Method::Blend`](crate::Method::Blend) evaluated at run time instead of merged: pi(s) =
 /// sum_i g_i(s) pi_i(s) (unclipped policies, then clipped to the bounds), with the
-/// [`shares`] g_i(s) of the options. It is what the merged blend approximates between its
-/// atoms: over 32 policy sets it kept 859 of 896 skill pairs, against 852 for the blend.
+/// [`Shares`] g_i(s) (every resolution is valid here). It is what the merged blend
+/// approximates between its atoms.
 #[derive(Debug, Clone)]
-pub struct Mixture {
-    policies: Vec<Knaf>,
-    opts: ComposeOptions,
+pub struct Mixture<'a> {
+    policies: Vec<&'a Knaf>,
+    shares: Shares,
 }
 
-impl Mixture {
-    /// A mixture of `policies` with the shares of `opts` (its resolution and temperature).
-    pub fn new(policies: Vec<Knaf>, opts: ComposeOptions) -> Result<Self> {
-        check_compatible(&policies.iter().collect::<Vec<_>>())?;
-        opts.check_temperature()?;
-        Ok(Mixture { policies, opts })
+impl<'a> Mixture<'a> {
+    /// A mixture of `policies` with `shares`; rejects a bad temperature.
+    pub fn new(policies: &[&'a Knaf], shares: Shares) -> Result<Self> {
+        check_compatible(policies)?;
+        shares.validate()?;
+        Ok(Mixture {
+            policies: policies.to_vec(),
+            shares,
+        })
     }
 
     /// The shares of the policies at `s`.
     pub fn shares(&self, s: &[f64]) -> Vec<f64> {
-        shares(&self.policies.iter().collect::<Vec<_>>(), s, &self.opts)
+        self.shares.at(&self.policies, s)
     }
 }
 
-impl Controller for Mixture {
+impl Controller for Mixture<'_> {
     fn state_dim(&self) -> usize {
         self.policies[0].state_dim()
     }

@@ -1,7 +1,7 @@
 //! Composition: identity on one policy, agreement where a policy dominates, determinism,
 //! mismatch errors.
 
-use compose::{ComposeOptions, Error, Method, Mixture, Resolution, Switching, compose};
+use compose::{ComposeOptions, Error, Method, Mixture, Resolution, Shares, Switching, compose};
 use knaf::{Controller, Knaf, Rates};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -38,6 +38,26 @@ fn policy(centre: f64, pref: f64, seed: u64) -> Knaf {
     m
 }
 
+/// The shares by their definition, written out for the tests: g_i ∝ rho_i(s) exp(V_i(s) / T)
+/// with the dictionary proxy rho_i(s) = sum_n k(d_n, s) over policy i's own atoms.
+fn reference_shares(policies: &[&Knaf], s: &[f64], t: f64) -> Vec<f64> {
+    let k = policies[0].kernel();
+    let raw: Vec<f64> = policies
+        .iter()
+        .map(|p| {
+            let rho: f64 = p.expansion().iter().map(|(d, _)| k.similarity(d, s)).sum();
+            let v = p.expansion().eval(s)[0];
+            rho * if t.is_infinite() { 1.0 } else { (v / t).exp() }
+        })
+        .collect();
+    let total: f64 = raw.iter().sum();
+    raw.iter().map(|x| x / total).collect()
+}
+
+fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+}
+
 fn distance_sq(f: &Expansion, g: &Expansion) -> f64 {
     let atoms: Vec<Vec<f64>> = f
         .iter()
@@ -69,7 +89,7 @@ fn composing_one_policy_returns_it_within_the_budget() {
         "the test policy should have a real dictionary: {}",
         p.model_order()
     );
-    for method in [Method::Blend, Method::Sequential, Method::LeastSquares] {
+    for method in [Method::default(), Method::sequential(), Method::LeastSquares] {
         let eps = 0.5;
         let c = compose(&[&p], &ComposeOptions::default().method(method).eps(eps)).unwrap();
         let d = distance_sq(c.expansion(), p.expansion());
@@ -89,8 +109,11 @@ fn where_a_policy_dominates_the_composite_acts_like_it() {
         let c = compose(
             &[&a, &b],
             &ComposeOptions::default()
-                .method(Method::Sequential)
-                .refine(refine)
+                .method(Method::Sequential {
+                    resolution: Resolution::Dictionary,
+                    seed: 0,
+                    refine,
+                })
                 .eps(1e-3),
         )
         .unwrap();
@@ -113,7 +136,7 @@ fn where_a_policy_dominates_the_composite_acts_like_it() {
         // The composite is a complete model: its density covers both.
         assert!((c.density().mass() - a.density().mass() - b.density().mass()).abs() < 1e-9);
         // Switching acts exactly like the densest policy.
-        let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Normalized).unwrap();
+        let sw = Switching::new(&[&a, &b], Resolution::Normalized).unwrap();
         let mut out = [0.0];
         sw.act(a.expansion().atom(0), &mut out);
         assert_eq!(out[0], a.policy(a.expansion().atom(0))[0]);
@@ -126,28 +149,31 @@ fn composition_is_deterministic_for_a_seed() {
     let b = policy(2.0, -0.25, 5);
     let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
     // The visiting order matters for the paper's single pass.
-    let o = ComposeOptions::default()
-        .method(Method::Sequential)
-        .seed(7)
-        .refine(false);
+    let seq = |resolution, seed, refine| {
+        ComposeOptions::default().method(Method::Sequential {
+            resolution,
+            seed,
+            refine,
+        })
+    };
+    let o = seq(Resolution::Dictionary, 7, false);
     let x = compose(&[&a, &b], &o).unwrap();
     let y = compose(&[&a, &b], &o).unwrap();
     assert!(enc(&x) == enc(&y));
-    let z = compose(&[&a, &b], &o.seed(8)).unwrap();
+    let z = compose(&[&a, &b], &seq(Resolution::Dictionary, 8, false)).unwrap();
     assert!(
         enc(&x) != enc(&z),
         "the visiting order should matter for overlapping policies"
     );
-    // The proxy resolution runs too and gives a model of the same shape.
+    // Every resolution composes; refined composites do not depend on the order at all (up
+    // to rounding).
     for r in [
         Resolution::Dictionary,
         Resolution::Learned,
         Resolution::Normalized,
     ] {
-        let p = compose(&[&a, &b], &o.resolution(r).refine(true)).unwrap();
-        assert_eq!(p.expansion().outputs(), a.expansion().outputs());
-        let q = compose(&[&a, &b], &o.resolution(r).refine(true).seed(99)).unwrap();
-        // Refined composites do not depend on the order at all (up to rounding).
+        let p = compose(&[&a, &b], &seq(r, 7, true)).unwrap();
+        let q = compose(&[&a, &b], &seq(r, 99, true)).unwrap();
         let x = [1.5, 1.5, 1.5];
         assert!((p.value(&x) - q.value(&x)).abs() < 1e-6 * (1.0 + p.value(&x).abs()));
     }
@@ -161,13 +187,17 @@ fn the_blend_is_the_shares_mixture_at_every_pooled_atom() {
     let b = policy(2.0, -0.25, 3);
     let (pa, pb) = (&a, &b);
     for t in [f64::INFINITY, 100.0, 0.5] {
-        let opts = ComposeOptions::default().temperature(t).eps(0.0);
+        let shares = Shares::default().temperature(t);
+        let opts = ComposeOptions::default()
+            .method(Method::Blend(shares))
+            .eps(0.0);
         let c = compose(&[pa, pb], &opts).unwrap();
         assert_eq!(c.model_order(), a.model_order() + b.model_order());
         let (mut both, mut dominated) = (0, 0);
         for (atom, _) in a.expansion().iter().chain(b.expansion().iter()) {
-            let g = compose::shares(&[pa, pb], atom, &opts);
-            assert!((g[0] + g[1] - 1.0).abs() < 1e-12 && g.iter().all(|x| *x >= 0.0));
+            let g = shares.at(&[pa, pb], atom);
+            let want = reference_shares(&[pa, pb], atom, t);
+            assert!(close(&g, &want, 1e-9), "T {t}: shares {g:?} vs {want:?}");
             let (fa, fb) = (a.expansion().eval(atom), b.expansion().eval(atom));
             let got = c.expansion().eval(atom);
             for o in 0..got.len() {
@@ -201,7 +231,7 @@ fn the_blend_is_the_shares_mixture_at_every_pooled_atom() {
     // A lower temperature shifts the shares toward the policy that expects more reward.
     let x = [1.5, 1.5, 1.5];
     let hi = usize::from(b.value(&x) > a.value(&x));
-    let s = |t: f64| compose::shares(&[pa, pb], &x, &ComposeOptions::default().temperature(t));
+    let s = |t: f64| Shares::default().temperature(t).at(&[pa, pb], &x);
     assert!(
         s(0.5)[hi] > s(f64::INFINITY)[hi] + 0.01,
         "{:?} vs {:?}",
@@ -216,19 +246,19 @@ fn the_blend_is_the_shares_mixture_at_every_pooled_atom() {
 fn the_mixture_mixes_the_actions_by_their_shares() {
     let a = policy(1.0, 0.25, 2);
     let b = policy(2.0, -0.25, 3);
-    let opts = ComposeOptions::default();
-    let mix = Mixture::new(vec![a.clone(), b.clone()], opts).unwrap();
-    let alone = Mixture::new(vec![a.clone()], opts).unwrap();
+    let shares = Shares::default();
+    let mix = Mixture::new(&[&a, &b], shares).unwrap();
+    let alone = Mixture::new(&[&a], shares).unwrap();
     let mut r = ChaCha8Rng::seed_from_u64(11);
     let (mut out, mut one, mut mixed) = ([0.0], [0.0], 0);
     for _ in 0..200 {
         let s: Vec<f64> = (0..3).map(|_| r.random_range(0.0..3.0)).collect();
-        let g = compose::shares(&[&a, &b], &s, &opts);
-        assert_eq!(g, mix.shares(&s));
+        let g = reference_shares(&[&a, &b], &s, shares.temperature);
+        assert!(close(&g, &mix.shares(&s), 1e-9), "{g:?} vs {:?}", mix.shares(&s));
         let raw = g[0] * a.expansion().eval(&s)[1] + g[1] * b.expansion().eval(&s)[1];
         mix.act(&s, &mut out);
         assert!(
-            (out[0] - raw.clamp(-0.3, 0.3)).abs() < 1e-12,
+            (out[0] - raw.clamp(-0.3, 0.3)).abs() < 1e-9,
             "{} vs {raw}",
             out[0]
         );
@@ -249,34 +279,31 @@ fn the_mixture_mixes_the_actions_by_their_shares() {
     )
     .unwrap();
     assert!(matches!(
-        Mixture::new(vec![a.clone(), c], opts),
+        Mixture::new(&[&a, &c], shares),
         Err(Error::Mismatch { .. })
     ));
     assert!(matches!(
-        Mixture::new(vec![a], opts.temperature(-1.0)),
-        Err(Error::Parameter {
-            what: "temperature",
-            ..
-        })
+        Mixture::new(&[&a], shares.temperature(-1.0)),
+        Err(Error::InvalidTemperature { value: -1.0 })
     ));
 }
 
-/// The blend does not depend on the seed (it visits no order) or on the number of threads.
+/// The blend does not depend on the number of threads.
 #[test]
 fn the_blend_is_the_same_on_any_number_of_threads() {
     let a = policy(1.0, 0.25, 4);
     let b = policy(2.0, -0.25, 5);
     let enc = |m: &Knaf| rkhs::file::encode(knaf::POLICY_KIND, 1, m).unwrap();
-    let run = |threads: usize, seed: u64| {
+    let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| compose(&[&a, &b], &ComposeOptions::default().seed(seed)).unwrap())
+            .install(|| compose(&[&a, &b], &ComposeOptions::default()).unwrap())
     };
-    let one = enc(&run(1, 0));
-    assert!(one == enc(&run(4, 0)));
-    assert!(one == enc(&run(2, 9)));
+    let one = enc(&run(1));
+    assert!(one == enc(&run(2)));
+    assert!(one == enc(&run(4)));
 }
 
 #[test]
@@ -311,20 +338,36 @@ fn mismatched_policies_are_named_errors() {
         compose(&[], &ComposeOptions::default()),
         Err(Error::Empty)
     ));
-    for (opts, what) in [
-        (ComposeOptions::default().eps(f64::NAN), "eps"),
-        (ComposeOptions::default().ridge(0.0), "ridge"),
-        (ComposeOptions::default().temperature(0.0), "temperature"),
-        (
-            ComposeOptions::default().temperature(f64::NAN),
-            "temperature",
-        ),
-    ] {
+    let blend = |t| ComposeOptions::default().method(Method::Blend(Shares::default().temperature(t)));
+    let cases: [(ComposeOptions, fn(&Error) -> bool); 6] = [
+        (ComposeOptions::default().eps(f64::NAN), |e| {
+            matches!(e, Error::InvalidEps { value } if value.is_nan())
+        }),
+        (ComposeOptions::default().eps(-1.0), |e| {
+            matches!(e, Error::InvalidEps { value: -1.0 })
+        }),
+        (ComposeOptions::default().ridge(-1e-9), |e| {
+            matches!(e, Error::InvalidRidge { value: -1e-9 })
+        }),
+        (ComposeOptions::default().ridge(f64::INFINITY), |e| {
+            matches!(e, Error::InvalidRidge { .. })
+        }),
+        (blend(0.0), |e| {
+            matches!(e, Error::InvalidTemperature { value: 0.0 })
+        }),
+        (blend(f64::NAN), |e| {
+            matches!(e, Error::InvalidTemperature { value } if value.is_nan())
+        }),
+    ];
+    for (opts, is) in cases {
         match compose(&[&a], &opts) {
-            Err(Error::Parameter { what: w, .. }) => assert_eq!(w, what),
-            other => panic!("expected a {what} error, got {other:?}"),
+            Err(e) if is(&e) => {}
+            other => panic!("{opts:?}: wrong result {other:?}"),
         }
     }
+    // Infinite temperature (shares by density alone) and ridge 0 (exact interpolation) are
+    // valid.
+    compose(&[&a], &blend(f64::INFINITY).ridge(0.0)).unwrap();
 }
 
 /// Nearest picks the policy whose own atom is closest to the state, even where another policy's
@@ -333,7 +376,7 @@ fn mismatched_policies_are_named_errors() {
 fn nearest_switches_to_the_closest_atom_and_compose_rejects_it() {
     let a = policy(1.0, 0.25, 2);
     let b = policy(4.0, -0.25, 3);
-    let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Nearest).unwrap();
+    let sw = Switching::new(&[&a, &b], Resolution::Nearest).unwrap();
     let mut checked = 0;
     for (owner, p) in [&a, &b].into_iter().enumerate() {
         for (atom, _) in p.expansion().iter() {
@@ -350,24 +393,33 @@ fn nearest_switches_to_the_closest_atom_and_compose_rejects_it() {
     // A policy overlapping a: at one of its atoms inside a's crowd, the proxy prefers a but
     // the nearest atom is its own.
     let b = policy(1.5, -0.25, 3);
-    let sw = Switching::new(vec![a.clone(), b.clone()], Resolution::Nearest).unwrap();
+    let sw = Switching::new(&[&a, &b], Resolution::Nearest).unwrap();
     let mut found = false;
     for (atom, _) in b.expansion().iter() {
         let near_a = a.expansion().max_similarity(atom);
         if a.proxy_density(atom) > b.proxy_density(atom) && near_a < 0.99 {
             assert_eq!(sw.choose(atom), 1);
-            let proxy = Switching::new(vec![a.clone(), b.clone()], Resolution::Dictionary).unwrap();
+            let proxy = Switching::new(&[&a, &b], Resolution::Dictionary).unwrap();
             assert_eq!(proxy.choose(atom), 0);
             found = true;
             break;
         }
     }
-    let err = compose(
-        &[&a, &b],
-        &ComposeOptions::default().resolution(Resolution::Nearest),
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("Nearest"), "{err}");
+    let nearest = Resolution::Nearest;
+    for method in [
+        Method::Blend(Shares::default().resolution(nearest)),
+        Method::Sequential {
+            resolution: nearest,
+            seed: 0,
+            refine: true,
+        },
+    ] {
+        let err = compose(&[&a, &b], &ComposeOptions::default().method(method)).unwrap_err();
+        assert!(matches!(err, Error::NearestAtPooledAtoms), "{err}");
+        assert!(err.to_string().contains("Nearest"), "{err}");
+    }
+    // The run-time mixture takes it.
+    Mixture::new(&[&a, &b], Shares::default().resolution(nearest)).unwrap();
     assert!(
         found,
         "no state where the proxy and the nearest atom disagree"
