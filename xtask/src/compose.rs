@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use compose::{ComposeOptions, Method, Resolution};
+use compose::{ComposeOptions, Method, Resolution, Shares};
 use knaf::{Knaf, PolicyFile, Provenance};
 use lab::{Combine, Protocol, RunLayout, Table2, paper};
 
@@ -58,7 +58,7 @@ pub struct CombineArgs {
     #[arg(long, default_value_t = ComposeOptions::default().ridge)]
     pub ridge: f64,
     /// Temperature T of the blend's shares rho exp(V / T) (`inf`: by density alone).
-    #[arg(long, default_value_t = ComposeOptions::default().temperature)]
+    #[arg(long, default_value_t = Shares::default().temperature)]
     pub temperature: f64,
 }
 
@@ -71,7 +71,7 @@ impl Default for CombineArgs {
             seed: 0,
             eps: o.eps,
             ridge: o.ridge,
-            temperature: o.temperature,
+            temperature: Shares::default().temperature,
         }
     }
 }
@@ -86,30 +86,35 @@ impl CombineArgs {
             } else {
                 ResolutionArg::Dictionary
             });
-        let opts = ComposeOptions::default()
-            .method(match self.method {
-                MethodArg::Blend | MethodArg::Mixture => Method::Blend,
-                MethodArg::LeastSquares => Method::LeastSquares,
-                MethodArg::Sequential | MethodArg::SinglePass | MethodArg::Switching => {
-                    Method::Sequential
-                }
-            })
-            .refine(self.method != MethodArg::SinglePass)
-            .resolution(match resolution {
-                ResolutionArg::Learned => Resolution::Learned,
-                ResolutionArg::Dictionary => Resolution::Dictionary,
-                ResolutionArg::Normalized => Resolution::Normalized,
-                ResolutionArg::Nearest => Resolution::Nearest,
-            })
-            .seed(self.seed)
-            .eps(self.eps)
-            .ridge(self.ridge)
-            .temperature(self.temperature);
-        match self.method {
-            MethodArg::Switching => Combine::Switching(opts),
-            MethodArg::Mixture => Combine::Mixture(opts),
-            _ => Combine::Merge(opts),
-        }
+        let resolution = match resolution {
+            ResolutionArg::Learned => Resolution::Learned,
+            ResolutionArg::Dictionary => Resolution::Dictionary,
+            ResolutionArg::Normalized => Resolution::Normalized,
+            ResolutionArg::Nearest => Resolution::Nearest,
+        };
+        let shares = Shares {
+            resolution,
+            temperature: self.temperature,
+        };
+        let sequential = |refine| Method::Sequential {
+            resolution,
+            seed: self.seed,
+            refine,
+        };
+        let method = match self.method {
+            MethodArg::Switching => return Combine::Switching(resolution),
+            MethodArg::Mixture => return Combine::Mixture(shares),
+            MethodArg::Blend => Method::Blend(shares),
+            MethodArg::Sequential => sequential(true),
+            MethodArg::SinglePass => sequential(false),
+            MethodArg::LeastSquares => Method::LeastSquares,
+        };
+        Combine::Merge(
+            ComposeOptions::default()
+                .method(method)
+                .eps(self.eps)
+                .ridge(self.ridge),
+        )
     }
 }
 
@@ -208,17 +213,13 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
         protocol = paper::recorded_config(&policies[0]).map_or(protocol, |c| Protocol::of(&c));
         let set = lab::crossval_set(&policies, &worlds, &combine, protocol)?;
         for (row, c) in set.rows.iter().zip(&set.composites) {
-            if let Some(c) = c {
+            if let (Some(c), Combine::Merge(opts)) = (c, &combine) {
                 let label = lab::crossval::label(&row.subset);
                 let path = layout.composite(k, &label);
                 std::fs::create_dir_all(path.parent().expect("in a directory"))?;
                 PolicyFile {
                     model: c.clone(),
-                    provenance: lab::crossval::composite_provenance(
-                        &label,
-                        &policies,
-                        combine.options(),
-                    ),
+                    provenance: lab::crossval::composite_provenance(&label, &policies, opts),
                 }
                 .save(&path)?;
             }
@@ -280,8 +281,8 @@ fn draw(
     if let (Combine::Merge(opts), Some(c)) = (combine, composite) {
         let atoms = lab::atoms::atoms_svg(&models, c)?;
         sim2d::write_atomic(pics.join("atoms-1-2-3-4.svg"), atoms.as_bytes())?;
-        if opts.method == Method::Blend {
-            let shares = lab::atoms::shares_svg(&models, opts)?;
+        if let Method::Blend(shares) = &opts.method {
+            let shares = lab::atoms::shares_svg(&models, shares)?;
             sim2d::write_atomic(pics.join("shares-1-2-3-4.svg"), shares.as_bytes())?;
         }
     }

@@ -89,7 +89,11 @@ fn composing_one_policy_returns_it_within_the_budget() {
         "the test policy should have a real dictionary: {}",
         p.model_order()
     );
-    for method in [Method::default(), Method::sequential(), Method::LeastSquares] {
+    for method in [
+        Method::default(),
+        Method::sequential(),
+        Method::LeastSquares,
+    ] {
         let eps = 0.5;
         let c = compose(&[&p], &ComposeOptions::default().method(method).eps(eps)).unwrap();
         let d = distance_sq(c.expansion(), p.expansion());
@@ -254,7 +258,11 @@ fn the_mixture_mixes_the_actions_by_their_shares() {
     for _ in 0..200 {
         let s: Vec<f64> = (0..3).map(|_| r.random_range(0.0..3.0)).collect();
         let g = reference_shares(&[&a, &b], &s, shares.temperature);
-        assert!(close(&g, &mix.shares(&s), 1e-9), "{g:?} vs {:?}", mix.shares(&s));
+        assert!(
+            close(&g, &mix.shares(&s), 1e-9),
+            "{g:?} vs {:?}",
+            mix.shares(&s)
+        );
         let raw = g[0] * a.expansion().eval(&s)[1] + g[1] * b.expansion().eval(&s)[1];
         mix.act(&s, &mut out);
         assert!(
@@ -338,11 +346,13 @@ fn mismatched_policies_are_named_errors() {
         compose(&[], &ComposeOptions::default()),
         Err(Error::Empty)
     ));
-    let blend = |t| ComposeOptions::default().method(Method::Blend(Shares::default().temperature(t)));
+    let blend =
+        |t| ComposeOptions::default().method(Method::Blend(Shares::default().temperature(t)));
     let cases: [(ComposeOptions, fn(&Error) -> bool); 6] = [
-        (ComposeOptions::default().eps(f64::NAN), |e| {
-            matches!(e, Error::InvalidEps { value } if value.is_nan())
-        }),
+        (
+            ComposeOptions::default().eps(f64::NAN),
+            |e| matches!(e, Error::InvalidEps { value } if value.is_nan()),
+        ),
         (ComposeOptions::default().eps(-1.0), |e| {
             matches!(e, Error::InvalidEps { value: -1.0 })
         }),
@@ -355,9 +365,10 @@ fn mismatched_policies_are_named_errors() {
         (blend(0.0), |e| {
             matches!(e, Error::InvalidTemperature { value: 0.0 })
         }),
-        (blend(f64::NAN), |e| {
-            matches!(e, Error::InvalidTemperature { value } if value.is_nan())
-        }),
+        (
+            blend(f64::NAN),
+            |e| matches!(e, Error::InvalidTemperature { value } if value.is_nan()),
+        ),
     ];
     for (opts, is) in cases {
         match compose(&[&a], &opts) {

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use crate::error::{Error, Result};
-use compose::ComposeOptions;
+use compose::Shares;
 use knaf::Knaf;
 
 const COLORS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"];
@@ -147,7 +147,7 @@ pub fn atoms_svg(policies: &[&Knaf], composite: &Knaf) -> Result<String> {
 
 /// Who speaks where in the blend: every pooled atom in the colour of the policy with the
 /// largest share there, as opaque as that share (faded atoms are shared between policies).
-pub fn shares_svg(policies: &[&Knaf], opts: &ComposeOptions) -> Result<String> {
+pub fn shares_svg(policies: &[&Knaf], shares: &Shares) -> Result<String> {
     let plane = Plane::new(policies)?;
     let mut s = Plane::header(
         "Shares of the 1/2/3/4 blend at the pooled atoms, first two principal components",
@@ -155,7 +155,7 @@ pub fn shares_svg(policies: &[&Knaf], opts: &ComposeOptions) -> Result<String> {
     );
     let mut contested = 0;
     for (_, a) in &plane.all {
-        let g = compose::shares(policies, a, opts);
+        let g = shares.at(policies, a);
         let (best, share) =
             g.iter()
                 .copied()

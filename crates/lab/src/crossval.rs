@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use compose::ComposeOptions;
+use compose::{ComposeOptions, Method, Resolution, Shares};
 use knaf::{Controller, Knaf, PolicyFile, Provenance, SimSettings};
 use rayon::prelude::*;
 
@@ -17,19 +17,12 @@ pub enum Combine {
     /// Merged into one policy file by [`compose::compose`].
     Merge(ComposeOptions),
     /// Acting with the densest policy at each state ([`compose::Switching`]).
-    Switching(ComposeOptions),
+    Switching(Resolution),
     /// The blend's mixture of the policies' actions, at run time ([`compose::Mixture`]).
-    Mixture(ComposeOptions),
+    Mixture(Shares),
 }
 
 impl Combine {
-    /// The composition options.
-    pub fn options(&self) -> &ComposeOptions {
-        match self {
-            Combine::Merge(o) | Combine::Switching(o) | Combine::Mixture(o) => o,
-        }
-    }
-
     /// A short name: `composite`, `switching` or `mixture`.
     pub fn name(&self) -> &'static str {
         match self {
@@ -40,14 +33,14 @@ impl Combine {
     }
 
     /// A run-time controller over `models`, or `None` for [`Combine::Merge`].
-    pub fn runtime(&self, models: &[&Knaf]) -> Result<Option<Box<dyn Controller + Send + Sync>>> {
-        let owned = || models.iter().map(|m| (*m).clone()).collect::<Vec<Knaf>>();
+    pub fn runtime<'a>(
+        &self,
+        models: &[&'a Knaf],
+    ) -> Result<Option<Box<dyn Controller + Send + Sync + 'a>>> {
         Ok(match self {
             Combine::Merge(_) => None,
-            Combine::Switching(o) => {
-                Some(Box::new(compose::Switching::new(owned(), o.resolution)?))
-            }
-            Combine::Mixture(o) => Some(Box::new(compose::Mixture::new(owned(), *o)?)),
+            Combine::Switching(r) => Some(Box::new(compose::Switching::new(models, *r)?)),
+            Combine::Mixture(s) => Some(Box::new(compose::Mixture::new(models, *s)?)),
         })
     }
 }
@@ -128,9 +121,9 @@ pub fn crossval_set(
     let mut times = Vec::with_capacity(subsets.len());
     for s in &subsets {
         let models: Vec<&Knaf> = s.iter().map(|&i| &policies[i].model).collect();
-        if matches!(combine, Combine::Merge(_)) && models.len() > 1 {
+        if let (Combine::Merge(opts), true) = (combine, models.len() > 1) {
             let start = Instant::now();
-            composites.push(Some(compose::compose(&models, combine.options())?));
+            composites.push(Some(compose::compose(&models, opts)?));
             times.push(start.elapsed().as_secs_f64() * 1e3);
         } else {
             composites.push(None);
@@ -174,7 +167,8 @@ pub fn crossval_set(
     Ok(SetResult { rows, composites })
 }
 
-/// The provenance of a composite of `label` made from `policies`.
+/// The provenance of a composite of `label` made from `policies` (its seed: Algorithm 2's
+/// visiting order, 0 for the methods that visit none).
 pub fn composite_provenance(
     label: &str,
     policies: &[PolicyFile],
@@ -182,7 +176,10 @@ pub fn composite_provenance(
 ) -> Provenance {
     Provenance {
         source: format!("composite {label}"),
-        seed: opts.seed,
+        seed: match opts.method {
+            Method::Sequential { seed, .. } => seed,
+            Method::Blend(_) | Method::LeastSquares => 0,
+        },
         steps: 0,
         crate_version: env!("CARGO_PKG_VERSION").into(),
         config: policies[0].provenance.config.clone(),
