@@ -128,19 +128,16 @@ fn bench(
 }
 
 /// Run-time controllers over `models`, by name.
-fn runtimes(
+fn runtimes<'a>(
     names: &[String],
-    models: &[&Knaf],
-) -> Result<Vec<(String, Box<dyn Controller + Send + Sync>)>> {
-    let opts = compose::ComposeOptions::default();
+    models: &[&'a Knaf],
+) -> Result<Vec<(String, Box<dyn Controller + Send + Sync + 'a>)>> {
     names
         .iter()
         .map(|n| {
             let combine = match n.as_str() {
-                "switching" => {
-                    lab::Combine::Switching(opts.resolution(compose::Resolution::Nearest))
-                }
-                _ => lab::Combine::Mixture(opts),
+                "switching" => lab::Combine::Switching(compose::Resolution::Nearest),
+                _ => lab::Combine::Mixture(compose::Shares::default()),
             };
             let c = combine.runtime(models)?.expect("a run-time controller");
             Ok((n.clone(), c))

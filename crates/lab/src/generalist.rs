@@ -100,17 +100,10 @@ pub fn compose_specialists(
     let composite = compose::compose(&models, &plan.compose)?;
     let secs = start.elapsed().as_secs_f64();
     let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
+    let label = format!("of the specialists {}", names.join(" + "));
     PolicyFile {
         model: composite.clone(),
-        provenance: Provenance {
-            source: format!("composite of the specialists {}", names.join(" + ")),
-            seed: plan.compose.seed,
-            steps: 0,
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-            config: specialists
-                .first()
-                .map_or_else(String::new, |p| p.provenance.config.clone()),
-        },
+        provenance: crate::crossval::composite_provenance(&label, specialists, &plan.compose),
     }
     .save(&layout.composite())?;
     Ok((composite, secs))
