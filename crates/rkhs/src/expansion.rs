@@ -262,7 +262,7 @@ impl<K: Kernel> Expansion<K> {
         self.kernel.similarities_into(x, self.atom_columns(), out);
     }
 
-    /// f(x) from precomputed similarities `sims[n] = k(d_n, x)`: out = sum_n sims[n] w_n.
+    /// f(x) from precomputed similarities `sims[n] = k(d_n, x)`: out = sum_n sims\[n\] w_n.
     #[track_caller]
     pub fn eval_from_similarities(&self, sims: &[f64], out: &mut [f64]) {
         assert_eq!(sims.len(), self.len(), "similarities have the wrong length");

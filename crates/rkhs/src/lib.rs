@@ -24,7 +24,7 @@
 //! - Norms: [`Expansion::norm_sq`] is the plain RKHS norm; KOMP budgets and
 //!   [`PruneReport::error_sq`] are in the jittered Gram norm
 //!   ([`SparseExpansion::jittered_norm_sq`]).
-//! - [`file`]: a versioned binary format (magic tag, format version, checksum) for expansions
+//! - [`file`](mod@file): a versioned binary format (magic tag, format version, checksum) for expansions
 //!   and for anything else serde can describe; loading a bad file is an error, never a panic.
 //!
 //! # Online sparse regression in a few lines
