@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use sim2d::{CrashRule, Env, EnvParams, Lidar, Picture, Pose, SensorProfile, World};
 
@@ -50,9 +50,10 @@ pub struct ScanArgs {
     #[arg(long, default_value = "paper", value_parser = parse_profile)]
     pub profile: SensorProfile,
     /// Crash rule: `clearance` (nearest obstacle in any direction closer than 0.2 m, the
-    /// default) or `scan` (upstream gym-gazebo: any range of the full scan below 0.2 m).
-    #[arg(long, default_value = "clearance", value_parser = ["clearance", "scan"])]
-    pub crash_rule: String,
+    /// default) or `scan-below` (upstream gym-gazebo: any range of the full scan below 0.2 m;
+    /// `scan` for short).
+    #[arg(long, default_value = "clearance", value_parser = parse_crash_rule)]
+    pub crash_rule: CrashRule,
     /// Print one JSON object (`ranges`, `observation`, `crash`, ...) instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -85,6 +86,20 @@ pub fn parse_pose(s: &str) -> Result<Pose, String> {
 /// A message listing the profiles.
 pub fn parse_profile(s: &str) -> Result<SensorProfile, String> {
     SensorProfile::from_name(s).ok_or_else(|| format!("unknown profile {s:?}: paper or gym-gazebo"))
+}
+
+/// Parses a crash rule's name (`clearance`, `scan-below` or `scan`) into the rule at the
+/// default distance, 0.2 m.
+///
+/// # Errors
+/// A message listing the rules.
+pub fn parse_crash_rule(s: &str) -> Result<CrashRule, String> {
+    let distance = sim2d::DEFAULT_CRASH_DISTANCE;
+    match s {
+        "clearance" => Ok(CrashRule::Clearance { distance }),
+        "scan-below" | "scan" => Ok(CrashRule::ScanBelow { distance }),
+        _ => Err(format!("unknown crash rule {s:?}: clearance or scan-below")),
+    }
 }
 
 /// `cargo xtask render`.
@@ -146,16 +161,9 @@ pub fn render_with_trajectory(
 /// `cargo xtask scan`.
 pub fn scan(args: ScanArgs) -> Result<()> {
     let world = World::load(&args.world)?;
-    let crash = match args.crash_rule.as_str() {
-        "clearance" => CrashRule::default(),
-        "scan" => CrashRule::ScanBelow {
-            distance: sim2d::DEFAULT_CRASH_DISTANCE,
-        },
-        other => bail!("unknown crash rule {other:?}"),
-    };
     let params = EnvParams::builder()
         .profile(args.profile)
-        .crash(crash)
+        .crash(args.crash_rule)
         .build()?;
     let mut env = Env::new(world, params)
         .with_context(|| format!("building the environment in {}", args.world.display()))?;

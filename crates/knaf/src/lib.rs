@@ -45,7 +45,7 @@ pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
 };
 pub use schedule::{Schedule, Shape};
-pub use sim::{Crash, Profile, SimSettings};
+pub use sim::SimSettings;
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
     TestRecord, TestResult, Trainer, evaluate,

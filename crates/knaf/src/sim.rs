@@ -4,43 +4,30 @@
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+use sim2d::{CrashRule, SensorProfile};
 
 use crate::error::Result;
 
-/// The sensor profile.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Profile {
-    /// 5 beams at -68, -34, 0, 34, 68 degrees (the paper's text).
-    #[default]
-    Paper,
-    /// The upstream gym-gazebo laser: 20 interpolated ranges over +-135 degrees, beams 0, 4, 8,
-    /// 12, 16 observed.
-    GymGazebo,
-}
-
-/// The crash rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Crash {
-    /// Distance from the robot centre to the nearest obstacle, in any direction, below 0.2 m.
-    #[default]
-    Clearance,
-    /// Any range of the full scan below 0.2 m (upstream gym-gazebo; misses what the scan
-    /// cannot see).
-    Scan,
-}
-
 /// The simulator settings of a run. Defaults: the paper's robot task.
+///
+/// As a `[sim]` table:
+///
+/// ```toml
+/// [sim]
+/// profile = "paper"                              # or "gym-gazebo"
+/// crash = { rule = "clearance", distance = 0.2 } # or rule = "scan-below"
+/// speed = 0.15
+/// max_turn_rate = 0.3
+/// dt = 0.1
+/// range_noise = 0.0
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
-    /// Sensor profile. Default `paper`.
-    pub profile: Profile,
-    /// Crash rule. Default `clearance`.
-    pub crash: Crash,
-    /// Crash distance in metres. Default 0.2.
-    pub crash_distance: f64,
+    /// Sensor profile. Default [`SensorProfile::Paper`].
+    pub profile: SensorProfile,
+    /// Crash rule and distance. Default [`CrashRule::Clearance`] at 0.2 m.
+    pub crash: CrashRule,
     /// Forward speed, m/s. Default 0.15.
     pub speed: f64,
     /// Largest turn rate, rad/s. Default 0.3.
@@ -54,9 +41,8 @@ pub struct SimSettings {
 impl Default for SimSettings {
     fn default() -> Self {
         SimSettings {
-            profile: Profile::Paper,
-            crash: Crash::Clearance,
-            crash_distance: 0.2,
+            profile: SensorProfile::Paper,
+            crash: CrashRule::default(),
             speed: 0.15,
             max_turn_rate: 0.3,
             dt: 0.1,
@@ -68,21 +54,9 @@ impl Default for SimSettings {
 impl SimSettings {
     /// The environment parameters; `seed` seeds resets and range noise.
     pub fn params(&self, seed: u64) -> Result<sim2d::EnvParams> {
-        let profile = match self.profile {
-            Profile::Paper => sim2d::SensorProfile::Paper,
-            Profile::GymGazebo => sim2d::SensorProfile::GymGazebo,
-        };
-        let crash = match self.crash {
-            Crash::Clearance => sim2d::CrashRule::Clearance {
-                distance: self.crash_distance,
-            },
-            Crash::Scan => sim2d::CrashRule::ScanBelow {
-                distance: self.crash_distance,
-            },
-        };
         let mut b = sim2d::EnvParams::builder()
-            .profile(profile)
-            .crash(crash)
+            .profile(self.profile)
+            .crash(self.crash)
             .speed(self.speed)
             .max_turn_rate(self.max_turn_rate)
             .dt(self.dt)

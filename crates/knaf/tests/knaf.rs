@@ -568,3 +568,32 @@ fn acting_with_cached_similarities_matches_the_plain_policy_bit_for_bit() {
     );
     assert_eq!(encode(&cached), encode(&plain));
 }
+
+#[test]
+fn the_sim_table_names_sim2d_profiles_and_crash_rules() {
+    let dir = std::env::temp_dir().join(format!("knaf-sim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("sim.toml");
+    std::fs::write(
+        &p,
+        "[sim]\nprofile = \"gym-gazebo\"\ncrash = { rule = \"scan-below\", distance = 0.25 }\n",
+    )
+    .unwrap();
+    let c = TrainConfig::load(&p).unwrap();
+    assert_eq!(c.sim.profile, sim2d::SensorProfile::GymGazebo);
+    assert_eq!(c.sim.crash, sim2d::CrashRule::ScanBelow { distance: 0.25 });
+    let params = c.sim.params(0).unwrap();
+    assert_eq!(params.crash(), c.sim.crash);
+    // The form before sim2d's types were used directly is refused by name.
+    std::fs::write(&p, "[sim]\ncrash = \"scan\"\ncrash_distance = 0.2\n").unwrap();
+    let e = TrainConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("sim.toml") && e.contains("crash"), "{e}");
+    // A bad distance is an error when the environment is built.
+    std::fs::write(
+        &p,
+        "[sim]\ncrash = { rule = \"clearance\", distance = -1.0 }\n",
+    )
+    .unwrap();
+    let c = TrainConfig::load(&p).unwrap();
+    assert!(c.sim.params(0).is_err());
+}

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, ParamProblem, Result, WorldProblem};
 use crate::lidar::{Lidar, LidarParams, SensorProfile};
@@ -38,7 +39,13 @@ impl Default for RobotParams {
 }
 
 /// When a step counts as a crash.
-#[derive(Clone, Copy, Debug, PartialEq)]
+///
+/// In serde formats (config files) a rule is a table of its name and distance, for example
+/// `crash = { rule = "clearance", distance = 0.2 }` or `crash = { rule = "scan-below" }`
+/// (`distance` defaults to [`DEFAULT_CRASH_DISTANCE`](crate::DEFAULT_CRASH_DISTANCE)); the
+/// distance is checked when the environment parameters are built.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "CrashRuleRepr", into = "CrashRuleRepr")]
 pub enum CrashRule {
     /// The distance from the robot's centre to the nearest obstacle surface, in any
     /// direction, is below `distance` (default 0.2 m). The default rule.
@@ -69,6 +76,54 @@ impl Default for CrashRule {
     fn default() -> Self {
         Self::Clearance {
             distance: crate::world::DEFAULT_CRASH_DISTANCE,
+        }
+    }
+}
+
+/// The serde form of [`CrashRule`]: a plain struct (rather than an internally tagged enum) so
+/// that binary formats such as bincode, which cannot decode tagged enums, read it too.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CrashRuleRepr {
+    rule: CrashRuleName,
+    #[serde(default = "default_crash_distance")]
+    distance: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum CrashRuleName {
+    Clearance,
+    #[serde(alias = "scan")]
+    ScanBelow,
+}
+
+fn default_crash_distance() -> f64 {
+    crate::world::DEFAULT_CRASH_DISTANCE
+}
+
+impl From<CrashRuleRepr> for CrashRule {
+    fn from(r: CrashRuleRepr) -> Self {
+        match r.rule {
+            CrashRuleName::Clearance => Self::Clearance {
+                distance: r.distance,
+            },
+            CrashRuleName::ScanBelow => Self::ScanBelow {
+                distance: r.distance,
+            },
+        }
+    }
+}
+
+impl From<CrashRule> for CrashRuleRepr {
+    fn from(c: CrashRule) -> Self {
+        let rule = match c {
+            CrashRule::Clearance { .. } => CrashRuleName::Clearance,
+            CrashRule::ScanBelow { .. } => CrashRuleName::ScanBelow,
+        };
+        Self {
+            rule,
+            distance: c.distance(),
         }
     }
 }

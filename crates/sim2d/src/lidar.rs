@@ -5,13 +5,18 @@ use std::f64::consts::PI;
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
 
 use crate::error::{ParamProblem, Result};
 use crate::pose::Pose;
 use crate::world::World;
 
 /// The two sensor layouts the paper's task can be run with.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+///
+/// In serde formats (config files): `"paper"` or `"gym-gazebo"`, as [`SensorProfile::name`]
+/// spells them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum SensorProfile {
     /// The paper's text: 5 beams at -68, -34, 0, 34, 68 degrees; the scan is those 5 ranges
     /// and the observation is all of them. The default.
@@ -21,6 +26,7 @@ pub enum SensorProfile {
     /// 20 ranges each linearly interpolated between its two nearest rays (Gazebo 7's
     /// `RaySensor`), observation = ranges 0, 4, 8, 12, 16 (-135, -78.16, -21.32, +35.53,
     /// +92.37 degrees).
+    #[serde(alias = "gym_gazebo", alias = "gymgazebo")]
     GymGazebo,
 }
 

@@ -1,0 +1,61 @@
+//! The config-file (serde) forms of `SensorProfile` and `CrashRule`.
+
+use serde::{Deserialize, Serialize};
+use sim2d::{CrashRule, SensorProfile};
+
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
+struct Settings {
+    profile: SensorProfile,
+    crash: CrashRule,
+}
+
+#[test]
+fn profiles_and_crash_rules_read_and_write_as_named_tables() {
+    let s: Settings = toml::from_str(
+        "profile = \"gym-gazebo\"\ncrash = { rule = \"scan-below\", distance = 0.3 }\n",
+    )
+    .unwrap();
+    assert_eq!(
+        s,
+        Settings {
+            profile: SensorProfile::GymGazebo,
+            crash: CrashRule::ScanBelow { distance: 0.3 },
+        }
+    );
+    // The distance defaults to 0.2 m; `scan` is accepted for `scan-below`.
+    let s: Settings = toml::from_str("profile = \"paper\"\ncrash = { rule = \"scan\" }\n").unwrap();
+    assert_eq!(s.crash, CrashRule::ScanBelow { distance: 0.2 });
+    let s: Settings =
+        toml::from_str("profile = \"paper\"\ncrash = { rule = \"clearance\" }\n").unwrap();
+    assert_eq!(s.crash, CrashRule::default());
+    // Round trip, and the written names are the command line's.
+    for profile in [SensorProfile::Paper, SensorProfile::GymGazebo] {
+        for crash in [
+            CrashRule::Clearance { distance: 0.25 },
+            CrashRule::ScanBelow { distance: 0.15 },
+        ] {
+            let s = Settings { profile, crash };
+            let text = toml::to_string(&s).unwrap();
+            assert!(text.contains(profile.name()), "{text}");
+            assert_eq!(toml::from_str::<Settings>(&text).unwrap(), s);
+        }
+    }
+}
+
+#[test]
+fn unknown_profiles_rules_and_keys_are_errors_naming_them() {
+    let e = toml::from_str::<Settings>("profile = \"lidar\"\ncrash = { rule = \"clearance\" }\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lidar"), "{e}");
+    let e = toml::from_str::<Settings>("profile = \"paper\"\ncrash = { rule = \"bump\" }\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bump"), "{e}");
+    let e = toml::from_str::<Settings>(
+        "profile = \"paper\"\ncrash = { rule = \"clearance\", distnace = 0.2 }\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("distnace"), "{e}");
+}
