@@ -7,10 +7,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-mod atoms;
 mod compose;
 mod figures;
-mod plot;
+mod heldout;
 mod sim;
 mod train;
 
@@ -45,6 +44,12 @@ enum Command {
     Crossval(compose::CrossvalArgs),
     /// The paper's Fig. 3: 10 seeds on Round, reward, Bellman error and model order.
     Figures(figures::FiguresArgs),
+    /// Test policies in worlds none of them trained in (the held-out suite), from several
+    /// starts, clean and with noise.
+    Heldout(heldout::HeldoutArgs),
+    /// Train specialists in generated worlds, compose them, and test the composite on the
+    /// held-out suite beside every baseline.
+    Generalist(heldout::GeneralistArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -69,6 +74,8 @@ fn main() -> Result<()> {
         Command::Compose(args) => compose::compose_cmd(args),
         Command::Crossval(args) => compose::crossval(args),
         Command::Figures(args) => figures::figures(args),
+        Command::Heldout(args) => heldout::heldout(args),
+        Command::Generalist(args) => heldout::generalist(args),
         Command::Ci => ci(),
     }
 }
@@ -96,16 +103,12 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     compose::crossval(compose::CrossvalArgs {
         runs: args.out.clone(),
         seeds: args.seeds,
-        method: compose::MethodArg::Blend,
-        resolution: None,
-        eps: ::compose::ComposeOptions::default().eps,
-        ridge: ::compose::ComposeOptions::default().ridge,
-        temperature: ::compose::ComposeOptions::default().temperature,
+        combine: compose::CombineArgs::default(),
     })?;
     figures::figures(figures::FiguresArgs {
         seeds: 10,
         steps: 100_000,
-        out: args.out.join("figures"),
+        out: lab::RunLayout::new(&args.out, args.seeds).figures(),
     })
 }
 
