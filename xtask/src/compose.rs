@@ -205,7 +205,7 @@ pub fn crossval(args: CrossvalArgs) -> Result<()> {
                 })
             })
             .collect::<Result<_>>()?;
-        protocol = paper::recorded_config(&policies[0]).map_or(protocol, |c| Protocol::of(&c));
+        protocol = policies[0].config().map_or(protocol, Protocol::of);
         let set = lab::crossval_set(&policies, &worlds, &combine, protocol)?;
         for (row, c) in set.rows.iter().zip(&set.composites) {
             if let Some(c) = c {
@@ -258,7 +258,7 @@ fn draw(
 ) -> Result<()> {
     std::fs::create_dir_all(pics).with_context(|| format!("creating {}", pics.display()))?;
     let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
-    let sim = paper::sim_settings(&policies[0]);
+    let sim = policies[0].sim_settings();
     let runtime = combine.runtime(&models)?;
     let composite = set.composites.last().and_then(Option::as_ref);
     let controller: &dyn knaf::Controller = match (&runtime, composite) {

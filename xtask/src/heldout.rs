@@ -173,7 +173,7 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
         args.names.clone()
     };
     let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
-    let sims: Vec<knaf::SimSettings> = files.iter().map(lab::paper::sim_settings).collect();
+    let sims: Vec<knaf::SimSettings> = files.iter().map(|f| f.sim_settings().clone()).collect();
     let extra = runtimes(&args.runtime, &models)?;
     let mut entries: Vec<Entry<'_>> = names
         .iter()
@@ -269,8 +269,8 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
     ];
     names.extend(paper::names());
     names.extend(plan.worlds.iter().map(|(n, _)| format!("specialist-{n}")));
-    let spec_sim = lab::paper::sim_settings(&specialists[0]);
-    let paper_sim = lab::paper::sim_settings(&paper_files[0]);
+    let spec_sim = specialists[0].sim_settings().clone();
+    let paper_sim = paper_files[0].sim_settings().clone();
     let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> = vec![
         (&composite, &spec_sim),
         (&randomized.model, &spec_sim),

@@ -108,7 +108,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
         return render_with_trajectory(&args, &[], &[]);
     };
     let file = knaf::PolicyFile::load(policy)?;
-    let sim = lab::paper::sim_settings(&file);
+    let sim = file.sim_settings();
     let protocol = lab::Protocol {
         steps: args.steps,
         seed: 0,

@@ -294,7 +294,7 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     let policy = PolicyFile::load(&args.policy)?;
-    let sim = lab::paper::sim_settings(&policy);
+    let sim = policy.sim_settings();
     let protocol = lab::Protocol {
         steps: args.steps,
         seed: args.seed,

@@ -192,3 +192,45 @@ impl TrainConfig {
         }
     }
 }
+
+/// Serde for a [`TrainConfig`] field as TOML text, for binary formats: the schedules are
+/// untagged, which bincode cannot decode. Reading validates the config.
+pub(crate) mod as_toml {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use super::TrainConfig;
+
+    pub fn serialize<S: Serializer>(c: &TrainConfig, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&c.to_toml())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<TrainConfig, D::Error> {
+        parse(&String::deserialize(d)?).map_err(serde::de::Error::custom)
+    }
+
+    pub(super) fn parse(text: &str) -> Result<TrainConfig, String> {
+        let c: TrainConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        c.validate().map_err(|e| e.to_string())?;
+        Ok(c)
+    }
+}
+
+/// [`as_toml`] for an optional config.
+pub(crate) mod option_as_toml {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use super::TrainConfig;
+
+    pub fn serialize<S: Serializer>(c: &Option<TrainConfig>, s: S) -> Result<S::Ok, S::Error> {
+        match c {
+            Some(c) => s.serialize_some(&c.to_toml()),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<TrainConfig>, D::Error> {
+        Option::<String>::deserialize(d)?
+            .map(|text| super::as_toml::parse(&text).map_err(serde::de::Error::custom))
+            .transpose()
+    }
+}

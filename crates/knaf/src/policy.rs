@@ -2,34 +2,76 @@
 
 use std::path::Path;
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::config::TrainConfig;
+use crate::error::{Error, Result};
 use crate::model::Knaf;
+use crate::sim::SimSettings;
 use crate::train::Checkpoint;
 
 /// The kind tag of policy files.
 pub const POLICY_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFPOL");
-/// The payload version of policy files this build writes and reads.
-pub const POLICY_VERSION: u32 = 1;
+/// The payload version of policy files this build writes and reads. Version 2 records the
+/// simulator settings and the training config as typed data; version 1 held the config as
+/// TOML text and is refused.
+pub const POLICY_VERSION: u32 = 2;
 /// The kind tag of checkpoint files.
 pub const CHECKPOINT_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFCKPT");
-/// The payload version of checkpoint files.
+/// The payload version of checkpoint files; older versions are refused.
 pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// Where a policy came from.
+///
+/// `sim` is always present: the settings a trained policy ran with (equal to `config.sim`),
+/// or for a composite those of the policies composed. `config` is the whole training config
+/// of a trained policy and `None` for a composite (which was not trained with one).
+/// [`PolicyFile::load`] checks that the two agree.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Provenance {
     /// The world (or environment) it was trained in, or the policies it was composed from.
     pub source: String,
-    /// The training seed.
+    /// The training seed (for a composite: the composition's seed).
     pub seed: u64,
-    /// Training steps.
+    /// Training steps (0 for a composite).
     pub steps: u64,
-    /// The crate version that wrote it.
+    /// The version of this crate that wrote it.
     pub crate_version: String,
-    /// The training config as TOML (empty for composites).
-    pub config: String,
+    /// The simulator settings the policy runs with.
+    pub sim: SimSettings,
+    /// The training config (`None` for composites). Stored as TOML text inside the payload:
+    /// the config's schedules are untagged, which bincode cannot decode.
+    #[serde(with = "crate::config::option_as_toml")]
+    pub config: Option<TrainConfig>,
+}
+
+impl Provenance {
+    /// The provenance of a policy trained in `source` for `steps` steps with `config` (seed
+    /// and simulator settings taken from it).
+    pub fn trained(source: impl Into<String>, steps: u64, config: TrainConfig) -> Self {
+        Provenance {
+            source: source.into(),
+            seed: config.seed,
+            steps,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            sim: config.sim.clone(),
+            config: Some(config),
+        }
+    }
+
+    /// The provenance of a composite of `source` (a description of the policies composed),
+    /// made with `seed`, running with `sim`.
+    pub fn composite(source: impl Into<String>, seed: u64, sim: SimSettings) -> Self {
+        Provenance {
+            source: source.into(),
+            seed,
+            steps: 0,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            sim,
+            config: None,
+        }
+    }
 }
 
 /// A policy file's contents: the model (kernel and bandwidths, dictionary, [V, pi, L] weights,
@@ -48,9 +90,37 @@ impl PolicyFile {
         Ok(rkhs::file::save(path, POLICY_KIND, POLICY_VERSION, self)?)
     }
 
-    /// Reads a policy; a bad file is an error naming the file and the problem.
+    /// Reads a policy; a bad file is an error naming the file and the problem, and a file of
+    /// an older payload version is refused with both versions named.
     pub fn load(path: &Path) -> Result<Self> {
-        Ok(rkhs::file::load(path, POLICY_KIND, POLICY_VERSION)?.0)
+        let p: PolicyFile = load_current(
+            path,
+            POLICY_KIND,
+            POLICY_VERSION,
+            "policy",
+            "which records the simulator settings and the training config as typed data; \
+             train again to write the current version",
+        )?;
+        if let Some(c) = &p.provenance.config
+            && c.sim != p.provenance.sim
+        {
+            return Err(bad_file(
+                path,
+                "the provenance's simulator settings differ from its training config's".into(),
+            ));
+        }
+        Ok(p)
+    }
+
+    /// The simulator settings the policy runs with (what it was trained with, or for a
+    /// composite what its parts were trained with).
+    pub fn sim_settings(&self) -> &SimSettings {
+        &self.provenance.sim
+    }
+
+    /// The training config, for a trained policy (`None` for a composite).
+    pub fn config(&self) -> Option<&TrainConfig> {
+        self.provenance.config.as_ref()
     }
 }
 
@@ -65,31 +135,55 @@ impl Checkpoint {
         )?)
     }
 
-    /// Reads a checkpoint. Only the current payload version resumes: version 1 did not hold
-    /// the exploration-noise state, and reading it as version 2 would misplace every field.
+    /// Reads a checkpoint. Only the current payload version resumes: an older one has another
+    /// layout (version 1 did not hold the exploration-noise state), and reading it as the
+    /// current one would misplace every field.
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| rkhs::Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let bad = |problem| rkhs::Error::BadFile {
-            path: path.to_path_buf(),
-            problem,
-        };
-        let (header, _) = rkhs::file::split(&bytes).map_err(bad)?;
-        if header.kind == CHECKPOINT_KIND && header.version < CHECKPOINT_VERSION {
-            return Err(bad(rkhs::FileProblem::Invalid(format!(
-                "checkpoint format version {} predates this build's version {CHECKPOINT_VERSION} \
-                 (which also saves the exploration-noise state) and cannot be resumed; train \
-                 again, or start from the run's policy.knaf with --init",
-                header.version
-            )))
-            .into());
-        }
-        Ok(
-            rkhs::file::decode(&bytes, CHECKPOINT_KIND, CHECKPOINT_VERSION)
-                .map_err(bad)?
-                .0,
+        load_current(
+            path,
+            CHECKPOINT_KIND,
+            CHECKPOINT_VERSION,
+            "checkpoint",
+            "which also saves the exploration-noise state, and cannot be resumed from an \
+             older one; train again, or start from the run's policy.knaf with --init",
         )
     }
+}
+
+fn bad_file(path: &Path, message: String) -> Error {
+    rkhs::Error::BadFile {
+        path: path.to_path_buf(),
+        problem: rkhs::FileProblem::Invalid(message),
+    }
+    .into()
+}
+
+/// Reads a `kind` file of exactly payload version `version`; an older version is an error
+/// naming the file, what it is (`what`), both versions and why it cannot be read (`why`).
+fn load_current<T: DeserializeOwned>(
+    path: &Path,
+    kind: rkhs::file::Kind,
+    version: u32,
+    what: &str,
+    why: &str,
+) -> Result<T> {
+    let bytes = std::fs::read(path).map_err(|source| rkhs::Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |problem| rkhs::Error::BadFile {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let (header, _) = rkhs::file::split(&bytes).map_err(bad)?;
+    if header.kind == kind && header.version < version {
+        return Err(bad_file(
+            path,
+            format!(
+                "{what} format version {} predates this build's version {version} ({why})",
+                header.version
+            ),
+        ));
+    }
+    Ok(rkhs::file::decode(&bytes, kind, version).map_err(bad)?.0)
 }

@@ -180,7 +180,7 @@ impl Observer for Silent {}
 pub struct Checkpoint {
     /// The config of the run (stored as TOML: schedules are untagged, which bincode cannot
     /// decode).
-    #[serde(with = "config_as_toml")]
+    #[serde(with = "crate::config::as_toml")]
     pub config: TrainConfig,
     /// The model.
     pub model: Knaf,
@@ -544,22 +544,5 @@ impl<E: Resumable + Clone> Trainer<E> {
         }
         self.checkpoint_to(observer)?;
         Ok(Finish::StepCap)
-    }
-}
-
-mod config_as_toml {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    use crate::config::TrainConfig;
-
-    pub fn serialize<S: Serializer>(c: &TrainConfig, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(&c.to_toml())
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<TrainConfig, D::Error> {
-        let text = String::deserialize(d)?;
-        let c: TrainConfig = toml::from_str(&text).map_err(serde::de::Error::custom)?;
-        c.validate().map_err(serde::de::Error::custom)?;
-        Ok(c)
     }
 }

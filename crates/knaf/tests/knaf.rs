@@ -401,6 +401,15 @@ fn bad_policy_files_are_clear_errors() {
         e.contains("old-checkpoint.knaf") && e.contains("version 1 predates"),
         "{e}"
     );
+    // So is a version-1 policy file (its config was TOML text), naming both versions.
+    let old = dir.join("old-policy.knaf");
+    std::fs::write(&old, rkhs::file::encode(knaf::POLICY_KIND, 1, &m).unwrap()).unwrap();
+    let e = PolicyFile::load(&old).unwrap_err().to_string();
+    assert!(
+        e.contains("old-policy.knaf")
+            && e.contains("policy format version 1 predates this build's version 2"),
+        "{e}"
+    );
     let e = PolicyFile::load(&dir.join("missing.knaf"))
         .unwrap_err()
         .to_string();
@@ -507,7 +516,7 @@ fn golden_digest_of_a_tiny_seeded_run() {
     let summary = (t.model().model_order(), t.episodes().len(), bytes.len());
     assert_eq!(
         (h, summary),
-        (17_123_932_652_612_049_343, (14, 19, 1956)),
+        (11_574_289_202_128_844_813, (14, 19, 1998)),
         "golden digest changed"
     );
 }
@@ -596,4 +605,68 @@ fn the_sim_table_names_sim2d_profiles_and_crash_rules() {
     .unwrap();
     let c = TrainConfig::load(&p).unwrap();
     assert!(c.sim.params(0).is_err());
+}
+
+#[test]
+fn policy_files_keep_their_simulator_settings_and_config() {
+    let dir = std::env::temp_dir().join(format!("knaf-prov-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let m = Knaf::new(
+        Gaussian::isotropic(5, 0.75).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    let mut cfg = small_config(100);
+    cfg.sim = knaf::SimSettings {
+        profile: sim2d::SensorProfile::GymGazebo,
+        crash: sim2d::CrashRule::ScanBelow { distance: 0.25 },
+        range_noise: 0.01,
+        ..knaf::SimSettings::default()
+    };
+    cfg.alpha = knaf::Schedule::Shaped(knaf::Shape::Power {
+        initial: 0.5,
+        t0: 100.0,
+        power: 0.5,
+    });
+    let trained = dir.join("trained.knaf");
+    PolicyFile {
+        model: m.clone(),
+        provenance: Provenance::trained("a world", 100, cfg.clone()),
+    }
+    .save(&trained)
+    .unwrap();
+    let p = PolicyFile::load(&trained).unwrap();
+    assert_eq!(p.sim_settings(), &cfg.sim);
+    assert_eq!(p.config(), Some(&cfg));
+    assert_eq!(p.provenance.seed, cfg.seed);
+    assert_eq!(p.provenance.steps, 100);
+    // A composite records the simulator settings but no training config.
+    let composite = dir.join("composite.knaf");
+    PolicyFile {
+        model: m.clone(),
+        provenance: Provenance::composite("1 + 2", 7, cfg.sim.clone()),
+    }
+    .save(&composite)
+    .unwrap();
+    let p = PolicyFile::load(&composite).unwrap();
+    assert_eq!(p.sim_settings(), &cfg.sim);
+    assert_eq!(p.config(), None);
+    // Settings that contradict the recorded config are refused.
+    let mut provenance = Provenance::trained("a world", 100, cfg.clone());
+    provenance.sim = knaf::SimSettings::default();
+    let bad = dir.join("contradiction.knaf");
+    PolicyFile {
+        model: m,
+        provenance,
+    }
+    .save(&bad)
+    .unwrap();
+    let e = PolicyFile::load(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("contradiction.knaf") && e.contains("simulator settings"),
+        "{e}"
+    );
 }

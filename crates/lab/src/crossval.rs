@@ -122,7 +122,7 @@ pub fn crossval_set(
     combine: &Combine,
     protocol: Protocol,
 ) -> Result<SetResult> {
-    let sim = paper::sim_settings(&policies[0]);
+    let sim = policies[0].sim_settings();
     let subsets = subsets(policies.len());
     let mut composites = Vec::with_capacity(subsets.len());
     let mut times = Vec::with_capacity(subsets.len());
@@ -180,13 +180,11 @@ pub fn composite_provenance(
     policies: &[PolicyFile],
     opts: &ComposeOptions,
 ) -> Provenance {
-    Provenance {
-        source: format!("composite {label}"),
-        seed: opts.seed,
-        steps: 0,
-        crate_version: env!("CARGO_PKG_VERSION").into(),
-        config: policies[0].provenance.config.clone(),
-    }
+    Provenance::composite(
+        format!("composite {label}"),
+        opts.seed,
+        policies[0].sim_settings().clone(),
+    )
 }
 
 /// Table II: the cross-validation of one or more policy sets, all run with one protocol.

@@ -102,15 +102,13 @@ pub fn compose_specialists(
     let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
     PolicyFile {
         model: composite.clone(),
-        provenance: Provenance {
-            source: format!("composite of the specialists {}", names.join(" + ")),
-            seed: plan.compose.seed,
-            steps: 0,
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-            config: specialists
+        provenance: Provenance::composite(
+            format!("composite of the specialists {}", names.join(" + ")),
+            plan.compose.seed,
+            specialists
                 .first()
-                .map_or_else(String::new, |p| p.provenance.config.clone()),
-        },
+                .map_or_else(|| plan.config.sim.clone(), |p| p.sim_settings().clone()),
+        ),
     }
     .save(&layout.composite())?;
     Ok((composite, secs))
@@ -159,13 +157,11 @@ pub fn train_randomized(
     let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
     PolicyFile {
         model: t.into_model(),
-        provenance: Provenance {
-            source: format!("domain randomisation over {}", names.join(" + ")),
-            seed: config.seed,
-            steps: summary.steps,
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-            config: config.to_toml(),
-        },
+        provenance: Provenance::trained(
+            format!("domain randomisation over {}", names.join(" + ")),
+            summary.steps,
+            config,
+        ),
     }
     .save(&layout.randomized())?;
     Ok(summary)

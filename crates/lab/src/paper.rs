@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use knaf::{PolicyFile, SimSettings, TrainConfig};
+use knaf::{SimSettings, TrainConfig};
 
 /// The paper's four worlds, in its policy numbering (1 Round, 2 Maze, 3 Circuit 2, 4 Circuit 1).
 pub const WORLDS: [&str; 4] = ["round", "maze", "circuit2", "circuit1"];
@@ -66,17 +66,6 @@ impl Default for Protocol {
     fn default() -> Self {
         Protocol::of(&TrainConfig::default())
     }
-}
-
-/// The training config a policy file records, if it records one (composites written by
-/// earlier builds may not).
-pub fn recorded_config(policy: &PolicyFile) -> Option<TrainConfig> {
-    toml::from_str::<TrainConfig>(&policy.provenance.config).ok()
-}
-
-/// The simulator settings a policy was trained with (the paper's task when it records none).
-pub fn sim_settings(policy: &PolicyFile) -> SimSettings {
-    recorded_config(policy).map(|c| c.sim).unwrap_or_default()
 }
 
 /// Builds the environment of `world` as `sim` says; `seed` seeds resets and noise.

@@ -171,13 +171,11 @@ pub fn run(
     };
     let episodes = trainer.episodes().to_vec();
     let tests = trainer.tests().to_vec();
-    let provenance = Provenance {
-        source: job.world.display().to_string(),
-        seed: config.seed,
-        steps: trainer.step(),
-        crate_version: env!("CARGO_PKG_VERSION").to_string(),
-        config: config.to_toml(),
-    };
+    let provenance = Provenance::trained(
+        job.world.display().to_string(),
+        trainer.step(),
+        config.clone(),
+    );
     PolicyFile {
         model: trainer.into_model(),
         provenance,

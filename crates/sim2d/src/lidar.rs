@@ -13,8 +13,8 @@ use crate::world::World;
 
 /// The two sensor layouts the paper's task can be run with.
 ///
-/// In serde formats (config files): `"paper"` or `"gym-gazebo"`, as [`SensorProfile::name`]
-/// spells them.
+/// In serde formats (config files): `"paper"`, `"gym-gazebo"` or `"sector-min"`, as
+/// [`SensorProfile::name`] spells them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SensorProfile {
@@ -32,6 +32,7 @@ pub enum SensorProfile {
     /// each of the 5 observations is the minimum of the 9 rays of its 34-degree sector, centred
     /// on the paper's beam (-68, -34, 0, 34, 68 degrees). A thin obstacle between two of the
     /// paper's beams is seen.
+    #[serde(alias = "sector_min")]
     SectorMin,
 }
 

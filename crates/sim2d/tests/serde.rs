@@ -29,7 +29,11 @@ fn profiles_and_crash_rules_read_and_write_as_named_tables() {
         toml::from_str("profile = \"paper\"\ncrash = { rule = \"clearance\" }\n").unwrap();
     assert_eq!(s.crash, CrashRule::default());
     // Round trip, and the written names are the command line's.
-    for profile in [SensorProfile::Paper, SensorProfile::GymGazebo] {
+    for profile in [
+        SensorProfile::Paper,
+        SensorProfile::GymGazebo,
+        SensorProfile::SectorMin,
+    ] {
         for crash in [
             CrashRule::Clearance { distance: 0.25 },
             CrashRule::ScanBelow { distance: 0.15 },
