@@ -32,7 +32,17 @@ pub enum Error {
         /// What was found.
         got: String,
     },
-    /// Training diverged: a non-finite number appeared.
+    /// A model update met a non-finite number (raised by [`crate::Knaf::update`], which
+    /// leaves the model unchanged).
+    #[error("{what} is not finite ({value})")]
+    NonFinite {
+        /// What was not finite.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Training diverged: an update at training step `step` met a non-finite number (raised
+    /// by [`crate::Trainer::run`]).
     #[error("diverged at step {step}: {what} is not finite ({value})")]
     Diverged {
         /// The training step.

@@ -48,5 +48,5 @@ pub use schedule::{Schedule, Shape};
 pub use sim::SimSettings;
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
-    TestRecord, TestResult, Trainer, evaluate,
+    TestRecord, TestResult, Trainer, TrainerState, evaluate,
 };

@@ -464,11 +464,7 @@ impl Knaf {
             } else {
                 "the TD error"
             };
-            return Err(Error::Diverged {
-                step: 0,
-                what,
-                value: delta,
-            });
+            return Err(Error::NonFinite { what, value: delta });
         }
 
         let shrink = 1.0 - rates.lambda;
@@ -505,8 +501,7 @@ impl Knaf {
         if let Some(bad) = sc.w.iter().find(|v| !v.is_finite()) {
             let value = *bad;
             self.scratch = sc;
-            return Err(Error::Diverged {
-                step: 0,
+            return Err(Error::NonFinite {
                 what: "a new weight",
                 value,
             });

@@ -19,8 +19,10 @@ pub const POLICY_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFPOL");
 pub const POLICY_VERSION: u32 = 2;
 /// The kind tag of checkpoint files.
 pub const CHECKPOINT_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFCKPT");
-/// The payload version of checkpoint files; older versions are refused.
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// The payload version of checkpoint files. Version 3 holds one [`crate::TrainerState`]
+/// (the exploration generator's whole state included) and the environment's state; older
+/// versions are refused.
+pub const CHECKPOINT_VERSION: u32 = 3;
 
 /// Where a policy came from.
 ///
@@ -136,16 +138,15 @@ impl Checkpoint {
     }
 
     /// Reads a checkpoint. Only the current payload version resumes: an older one has another
-    /// layout (version 1 did not hold the exploration-noise state), and reading it as the
-    /// current one would misplace every field.
+    /// layout, and reading it as the current one would misplace every field.
     pub fn load(path: &Path) -> Result<Self> {
         load_current(
             path,
             CHECKPOINT_KIND,
             CHECKPOINT_VERSION,
             "checkpoint",
-            "which also saves the exploration-noise state, and cannot be resumed from an \
-             older one; train again, or start from the run's policy.knaf with --init",
+            "which saves the whole trainer state in another layout, and cannot be resumed \
+             from an older one; train again, or start from the run's policy.knaf with --init",
         )
     }
 }

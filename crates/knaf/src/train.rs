@@ -175,30 +175,33 @@ pub trait Observer {
 pub struct Silent;
 impl Observer for Silent {}
 
-/// Everything needed to continue a run exactly where it stopped.
+/// Everything a training run is apart from its environments: the config, the model, the step,
+/// the exploration generator and noise process, the episode in progress, the Bellman-error
+/// window, the test streak and the records so far. A [`Trainer`] holds one and a
+/// [`Checkpoint`] saves one, so a resumed run continues bit for bit.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Checkpoint {
-    /// The config of the run (stored as TOML: schedules are untagged, which bincode cannot
-    /// decode).
+pub struct TrainerState {
+    /// The config of the run (stored as TOML text: schedules are untagged, which bincode
+    /// cannot decode).
     #[serde(with = "crate::config::as_toml")]
     pub config: TrainConfig,
     /// The model.
     pub model: Knaf,
     /// Steps done.
     pub step: u64,
-    /// The exploration generator: its word position (its seed is the config's).
-    pub rng_word_pos: u128,
+    /// The exploration generator (seed, stream and word position).
+    #[serde(with = "rng_state")]
+    rng: ChaCha8Rng,
     /// The current observation.
     pub obs: Vec<f64>,
     /// The state of the exploration noise process (one value per action dimension).
     pub noise_state: Vec<f64>,
-    /// Environment state to restore (for `sim2d`: the pose x, y, yaw).
-    pub env_state: Vec<f64>,
-    /// Steps and reward of the episode in progress.
+    /// Steps of the episode in progress.
     pub episode_steps: u64,
     /// Reward so far in the episode in progress.
     pub episode_reward: f64,
-    /// The ring of recent 0.5 delta^2 values.
+    /// The ring of the last `bellman_window` values of 0.5 delta^2, indexed by step modulo
+    /// the window.
     pub bellman_ring: Vec<f64>,
     /// Their running sum, exactly as the run had it.
     pub bellman_sum: f64,
@@ -208,6 +211,25 @@ pub struct Checkpoint {
     pub episodes: Vec<EpisodeRecord>,
     /// All tests.
     pub tests: Vec<TestRecord>,
+}
+
+impl TrainerState {
+    /// The windowed Bellman error: the mean of 0.5 delta^2 over the last `bellman_window`
+    /// steps (fewer at the start).
+    pub fn bellman_error(&self) -> f64 {
+        let n = self.step.min(self.bellman_ring.len() as u64).max(1);
+        self.bellman_sum / n as f64
+    }
+}
+
+/// Everything needed to continue a run exactly where it stopped: the trainer's state and the
+/// training environment's.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The trainer's state.
+    pub state: TrainerState,
+    /// Environment state to restore (for `sim2d`: the pose x, y, yaw).
+    pub env_state: Vec<f64>,
 }
 
 /// An environment whose state can be saved into and restored from a checkpoint.
@@ -252,23 +274,26 @@ pub enum Finish {
 /// A training run of [`Knaf`] in an environment.
 #[derive(Debug, Clone)]
 pub struct Trainer<E> {
-    cfg: TrainConfig,
-    model: Knaf,
+    state: TrainerState,
     env: E,
     test_env: E,
-    rng: ChaCha8Rng,
-    step: u64,
-    obs: Vec<f64>,
+    /// Scratch: the next observation and the action of the step in progress.
     next_obs: Vec<f64>,
     action: Vec<f64>,
-    noise_state: Vec<f64>,
-    episode_steps: u64,
-    episode_reward: f64,
-    ring: Vec<f64>,
-    ring_sum: f64,
-    passes: u32,
-    episodes: Vec<EpisodeRecord>,
-    tests: Vec<TestRecord>,
+}
+
+/// Checks that `model` fits `env`'s state and action dimensions.
+fn check_model<E: Environment>(model: &Knaf, env: &E, what: &'static str) -> Result<()> {
+    let p = env.observation_dim();
+    let q = env.action_bounds().0.len();
+    if model.state_dim() != p || model.action_dim() != q {
+        return Err(Error::Mismatch {
+            what,
+            expected: format!("({p}, {q})"),
+            got: format!("({}, {})", model.state_dim(), model.action_dim()),
+        });
+    }
+    Ok(())
 }
 
 impl<E: Resumable + Clone> Trainer<E> {
@@ -279,13 +304,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         let (low, high) = env.action_bounds();
         let model = match init {
             Some(m) => {
-                if m.state_dim() != p || m.action_dim() != low.len() {
-                    return Err(Error::Mismatch {
-                        what: "initial policy (state dim, action dim)",
-                        expected: format!("({p}, {})", low.len()),
-                        got: format!("({}, {})", m.state_dim(), m.action_dim()),
-                    });
-                }
+                check_model(&m, &env, "initial policy (state dim, action dim)")?;
                 m
             }
             None => Knaf::new(
@@ -300,125 +319,125 @@ impl<E: Resumable + Clone> Trainer<E> {
         let test_env = env.clone();
         let mut obs = vec![0.0; p];
         env.reset(Some(cfg.seed), &mut obs);
-        let rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let q = model.action_dim();
-        Ok(Trainer {
-            ring: vec![0.0; cfg.bellman_window as usize],
-            cfg,
+        let state = TrainerState {
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            bellman_ring: vec![0.0; cfg.bellman_window as usize],
+            config: cfg,
             model,
-            env,
-            test_env,
-            rng,
             step: 0,
-            next_obs: vec![0.0; p],
             obs,
-            action: vec![0.0; q],
             noise_state: vec![0.0; q],
             episode_steps: 0,
             episode_reward: 0.0,
-            ring_sum: 0.0,
+            bellman_sum: 0.0,
             passes: 0,
             episodes: Vec::new(),
             tests: Vec::new(),
+        };
+        Ok(Trainer {
+            state,
+            env,
+            test_env,
+            next_obs: vec![0.0; p],
+            action: vec![0.0; q],
         })
     }
 
     /// Continues a run from a checkpoint, in an environment built like the original.
     pub fn resume(ck: Checkpoint, env: E) -> Result<Self> {
-        let mut t = Trainer::new(ck.config.clone(), env, Some(ck.model))?;
-        if ck.obs.len() != t.obs.len()
-            || ck.bellman_ring.len() != t.ring.len()
-            || ck.noise_state.len() != t.noise_state.len()
-        {
+        let Checkpoint { state, env_state } = ck;
+        state.config.validate()?;
+        check_model(
+            &state.model,
+            &env,
+            "checkpoint's model (state dim, action dim)",
+        )?;
+        let (p, q) = (state.model.state_dim(), state.model.action_dim());
+        let sizes = |s: &TrainerState| (s.obs.len(), s.noise_state.len(), s.bellman_ring.len());
+        let expected = (p, q, state.config.bellman_window as usize);
+        if sizes(&state) != expected {
             return Err(Error::Mismatch {
-                what: "checkpoint sizes",
-                expected: t.obs.len().to_string(),
-                got: ck.obs.len().to_string(),
+                what: "checkpoint sizes (observation, noise state, Bellman window)",
+                expected: format!("{expected:?}"),
+                got: format!("{:?}", sizes(&state)),
             });
         }
-        t.env.restore_state(&ck.env_state)?;
-        t.rng.set_word_pos(ck.rng_word_pos);
-        t.step = ck.step;
-        t.obs = ck.obs;
-        t.noise_state = ck.noise_state;
-        t.episode_steps = ck.episode_steps;
-        t.episode_reward = ck.episode_reward;
-        t.ring_sum = ck.bellman_sum;
-        t.ring = ck.bellman_ring;
-        t.passes = ck.passes;
-        t.episodes = ck.episodes;
-        t.tests = ck.tests;
-        Ok(t)
+        // As a new run does: the test environment is the fresh one, and the training one is
+        // reset with the run's seed before its saved state is put back.
+        let mut env = env;
+        let test_env = env.clone();
+        env.reset(Some(state.config.seed), &mut vec![0.0; p]);
+        env.restore_state(&env_state)?;
+        Ok(Trainer {
+            state,
+            env,
+            test_env,
+            next_obs: vec![0.0; p],
+            action: vec![0.0; q],
+        })
     }
 
     /// A checkpoint of the current state.
     pub fn checkpoint(&self) -> Checkpoint {
         Checkpoint {
-            config: self.cfg.clone(),
-            model: self.model.clone(),
-            step: self.step,
-            rng_word_pos: self.rng.get_word_pos(),
-            obs: self.obs.clone(),
-            noise_state: self.noise_state.clone(),
+            state: self.state.clone(),
             env_state: self.env.save_state(),
-            episode_steps: self.episode_steps,
-            episode_reward: self.episode_reward,
-            bellman_ring: self.ring.clone(),
-            bellman_sum: self.ring_sum,
-            passes: self.passes,
-            episodes: self.episodes.clone(),
-            tests: self.tests.clone(),
         }
     }
 
     /// Raises (or lowers) the step cap, so that [`Trainer::run`] can continue a finished run.
     pub fn set_max_steps(&mut self, max_steps: u64) {
-        self.cfg.max_steps = max_steps;
+        self.state.config.max_steps = max_steps;
+    }
+
+    /// The whole state of the run.
+    pub fn state(&self) -> &TrainerState {
+        &self.state
     }
 
     /// The model.
     pub fn model(&self) -> &Knaf {
-        &self.model
+        &self.state.model
     }
 
     /// The config.
     pub fn config(&self) -> &TrainConfig {
-        &self.cfg
+        &self.state.config
     }
 
     /// Steps done.
     pub fn step(&self) -> u64 {
-        self.step
+        self.state.step
     }
 
     /// Finished episodes.
     pub fn episodes(&self) -> &[EpisodeRecord] {
-        &self.episodes
+        &self.state.episodes
     }
 
     /// Tests so far.
     pub fn tests(&self) -> &[TestRecord] {
-        &self.tests
+        &self.state.tests
     }
 
-    /// The windowed Bellman error.
+    /// The windowed Bellman error (see [`TrainerState::bellman_error`]).
     pub fn bellman_error(&self) -> f64 {
-        let n = self.step.min(self.ring.len() as u64).max(1);
-        self.ring_sum / n as f64
+        self.state.bellman_error()
     }
 
     /// Gives the model back.
     pub fn into_model(self) -> Knaf {
-        self.model
+        self.state.model
     }
 
     /// Runs the deterministic test now.
     pub fn test_now(&mut self) -> Result<TestResult> {
         evaluate(
-            &self.model,
+            &self.state.model,
             &mut self.test_env,
-            self.cfg.test_steps,
-            self.cfg.seed,
+            self.state.config.test_steps,
+            self.state.config.seed,
         )
     }
 
@@ -426,123 +445,145 @@ impl<E: Resumable + Clone> Trainer<E> {
     /// from scratch, exactly as loading the checkpoint recomputes them, so that a resumed run
     /// continues bit for bit like the uninterrupted one.
     fn checkpoint_to(&mut self, observer: &mut dyn Observer) -> Result<()> {
-        self.model.refresh()?;
+        self.state.model.refresh()?;
         observer.checkpoint(&self.checkpoint())
     }
 
     /// Trains until solved or the step cap, reporting to `observer`.
     pub fn run(&mut self, observer: &mut dyn Observer) -> Result<Finish> {
-        let q = self.model.action_dim();
+        let q = self.state.model.action_dim();
         let (low, high) = {
-            let (l, h) = self.model.action_bounds();
+            let (l, h) = self.state.model.action_bounds();
             (l.to_vec(), h.to_vec())
         };
-        let window = self.ring.len() as u64;
-        let rho = self.cfg.noise_correlation;
+        let window = self.state.bellman_ring.len() as u64;
+        let rho = self.state.config.noise_correlation;
         let innovation = (1.0 - rho * rho).sqrt();
-        while self.step < self.cfg.max_steps {
-            let t = self.step;
-            let rates = self.cfg.rates(t);
-            let sd = self.cfg.noise.at(t);
-            self.model.act_into(&self.obs, &mut self.action);
+        while self.state.step < self.state.config.max_steps {
+            let st = &mut self.state;
+            let t = st.step;
+            let rates = st.config.rates(t);
+            let sd = st.config.noise.at(t);
+            st.model.act_into(&st.obs, &mut self.action);
             for i in 0..q {
-                let z: f64 = StandardNormal.sample(&mut self.rng);
+                let z: f64 = StandardNormal.sample(&mut st.rng);
                 // rho = 0: n = z exactly (white noise, the paper's exploration).
-                let n = rho * self.noise_state[i] + innovation * z;
-                self.noise_state[i] = n;
+                let n = rho * st.noise_state[i] + innovation * z;
+                st.noise_state[i] = n;
                 self.action[i] = (self.action[i] + sd * n).clamp(low[i], high[i]);
             }
             let tr = self.env.step(&self.action, &mut self.next_obs);
-            let info = self
-                .model
-                .update(
-                    &self.obs,
-                    &self.action,
-                    tr.reward,
-                    &self.next_obs,
-                    tr.terminated,
-                    &rates,
-                )
-                .map_err(|e| match e {
-                    Error::Diverged { what, value, .. } => Error::Diverged {
+            let info = match st.model.update(
+                &st.obs,
+                &self.action,
+                tr.reward,
+                &self.next_obs,
+                tr.terminated,
+                &rates,
+            ) {
+                Ok(info) => info,
+                Err(Error::NonFinite { what, value }) => {
+                    return Err(Error::Diverged {
                         step: t,
                         what,
                         value,
-                    },
-                    other => other,
-                })?;
+                    });
+                }
+                Err(e) => return Err(e),
+            };
             let be = 0.5 * info.delta * info.delta;
             let slot = (t % window) as usize;
-            self.ring_sum += be - self.ring[slot];
-            self.ring[slot] = be;
+            st.bellman_sum += be - st.bellman_ring[slot];
+            st.bellman_ring[slot] = be;
             if slot == 0 {
                 // Re-sum once per window so rounding in the running sum cannot build up.
-                self.ring_sum = self.ring.iter().sum();
+                st.bellman_sum = st.bellman_ring.iter().sum();
             }
-            self.step += 1;
-            self.episode_steps += 1;
-            self.episode_reward += tr.reward;
+            st.step += 1;
+            st.episode_steps += 1;
+            st.episode_reward += tr.reward;
             if tr.terminated || tr.truncated {
                 let rec = EpisodeRecord {
-                    step: self.step,
-                    episode: self.episodes.len() as u64,
-                    reward: self.episode_reward,
-                    length: self.episode_steps,
-                    bellman_error: self.bellman_error(),
-                    model_order: self.model.model_order(),
-                    density_order: self.model.density().len(),
+                    step: st.step,
+                    episode: st.episodes.len() as u64,
+                    reward: st.episode_reward,
+                    length: st.episode_steps,
+                    bellman_error: st.bellman_error(),
+                    model_order: st.model.model_order(),
+                    density_order: st.model.density().len(),
                 };
-                self.episodes.push(rec);
+                st.episodes.push(rec);
                 observer.episode(&rec);
-                self.episode_steps = 0;
-                self.episode_reward = 0.0;
-                self.env.reset(None, &mut self.obs);
+                st.episode_steps = 0;
+                st.episode_reward = 0.0;
+                self.env.reset(None, &mut st.obs);
             } else {
-                std::mem::swap(&mut self.obs, &mut self.next_obs);
+                std::mem::swap(&mut st.obs, &mut self.next_obs);
             }
-            if self.step.is_multiple_of(2_000) {
+            if st.step.is_multiple_of(2_000) {
                 let p = Progress {
-                    step: self.step,
-                    max_steps: self.cfg.max_steps,
-                    episodes: self.episodes.len() as u64,
-                    last_reward: self
-                        .episodes
-                        .last()
-                        .map_or(self.episode_reward, |e| e.reward),
-                    bellman_error: self.bellman_error(),
-                    model_order: self.model.model_order(),
-                    last_test: self.tests.last().map(|t| t.reward),
+                    step: st.step,
+                    max_steps: st.config.max_steps,
+                    episodes: st.episodes.len() as u64,
+                    last_reward: st.episodes.last().map_or(st.episode_reward, |e| e.reward),
+                    bellman_error: st.bellman_error(),
+                    model_order: st.model.model_order(),
+                    last_test: st.tests.last().map(|t| t.reward),
                 };
                 if !observer.progress(&p) {
-                    return Err(Error::Stopped { step: self.step });
+                    return Err(Error::Stopped { step: st.step });
                 }
             }
-            if self.step.is_multiple_of(self.cfg.test_interval) {
+            if st.step.is_multiple_of(st.config.test_interval) {
                 let r = self.test_now()?;
+                let st = &mut self.state;
                 let rec = TestRecord {
-                    step: self.step,
+                    step: st.step,
                     reward: r.reward,
                     crashes: r.crashes,
-                    model_order: self.model.model_order(),
-                    bellman_error: self.bellman_error(),
+                    model_order: st.model.model_order(),
+                    bellman_error: st.bellman_error(),
                 };
-                self.tests.push(rec);
+                st.tests.push(rec);
                 observer.test(&rec);
-                if r.crashes == 0 && r.reward >= self.cfg.test_steps as f64 {
-                    self.passes += 1;
+                if r.crashes == 0 && r.reward >= st.config.test_steps as f64 {
+                    st.passes += 1;
                 } else {
-                    self.passes = 0;
+                    st.passes = 0;
                 }
-                if self.cfg.tests_to_pass > 0 && self.passes >= self.cfg.tests_to_pass {
+                if st.config.tests_to_pass > 0 && st.passes >= st.config.tests_to_pass {
                     self.checkpoint_to(observer)?;
                     return Ok(Finish::Solved);
                 }
             }
-            if self.step.is_multiple_of(self.cfg.checkpoint_interval) {
+            if self
+                .state
+                .step
+                .is_multiple_of(self.state.config.checkpoint_interval)
+            {
                 self.checkpoint_to(observer)?;
             }
         }
         self.checkpoint_to(observer)?;
         Ok(Finish::StepCap)
+    }
+}
+
+/// Serde for the exploration generator: its seed, stream and word position.
+mod rng_state {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(rng: &ChaCha8Rng, s: S) -> Result<S::Ok, S::Error> {
+        (rng.get_seed(), rng.get_stream(), rng.get_word_pos()).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ChaCha8Rng, D::Error> {
+        let (seed, stream, word_pos) = <([u8; 32], u64, u128)>::deserialize(d)?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(stream);
+        rng.set_word_pos(word_pos);
+        Ok(rng)
     }
 }

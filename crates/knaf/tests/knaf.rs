@@ -326,7 +326,7 @@ fn resume_equals_uninterrupted(cfg: TrainConfig) {
     let mut grab = Grab(None);
     full.run(&mut grab).unwrap();
     let ck = grab.0.unwrap();
-    assert_eq!(ck.step, 1_500);
+    assert_eq!(ck.state.step, 1_500);
     // Through a file, as `--resume` does.
     let path = std::env::temp_dir().join(format!("knaf-ck-{}.knaf", std::process::id()));
     ck.save(&path).unwrap();
@@ -388,19 +388,23 @@ fn bad_policy_files_are_clear_errors() {
             "expected {want:?} in {e:?}"
         );
     }
-    // A version-1 checkpoint (before the noise state was saved) is refused by name, not
-    // misread: here any payload under the version-1 header.
-    let old = dir.join("old-checkpoint.knaf");
-    std::fs::write(
-        &old,
-        rkhs::file::encode(knaf::CHECKPOINT_KIND, 1, &m).unwrap(),
-    )
-    .unwrap();
-    let e = Checkpoint::load(&old).unwrap_err().to_string();
-    assert!(
-        e.contains("old-checkpoint.knaf") && e.contains("version 1 predates"),
-        "{e}"
-    );
+    // Older checkpoints (version 1 without the noise state, version 2 with its fields
+    // written out one by one) are refused by name, not misread: here any payload under
+    // their headers.
+    for v in [1, 2] {
+        let old = dir.join("old-checkpoint.knaf");
+        std::fs::write(
+            &old,
+            rkhs::file::encode(knaf::CHECKPOINT_KIND, v, &m).unwrap(),
+        )
+        .unwrap();
+        let e = Checkpoint::load(&old).unwrap_err().to_string();
+        assert!(
+            e.contains("old-checkpoint.knaf")
+                && e.contains(&format!("version {v} predates this build's version 3")),
+            "{e}"
+        );
+    }
     // So is a version-1 policy file (its config was TOML text), naming both versions.
     let old = dir.join("old-policy.knaf");
     std::fs::write(&old, rkhs::file::encode(knaf::POLICY_KIND, 1, &m).unwrap()).unwrap();
@@ -437,10 +441,28 @@ fn divergence_stops_the_run_and_names_the_step() {
     match t.run(&mut knaf::Silent) {
         Err(Error::Diverged { step, what, .. }) => {
             assert!(step > 0 && step < 10_000, "step {step}");
+            // The step of the update that failed, which was not counted.
+            assert_eq!(step, t.step());
             assert!(!what.is_empty());
         }
         other => panic!("expected divergence, got {other:?}"),
     }
+    // The model alone says what was not finite, without a step it does not know.
+    let mut m = t.into_model();
+    let s = [1.0; 5];
+    let rates = TrainConfig {
+        alpha: 1e300.into(),
+        ..small_config(1)
+    }
+    .rates(0);
+    let mut e = None;
+    for _ in 0..10 {
+        if let Err(err) = m.update(&s, &[0.0], 1e300, &s, false, &rates) {
+            e = Some(err);
+            break;
+        }
+    }
+    assert!(matches!(e, Some(Error::NonFinite { .. })), "{e:?}");
 }
 
 #[test]

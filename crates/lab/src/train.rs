@@ -114,7 +114,7 @@ pub fn trainer(job: &TrainJob) -> Result<Trainer<sim2d::Env>> {
                 path: path.clone(),
                 problem: format!("resuming needs the run's checkpoint: {e}"),
             })?;
-            let env = paper::env(&job.world, &ck.config.sim, ck.config.seed)?;
+            let env = paper::env(&job.world, &ck.state.config.sim, ck.state.config.seed)?;
             let mut t = Trainer::resume(ck, env)?;
             if let Some(m) = max_steps {
                 t.set_max_steps(*m);
