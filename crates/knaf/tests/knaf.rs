@@ -326,7 +326,7 @@ fn resume_equals_uninterrupted(cfg: TrainConfig) {
     let mut grab = Grab(None);
     full.run(&mut grab).unwrap();
     let ck = grab.0.unwrap();
-    assert_eq!(ck.step, 1_500);
+    assert_eq!(ck.state.step, 1_500);
     // Through a file, as `--resume` does.
     let path = std::env::temp_dir().join(format!("knaf-ck-{}.knaf", std::process::id()));
     ck.save(&path).unwrap();
@@ -388,17 +388,30 @@ fn bad_policy_files_are_clear_errors() {
             "expected {want:?} in {e:?}"
         );
     }
-    // A version-1 checkpoint (before the noise state was saved) is refused by name, not
-    // misread: here any payload under the version-1 header.
-    let old = dir.join("old-checkpoint.knaf");
-    std::fs::write(
-        &old,
-        rkhs::file::encode(knaf::CHECKPOINT_KIND, 1, &m).unwrap(),
-    )
-    .unwrap();
-    let e = Checkpoint::load(&old).unwrap_err().to_string();
+    // Older checkpoints (version 1 without the noise state, version 2 with its fields
+    // written out one by one) are refused by name, not misread: here any payload under
+    // their headers.
+    for v in [1, 2] {
+        let old = dir.join("old-checkpoint.knaf");
+        std::fs::write(
+            &old,
+            rkhs::file::encode(knaf::CHECKPOINT_KIND, v, &m).unwrap(),
+        )
+        .unwrap();
+        let e = Checkpoint::load(&old).unwrap_err().to_string();
+        assert!(
+            e.contains("old-checkpoint.knaf")
+                && e.contains(&format!("version {v} predates this build's version 3")),
+            "{e}"
+        );
+    }
+    // So is a version-1 policy file (its config was TOML text), naming both versions.
+    let old = dir.join("old-policy.knaf");
+    std::fs::write(&old, rkhs::file::encode(knaf::POLICY_KIND, 1, &m).unwrap()).unwrap();
+    let e = PolicyFile::load(&old).unwrap_err().to_string();
     assert!(
-        e.contains("old-checkpoint.knaf") && e.contains("version 1 predates"),
+        e.contains("old-policy.knaf")
+            && e.contains("policy format version 1 predates this build's version 2"),
         "{e}"
     );
     let e = PolicyFile::load(&dir.join("missing.knaf"))
@@ -428,10 +441,28 @@ fn divergence_stops_the_run_and_names_the_step() {
     match t.run(&mut knaf::Silent) {
         Err(Error::Diverged { step, what, .. }) => {
             assert!(step > 0 && step < 10_000, "step {step}");
+            // The step of the update that failed, which was not counted.
+            assert_eq!(step, t.step());
             assert!(!what.is_empty());
         }
         other => panic!("expected divergence, got {other:?}"),
     }
+    // The model alone says what was not finite, without a step it does not know.
+    let mut m = t.into_model();
+    let s = [1.0; 5];
+    let rates = TrainConfig {
+        alpha: 1e300.into(),
+        ..small_config(1)
+    }
+    .rates(0);
+    let mut e = None;
+    for _ in 0..10 {
+        if let Err(err) = m.update(&s, &[0.0], 1e300, &s, false, &rates) {
+            e = Some(err);
+            break;
+        }
+    }
+    assert!(matches!(e, Some(Error::NonFinite { .. })), "{e:?}");
 }
 
 #[test]
@@ -507,7 +538,7 @@ fn golden_digest_of_a_tiny_seeded_run() {
     let summary = (t.model().model_order(), t.episodes().len(), bytes.len());
     assert_eq!(
         (h, summary),
-        (17_123_932_652_612_049_343, (14, 19, 1956)),
+        (11_574_289_202_128_844_813, (14, 19, 1998)),
         "golden digest changed"
     );
 }
@@ -567,4 +598,97 @@ fn acting_with_cached_similarities_matches_the_plain_policy_bit_for_bit() {
         "kept {kept}, unchanged {unchanged}"
     );
     assert_eq!(encode(&cached), encode(&plain));
+}
+
+#[test]
+fn the_sim_table_names_sim2d_profiles_and_crash_rules() {
+    let dir = std::env::temp_dir().join(format!("knaf-sim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("sim.toml");
+    std::fs::write(
+        &p,
+        "[sim]\nprofile = \"gym-gazebo\"\ncrash = { rule = \"scan-below\", distance = 0.25 }\n",
+    )
+    .unwrap();
+    let c = TrainConfig::load(&p).unwrap();
+    assert_eq!(c.sim.profile, sim2d::SensorProfile::GymGazebo);
+    assert_eq!(c.sim.crash, sim2d::CrashRule::ScanBelow { distance: 0.25 });
+    let params = c.sim.params(0).unwrap();
+    assert_eq!(params.crash(), c.sim.crash);
+    // The form before sim2d's types were used directly is refused by name.
+    std::fs::write(&p, "[sim]\ncrash = \"scan\"\ncrash_distance = 0.2\n").unwrap();
+    let e = TrainConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("sim.toml") && e.contains("crash"), "{e}");
+    // A bad distance is an error when the environment is built.
+    std::fs::write(
+        &p,
+        "[sim]\ncrash = { rule = \"clearance\", distance = -1.0 }\n",
+    )
+    .unwrap();
+    let c = TrainConfig::load(&p).unwrap();
+    assert!(c.sim.params(0).is_err());
+}
+
+#[test]
+fn policy_files_keep_their_simulator_settings_and_config() {
+    let dir = std::env::temp_dir().join(format!("knaf-prov-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let m = Knaf::new(
+        Gaussian::isotropic(5, 0.75).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    let mut cfg = small_config(100);
+    cfg.sim = knaf::SimSettings {
+        profile: sim2d::SensorProfile::GymGazebo,
+        crash: sim2d::CrashRule::ScanBelow { distance: 0.25 },
+        range_noise: 0.01,
+        ..knaf::SimSettings::default()
+    };
+    cfg.alpha = knaf::Schedule::Shaped(knaf::Shape::Power {
+        initial: 0.5,
+        t0: 100.0,
+        power: 0.5,
+    });
+    let trained = dir.join("trained.knaf");
+    PolicyFile {
+        model: m.clone(),
+        provenance: Provenance::trained("a world", 100, cfg.clone()),
+    }
+    .save(&trained)
+    .unwrap();
+    let p = PolicyFile::load(&trained).unwrap();
+    assert_eq!(p.sim_settings(), &cfg.sim);
+    assert_eq!(p.config(), Some(&cfg));
+    assert_eq!(p.provenance.seed, cfg.seed);
+    assert_eq!(p.provenance.steps, 100);
+    // A composite records the simulator settings but no training config.
+    let composite = dir.join("composite.knaf");
+    PolicyFile {
+        model: m.clone(),
+        provenance: Provenance::composite("1 + 2", 7, cfg.sim.clone()),
+    }
+    .save(&composite)
+    .unwrap();
+    let p = PolicyFile::load(&composite).unwrap();
+    assert_eq!(p.sim_settings(), &cfg.sim);
+    assert_eq!(p.config(), None);
+    // Settings that contradict the recorded config are refused.
+    let mut provenance = Provenance::trained("a world", 100, cfg.clone());
+    provenance.sim = knaf::SimSettings::default();
+    let bad = dir.join("contradiction.knaf");
+    PolicyFile {
+        model: m,
+        provenance,
+    }
+    .save(&bad)
+    .unwrap();
+    let e = PolicyFile::load(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("contradiction.knaf") && e.contains("simulator settings"),
+        "{e}"
+    );
 }

@@ -115,7 +115,7 @@ pub fn crossval_set(
     combine: &Combine,
     protocol: Protocol,
 ) -> Result<SetResult> {
-    let sim = paper::sim_settings(&policies[0]);
+    let sim = policies[0].sim_settings();
     let subsets = subsets(policies.len());
     let mut composites = Vec::with_capacity(subsets.len());
     let mut times = Vec::with_capacity(subsets.len());
@@ -174,16 +174,14 @@ pub fn composite_provenance(
     policies: &[PolicyFile],
     opts: &ComposeOptions,
 ) -> Provenance {
-    Provenance {
-        source: format!("composite {label}"),
-        seed: match opts.method {
+    Provenance::composite(
+        format!("composite {label}"),
+        match opts.method {
             Method::Sequential { seed, .. } => seed,
             Method::Blend(_) | Method::LeastSquares => 0,
         },
-        steps: 0,
-        crate_version: env!("CARGO_PKG_VERSION").into(),
-        config: policies[0].provenance.config.clone(),
-    }
+        policies[0].sim_settings().clone(),
+    )
 }
 
 /// Table II: the cross-validation of one or more policy sets, all run with one protocol.

@@ -152,13 +152,11 @@ pub fn train_randomized(
     let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
     PolicyFile {
         model: t.into_model(),
-        provenance: Provenance {
-            source: format!("domain randomisation over {}", names.join(" + ")),
-            seed: config.seed,
-            steps: summary.steps,
-            crate_version: env!("CARGO_PKG_VERSION").into(),
-            config: config.to_toml(),
-        },
+        provenance: Provenance::trained(
+            format!("domain randomisation over {}", names.join(" + ")),
+            summary.steps,
+            config,
+        ),
     }
     .save(&layout.randomized())?;
     Ok(summary)

@@ -114,7 +114,7 @@ pub fn trainer(job: &TrainJob) -> Result<Trainer<sim2d::Env>> {
                 path: path.clone(),
                 problem: format!("resuming needs the run's checkpoint: {e}"),
             })?;
-            let env = paper::env(&job.world, &ck.config.sim, ck.config.seed)?;
+            let env = paper::env(&job.world, &ck.state.config.sim, ck.state.config.seed)?;
             let mut t = Trainer::resume(ck, env)?;
             if let Some(m) = max_steps {
                 t.set_max_steps(*m);
@@ -171,13 +171,11 @@ pub fn run(
     };
     let episodes = trainer.episodes().to_vec();
     let tests = trainer.tests().to_vec();
-    let provenance = Provenance {
-        source: job.world.display().to_string(),
-        seed: config.seed,
-        steps: trainer.step(),
-        crate_version: env!("CARGO_PKG_VERSION").to_string(),
-        config: config.to_toml(),
-    };
+    let provenance = Provenance::trained(
+        job.world.display().to_string(),
+        trainer.step(),
+        config.clone(),
+    );
     PolicyFile {
         model: trainer.into_model(),
         provenance,
