@@ -36,6 +36,12 @@ pub struct SimSettings {
     pub dt: f64,
     /// Standard deviation of Gaussian range noise, m. Default 0 (none).
     pub range_noise: f64,
+    /// The lidar's longest range, m: farther obstacles and misses read this (a real 2-D lidar
+    /// saturates at a few metres). Default 20.
+    pub max_range: f64,
+    /// Where a reset puts the robot: the world's spawn (default) or a random pose of its
+    /// `[spawn_region]` (randomised resets, for training across a world).
+    pub reset: sim2d::ResetMode,
 }
 
 impl Default for SimSettings {
@@ -47,6 +53,8 @@ impl Default for SimSettings {
             max_turn_rate: 0.3,
             dt: 0.1,
             range_noise: 0.0,
+            max_range: 20.0,
+            reset: sim2d::ResetMode::Spawn,
         }
     }
 }
@@ -60,6 +68,8 @@ impl SimSettings {
             .speed(self.speed)
             .max_turn_rate(self.max_turn_rate)
             .dt(self.dt)
+            .max_range(self.max_range)
+            .reset(self.reset)
             .seed(seed);
         if self.range_noise > 0.0 {
             b = b.range_noise(self.range_noise, seed);

@@ -538,7 +538,7 @@ fn golden_digest_of_a_tiny_seeded_run() {
     let summary = (t.model().model_order(), t.episodes().len(), bytes.len());
     assert_eq!(
         (h, summary),
-        (11_574_289_202_128_844_813, (14, 19, 1998)),
+        (17_665_342_510_752_511_876, (14, 19, 2007)),
         "golden digest changed"
     );
 }

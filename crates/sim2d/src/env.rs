@@ -128,8 +128,9 @@ impl From<CrashRule> for CrashRuleRepr {
     }
 }
 
-/// Where `reset` puts the robot.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+/// Where `reset` puts the robot. In serde formats: `"spawn"` or `"spawn-region"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum ResetMode {
     /// The world's spawn pose (the paper's setup). The default.
     #[default]
