@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 mod atoms;
 mod compose;
 mod figures;
+mod r#gen;
 mod plot;
 mod sim;
 mod train;
@@ -45,6 +46,10 @@ enum Command {
     Crossval(compose::CrossvalArgs),
     /// The paper's Fig. 3: 10 seeds on Round, reward, Bellman error and model order.
     Figures(figures::FiguresArgs),
+    /// Generate one world of a procedural family (validated closed and drivable).
+    GenWorld(r#gen::GenWorldArgs),
+    /// Generate every world of a manifest next to it, and its contact sheet.
+    GenSuite(r#gen::GenSuiteArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -69,6 +74,8 @@ fn main() -> Result<()> {
         Command::Compose(args) => compose::compose_cmd(args),
         Command::Crossval(args) => compose::crossval(args),
         Command::Figures(args) => figures::figures(args),
+        Command::GenWorld(args) => r#gen::gen_world(args),
+        Command::GenSuite(args) => r#gen::gen_suite(args),
         Command::Ci => ci(),
     }
 }

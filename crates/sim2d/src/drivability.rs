@@ -295,10 +295,10 @@ impl Drivability {
             let k = t % k_bins;
             let cell = t / k_bins;
             let (i, j) = ((cell % nx) as i64, (cell / nx) as i64);
-            for a in 0..RATES.len() {
+            for (a, first) in transitions[0].iter().enumerate() {
                 // The predecessor's yaw bin: its transition `a` adds `dk`, which depends only
                 // on `a` (the same for every bin).
-                let dk = transitions[0][a].dk;
+                let dk = first.dk;
                 let kp = (k as i64 - i64::from(dk)).rem_euclid(k_bins as i64) as usize;
                 for &(di, dj) in &transitions[kp][a].ends {
                     let (pi, pj) = (i - i64::from(di), j - i64::from(dj));

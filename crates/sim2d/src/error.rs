@@ -41,7 +41,7 @@ pub enum Error {
     #[error("invalid parameter: {0}")]
     InvalidParam(#[from] ParamProblem),
     /// World generation failed: bad parameters, or no valid world within the retry budget.
-    #[error("{0}")]
+    #[error(transparent)]
     Generate(#[from] GenProblem),
 }
 

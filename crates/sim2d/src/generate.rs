@@ -239,7 +239,7 @@ family_params! {
         rows: count = 3 in [2, 6],
         /// Distance between neighbouring grid nodes, metres.
         pitch: real = 3.0 in [2.4, 5.0],
-        /// Fraction of the grid links outside the spanning tree that are added (loops).
+        /// Fraction of the grid links outside the spanning tree that are added (at least one).
         extra_links: real = 0.3 in [0.0, 1.0],
         /// Side of the square turning pocket at each dead end, metres.
         pocket: real = 1.8 in [1.5, 2.6],
@@ -567,13 +567,13 @@ impl FamilyParams {
                         ),
                     );
                 }
-                if p.length < 4.0 * p.amplitude {
+                let need = 2.0 * zig_lead(p) + zig_per_tooth(p) * p.amplitude;
+                if p.length < need {
                     return infeasible(
                         "length",
                         format!(
-                            "{} m has room for less than one tooth (need length >= 4 x amplitude = {} m)",
-                            p.length,
-                            4.0 * p.amplitude
+                            "{} m has room for less than one tooth (need length >= {need:.3} m: two leads of 0.75 x lane_width + 0.3 and one tooth)",
+                            p.length
                         ),
                     );
                 }
@@ -634,9 +634,18 @@ impl FamilyParams {
 
 /// The smallest zig amplitude whose segments outlast the lane's corner offsets.
 fn zigzag_min_amplitude(p: &ZigzagParams) -> f64 {
-    // The shortest tooth is about 0.75 of the amplitude; a 45-degree zig segment of run `a`
-    // is `a sqrt 2` long and must exceed the lane width plus 0.2 m of straight.
-    (p.lane_width + 0.2) / (0.75 * std::f64::consts::SQRT_2)
+    // The shortest tooth's run is about 0.75 of the amplitude. With 90-degree bends a zig
+    // segment of run `a` is `a sqrt 2` long and must exceed its two corners' miters (half the
+    // lane each) plus 0.2 m of straight; with 45-degree bends the shortest segment is a flat of
+    // length `a`, and the miters are `lane/2 tan(22.5 deg)` each.
+    // Below 1.4 m, the S-bends of 90-degree teeth in a 1 m lane are too quick for the robot's
+    // 0.5 m turning radius (found with the drivability check: 0 of 6 seeds at 1.3 m, 6 of 6 at
+    // 1.4 m).
+    if p.bend_deg == 45 {
+        (p.lane_width * (PI / 8.0).tan() + 0.2) / 0.75
+    } else {
+        ((p.lane_width + 0.2) / (0.75 * std::f64::consts::SQRT_2)).max(1.4)
+    }
 }
 
 /// A generated, validated world.
@@ -1007,7 +1016,7 @@ fn region_spec(r: Rect) -> SpawnRegionSpec {
             ymax: r4(r[3]),
         }),
         disc: None,
-        yaw_range: Some([-3.1416, 3.1416]),
+        yaw_range: Some([-PI, PI]),
     }
 }
 
@@ -1104,19 +1113,32 @@ fn corridor_loop(p: &CorridorLoopParams, rng: &mut ChaCha8Rng) -> Result<Candida
     Err("no centre line met the turn limits in 20000 draws".to_owned())
 }
 
-/// One zig-zag side from `(0, 0)` to `(length, 0)`, teeth toward +y when `up`.
+/// The straight run at each end of a zig-zag side, so the loop's corners are 90 degrees and
+/// the first bend 45.
+fn zig_lead(p: &ZigzagParams) -> f64 {
+    0.75 * p.lane_width + 0.3
+}
+
+/// The run of one zig-zag tooth in units of its height: a 90-degree tooth rises and falls;
+/// a 45-degree tooth also has a flat top and a flat gap.
+fn zig_per_tooth(p: &ZigzagParams) -> f64 {
+    if p.bend_deg == 90 { 2.0 } else { 4.0 }
+}
+
+/// One zig-zag side from `(0, 0)` to `(length, 0)`: a straight lead, teeth toward +y when
+/// `up`, a straight lead.
 fn zig_side(p: &ZigzagParams, up: bool, rng: &mut ChaCha8Rng) -> Vec<P> {
     let sign = if up { 1.0 } else { -1.0 };
-    // A 90-degree tooth is a rise and a fall of run `a`; a 45-degree tooth adds a flat top
-    // and a flat gap of run `a`, so both bends are 45 degrees.
-    let per_tooth = if p.bend_deg == 90 { 2.0 } else { 4.0 };
-    let teeth = ((p.length / (per_tooth * p.amplitude)).floor() as usize).max(1);
+    let lead = zig_lead(p);
+    let per_tooth = zig_per_tooth(p);
+    let span = p.length - 2.0 * lead;
+    let teeth = ((span / (per_tooth * p.amplitude)).floor() as usize).max(1);
     let weights: Vec<f64> = (0..teeth).map(|_| rng.random_range(0.85..1.15)).collect();
     let total: f64 = weights.iter().sum();
-    let mut pts = vec![[0.0, 0.0]];
-    let mut x = 0.0;
+    let mut pts = vec![[0.0, 0.0], [lead, 0.0]];
+    let mut x = lead;
     for w in weights {
-        let a = p.length * w / total / per_tooth;
+        let a = span * w / total / per_tooth;
         if p.bend_deg == 90 {
             pts.push([x + a, sign * a]);
             pts.push([x + 2.0 * a, 0.0]);
@@ -1128,11 +1150,7 @@ fn zig_side(p: &ZigzagParams, up: bool, rng: &mut ChaCha8Rng) -> Vec<P> {
         }
         x += per_tooth * a;
     }
-    // The 45-degree side ends on a flat gap: merge its end into the corner.
-    if p.bend_deg == 45 {
-        pts.pop();
-        pts.push([p.length, 0.0]);
-    }
+    pts.push([p.length, 0.0]);
     pts
 }
 
@@ -1140,9 +1158,7 @@ fn zigzag(p: &ZigzagParams, rng: &mut ChaCha8Rng) -> Result<Candidate, String> {
     let bottom = zig_side(p, rng.random_bool(0.5), rng);
     let top = zig_side(p, rng.random_bool(0.5), rng);
     // Bottom side left to right at y = 0; top side right to left at y = width.
-    let mut centre: Vec<P> = bottom.clone();
-    centre.pop(); // the corner (length, 0) is the top side's first point after mirroring
-    centre.push([p.length, 0.0]);
+    let mut centre: Vec<P> = bottom;
     let top_pts: Vec<P> = top
         .iter()
         .map(|q| [p.length - q[0], p.width - q[1]])
@@ -1291,10 +1307,16 @@ fn junctions(p: &JunctionsParams, rng: &mut ChaCha8Rng) -> Result<Candidate, Str
             chosen.push((a, b));
         }
     }
-    for l in spare {
+    // At least one extra link, so the network has a loop to drive around (the lattice finds
+    // no viable circling in a pocket below about 2.6 m).
+    let before = chosen.len();
+    for &l in &spare {
         if rng.random_bool(p.extra_links) {
             chosen.push(l);
         }
+    }
+    if chosen.len() == before && !spare.is_empty() {
+        chosen.push(spare[0]);
     }
     let mut degree = vec![0_usize; cols * rows];
     for &(a, b) in &chosen {
