@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod compose;
 mod figures;
+mod r#gen;
 mod heldout;
 mod sim;
 mod train;
@@ -50,6 +51,10 @@ enum Command {
     /// Train specialists in generated worlds, compose them, and test the composite on the
     /// held-out suite beside every baseline.
     Generalist(heldout::GeneralistArgs),
+    /// Generate one world of a procedural family (validated closed and drivable).
+    GenWorld(r#gen::GenWorldArgs),
+    /// Generate every world of a manifest next to it, and its contact sheet.
+    GenSuite(r#gen::GenSuiteArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -76,6 +81,8 @@ fn main() -> Result<()> {
         Command::Figures(args) => figures::figures(args),
         Command::Heldout(args) => heldout::heldout(args),
         Command::Generalist(args) => heldout::generalist(args),
+        Command::GenWorld(args) => r#gen::gen_world(args),
+        Command::GenSuite(args) => r#gen::gen_suite(args),
         Command::Ci => ci(),
     }
 }
