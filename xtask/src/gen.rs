@@ -208,3 +208,43 @@ pub fn gen_suite(args: GenSuiteArgs) -> Result<()> {
     println!("wrote {} ({} worlds)", sheet.display(), generated.len());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The committed held-out worlds are what the manifest generates, byte for byte (one world
+    /// per family, to keep the test short).
+    #[test]
+    fn committed_heldout_worlds_match_the_manifest() {
+        let dir = crate::repo_root().join("worlds/heldout");
+        let text = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+        let manifest: Manifest = toml::from_str(&text).unwrap();
+        let mut families = std::collections::HashSet::new();
+        for e in manifest
+            .world
+            .iter()
+            .filter(|e| families.insert(e.family.clone()))
+        {
+            let g = generate(&e.name, &entry_params(e).unwrap(), e.seed).unwrap();
+            let committed = std::fs::read_to_string(dir.join(format!("{}.toml", e.name))).unwrap();
+            assert_eq!(g.to_toml(), committed, "{}", e.name);
+        }
+        assert!(families.len() >= 6);
+    }
+
+    #[test]
+    fn manifest_parameters_are_checked() {
+        let entry = |params: &str| -> Entry {
+            toml::from_str(&format!(
+                "name = \"w\"\nfamily = \"open-room\"\nseed = 1\nparams = {params}\n"
+            ))
+            .unwrap()
+        };
+        assert!(entry_params(&entry("{ width = 5 }")).is_ok());
+        let e = entry_params(&entry("{ widht = 5 }")).unwrap_err();
+        assert!(format!("{e:#}").contains("widht"), "{e:#}");
+        let e = entry_params(&entry("{ width = \"wide\" }")).unwrap_err();
+        assert!(format!("{e:#}").contains("must be a number"), "{e:#}");
+    }
+}
