@@ -25,7 +25,12 @@
 //!   environment, with [`Env::reset`]/[`Env::step`] and the allocation-free
 //!   [`Env::reset_into`]/[`Env::step_into`] for hot loops.
 //! - [`Lidar`] and [`LidarParams`]: ray layouts, interpolation, noise, observation.
-//! - [`Picture`]: SVG drawings of a world, a trajectory and the lidar rays.
+//! - [`Picture`]: SVG drawings of a world, a trajectory and the lidar rays;
+//!   [`contact_sheet`] puts many in one grid.
+//! - [`generate`] with a [`Family`] and its [`FamilyParams`]: procedural worlds, validated
+//!   closed and drivable before they are returned ([`Generated`]).
+//! - [`Drivability`]: the viability kernel of a world on a state lattice ([`LatticeParams`]),
+//!   its [`Report`], and start poses drawn from it.
 //!
 //! ```
 //! use sim2d::{Env, EnvParams, Picture, Pose, World};
