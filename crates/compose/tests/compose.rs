@@ -348,7 +348,8 @@ fn mismatched_policies_are_named_errors() {
     ));
     let blend =
         |t| ComposeOptions::default().method(Method::Blend(Shares::default().temperature(t)));
-    let cases: [(ComposeOptions, fn(&Error) -> bool); 6] = [
+    type IsExpected = fn(&Error) -> bool;
+    let cases: [(ComposeOptions, IsExpected); 6] = [
         (
             ComposeOptions::default().eps(f64::NAN),
             |e| matches!(e, Error::InvalidEps { value } if value.is_nan()),
@@ -435,4 +436,54 @@ fn nearest_switches_to_the_closest_atom_and_compose_rejects_it() {
         found,
         "no state where the proxy and the nearest atom disagree"
     );
+}
+
+/// Composing many policies does not depend on their order, up to rounding: the outputs at 100
+/// probe states agree to 1e-6 of the largest output. Without compression (eps 0) the composite
+/// is the unique ridged interpolant of the blend's targets. With the default budget the greedy
+/// prune sees the same removal costs in either order (up to rounding), so it removes the same
+/// atoms unless two costs tie to rounding; were that to happen, the two composites could still
+/// differ by up to 2 sqrt(eps) (each is within sqrt(eps) of the interpolant in RKHS norm), and
+/// this test would say so.
+#[test]
+fn composing_many_policies_does_not_depend_on_their_order() {
+    let policies: Vec<Knaf> = (0..6)
+        .map(|i| {
+            policy(
+                1.0 + 0.4 * i as f64,
+                if i % 2 == 0 { 0.2 } else { -0.2 },
+                20 + i,
+            )
+        })
+        .collect();
+    let forward: Vec<&Knaf> = policies.iter().collect();
+    let shuffled: Vec<&Knaf> = [3, 0, 5, 1, 4, 2].iter().map(|&i| &policies[i]).collect();
+    let mut r = ChaCha8Rng::seed_from_u64(31);
+    let probes: Vec<Vec<f64>> = (0..100)
+        .map(|_| (0..3).map(|_| r.random_range(0.5..3.5)).collect())
+        .collect();
+    for eps in [0.0, 3.0] {
+        let opts = ComposeOptions::default().eps(eps);
+        let a = compose(&forward, &opts).unwrap();
+        let b = compose(&shuffled, &opts).unwrap();
+        let scale = probes
+            .iter()
+            .flat_map(|x| a.expansion().eval(x))
+            .fold(1.0f64, |m, v| m.max(v.abs()));
+        let tol = 1e-6 * scale;
+        assert_eq!(a.model_order(), b.model_order(), "eps {eps}");
+        for x in &probes {
+            let (fa, fb) = (a.expansion().eval(x), b.expansion().eval(x));
+            for o in 0..fa.len() {
+                assert!(
+                    (fa[o] - fb[o]).abs() <= tol,
+                    "eps {eps}, output {o} at {x:?}: {} vs {} (tolerance {tol})",
+                    fa[o],
+                    fb[o]
+                );
+            }
+        }
+        let (ma, mb) = (a.density().mass(), b.density().mass());
+        assert!((ma - mb).abs() <= 1e-9 * ma, "masses {ma} vs {mb}");
+    }
 }
