@@ -24,6 +24,9 @@ fn grown(target: usize, eps: f64, bandwidth: f64) -> Trainer<sim2d::Env> {
         checkpoint_interval: u64::MAX / 2,
         max_steps: 0,
         seed: 1,
+        // The settings docs/PERFORMANCE.md's numbers were measured with.
+        l0: 0.01,
+        noise_correlation: 0.0,
         ..TrainConfig::default()
     };
     let env = cfg.sim.env(&world(), 1).expect("maze loads");

@@ -7,7 +7,6 @@ use anyhow::{Context, Result};
 use clap::Args;
 use knaf::TrainConfig;
 
-use crate::repo_root;
 use crate::train::worlds_dir;
 
 /// Arguments of `cargo xtask figures`.
@@ -25,7 +24,7 @@ pub struct FiguresArgs {
 }
 
 pub fn figures(args: FiguresArgs) -> Result<()> {
-    let base = TrainConfig::load(&repo_root().join("configs/round.toml"))?;
+    let base = TrainConfig::default();
     let world = lab::paper::world_file(&worlds_dir(), "round");
     let runs = lab::figures::fig3(&world, &base, args.seeds, args.steps)?;
     std::fs::create_dir_all(&args.out)

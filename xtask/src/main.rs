@@ -86,7 +86,7 @@ struct ReproduceArgs {
     /// Independently trained policy sets.
     #[arg(long, default_value_t = 1)]
     seeds: u64,
-    /// Step cap of each training run (default: the configs', 700K).
+    /// Step cap of each training run (default: the config's, 700K).
     #[arg(long)]
     max_steps: Option<u64>,
     /// Output directory.

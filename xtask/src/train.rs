@@ -18,7 +18,8 @@ pub struct TrainArgs {
     /// The world file to train in.
     #[arg(long)]
     pub world: PathBuf,
-    /// A TOML config (default: the paper's hyper-parameters).
+    /// A TOML config (default: `knaf::TrainConfig::default()`, what train-all uses, written
+    /// out in configs/default.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Seed (overrides the config's).
@@ -44,7 +45,7 @@ pub struct TrainAllArgs {
     /// Independent seeds per world.
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
-    /// Step cap (default: the configs', 700K).
+    /// Step cap (default: the config's, 700K).
     #[arg(long)]
     pub max_steps: Option<u64>,
     /// Output directory.
@@ -77,11 +78,10 @@ pub fn worlds_dir() -> PathBuf {
     repo_root().join("worlds")
 }
 
-/// The config `train-all` uses for one of the paper's worlds.
-fn world_config(world: &str) -> lab::Result<TrainConfig> {
-    Ok(TrainConfig::load(
-        &repo_root().join("configs").join(format!("{world}.toml")),
-    )?)
+/// The config `train-all` uses for one of the paper's worlds: the default (written out in
+/// configs/default.toml) for all four.
+fn world_config(_world: &str) -> lab::Result<TrainConfig> {
+    Ok(TrainConfig::default())
 }
 
 /// Draws a test drive (`knaf::evaluate`'s trajectory and crashes) on its world.

@@ -26,14 +26,14 @@ fn policy(centre: f64, pref: f64, seed: u64) -> Knaf {
         beta: 0.25,
         zeta: 0.001,
         eps: 0.005,
-        antiwindup: true,
+        pi_update: knaf::PiUpdate::AntiWindup,
     };
     for _ in 0..3000 {
         let s: Vec<f64> = (0..3).map(|_| centre + r.random_range(-1.0..1.0)).collect();
         let s2: Vec<f64> = s.iter().map(|v| v + r.random_range(-0.1..0.1)).collect();
         let a = [r.random_range(-0.3..0.3)];
         let reward = 1.0 - 10.0 * (a[0] - pref).powi(2);
-        m.update(&s, &a, reward, &s2, false, &rates).unwrap();
+        m.update(&s, &a, reward, Some(&s2), &rates).unwrap();
     }
     m
 }

@@ -5,12 +5,17 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::model::Rates;
+use crate::model::{PiUpdate, Rates};
 use crate::schedule::Schedule;
 use crate::sim::SimSettings;
 
-/// The hyper-parameters of a KNAF training run. Defaults are the paper's robot values
-/// (Fig. 3 caption and the authors' robot config).
+/// The hyper-parameters of a KNAF training run.
+///
+/// Two named settings: [`TrainConfig::default`], what `cargo xtask train-all` and `reproduce`
+/// train with (written out, key by key, in `configs/default.toml`), and
+/// [`TrainConfig::paper`], the paper's robot values exactly (Fig. 3 caption and the authors'
+/// robot config). They differ in three keys: `l0` (0.3 against 0.01), `pi_update`
+/// (anti-windup against the paper's) and `noise_correlation` (0.9 against 0, white noise).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
@@ -20,11 +25,11 @@ pub struct TrainConfig {
     pub gamma: f64,
     /// Hilbert-norm regulariser (shrink (1 - lambda) per step). Default 1e-6.
     pub lambda: f64,
-    /// L(s) = L_raw(s) + l0 I. Default 0.01 (the paper's).
+    /// L(s) = L_raw(s) + l0 I. Default 0.3; the paper's is 0.01.
     pub l0: f64,
-    /// Anti-windup of pi at the action bounds (see `Rates::antiwindup`). Default true; false is
-    /// the paper's update exactly.
-    pub antiwindup: bool,
+    /// How pi is updated at the action bounds: `"anti-windup"` (the default) or `"paper"`
+    /// (the paper's update exactly); see [`PiUpdate`].
+    pub pi_update: PiUpdate,
     /// V step size. Default 0.25.
     pub alpha: Schedule,
     /// pi step size. Default 0.25.
@@ -39,7 +44,7 @@ pub struct TrainConfig {
     /// is the AR(1) process n_t = rho n_(t-1) + sqrt(1 - rho^2) z_t (z_t standard normal, n
     /// carried across episodes), so each step's noise is still N(0, noise^2) but it persists
     /// for about 1 / (1 - rho) steps (the Ornstein-Uhlenbeck exploration of NAF and DDPG).
-    /// Default 0: white noise, the paper's a = pi(s) + N(0, noise^2) exactly.
+    /// Default 0.9; 0 is white noise, the paper's a = pi(s) + N(0, noise^2) exactly.
     pub noise_correlation: f64,
     /// Tolerance of the learned density rho (see `Density`). Default 0.7.
     pub density_tolerance: f64,
@@ -63,19 +68,22 @@ pub struct TrainConfig {
 }
 
 impl Default for TrainConfig {
+    /// The settings `cargo xtask train-all` and `reproduce` use: the paper's, except
+    /// `l0 = 0.3`, [`PiUpdate::AntiWindup`] and `noise_correlation = 0.9` (see
+    /// [`TrainConfig::paper`]).
     fn default() -> Self {
         TrainConfig {
             bandwidth: vec![0.75],
             gamma: 0.99,
             lambda: 1e-6,
-            l0: 0.01,
-            antiwindup: true,
+            l0: 0.3,
+            pi_update: PiUpdate::AntiWindup,
             alpha: 0.25.into(),
             beta: 0.25.into(),
             zeta: 0.001.into(),
             eps: 3.0.into(),
             noise: 0.2.into(),
-            noise_correlation: 0.0,
+            noise_correlation: 0.9,
             density_tolerance: 0.7,
             max_steps: 700_000,
             test_interval: 10_000,
@@ -90,6 +98,19 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The paper's robot settings exactly: [`TrainConfig::default`] with `l0 = 0.01`, the
+    /// paper's pi update ([`PiUpdate::Paper`], no anti-windup) and white exploration noise
+    /// (`noise_correlation = 0`).
+    #[must_use]
+    pub fn paper() -> Self {
+        TrainConfig {
+            l0: 0.01,
+            pi_update: PiUpdate::Paper,
+            noise_correlation: 0.0,
+            ..TrainConfig::default()
+        }
+    }
+
     /// Reads a TOML config file; missing keys take their defaults, unknown keys are errors.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
@@ -188,7 +209,7 @@ impl TrainConfig {
             beta: self.beta.at(t),
             zeta: self.zeta.at(t),
             eps: self.eps.at(t),
-            antiwindup: self.antiwindup,
+            pi_update: self.pi_update,
         }
     }
 }

@@ -32,8 +32,8 @@ pub enum Error {
         /// What was found.
         got: String,
     },
-    /// A model update met a non-finite number (raised by [`crate::Knaf::update`], which
-    /// leaves the model unchanged).
+    /// A model update met a non-finite number (raised by [`crate::Knaf::update`], which then
+    /// appends nothing).
     #[error("{what} is not finite ({value})")]
     NonFinite {
         /// What was not finite.

@@ -14,11 +14,14 @@
 //! - [`PolicyFile`]: a model with its provenance in the versioned `rkhs` file format.
 //!
 //! ```
-//! use knaf::{Knaf, Rates};
+//! use knaf::{Knaf, PiUpdate, Rates};
 //! let kernel = rkhs::Gaussian::isotropic(2, 0.75)?;
 //! let mut m = Knaf::new(kernel, vec![-1.0], vec![1.0], 0.01, 0.7)?;
-//! let rates = Rates { gamma: 0.9, lambda: 1e-6, alpha: 0.5, beta: 0.5, zeta: 0.001, eps: 1e-3, antiwindup: true };
-//! let info = m.update(&[0.0, 0.0], &[0.5], 1.0, &[0.1, 0.0], false, &rates)?;
+//! let rates = Rates {
+//!     gamma: 0.9, lambda: 1e-6, alpha: 0.5, beta: 0.5, zeta: 0.001, eps: 1e-3,
+//!     pi_update: PiUpdate::Paper,
+//! };
+//! let info = m.update(&[0.0, 0.0], &[0.5], 1.0, Some(&[0.1, 0.0]), &rates)?;
 //! // y = 1 + 0.9 V(s') = 1 and Q(s, a) = 0 - 1/2 (0.01 * 0.5)^2.
 //! assert!((info.delta - (1.0 + 0.5 * 0.005f64.powi(2))).abs() < 1e-12);
 //! assert!(m.value(&[0.0, 0.0]) > 0.0);
@@ -40,7 +43,7 @@ pub use config::TrainConfig;
 pub use density::Density;
 pub use env::{Environment, Transition};
 pub use error::{Error, Result};
-pub use model::{Knaf, Rates, UpdateInfo, outputs_for};
+pub use model::{Knaf, KnafBuilder, PiUpdate, Rates, UpdateInfo, outputs_for};
 pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
 };

@@ -22,21 +22,104 @@ pub struct Rates {
     pub zeta: f64,
     /// KOMP budget eps (summed squared RKHS error over all outputs).
     pub eps: f64,
-    /// Anti-windup: drop the pi coefficient of an output already at an action bound when it
-    /// would push further outward (the gradient through the clip is zero there). Without it a
-    /// saturated pi keeps winding up far beyond the bounds.
-    pub antiwindup: bool,
+    /// How pi is updated at the action bounds.
+    pub pi_update: PiUpdate,
 }
 
-/// What one update did.
+/// How the pi coefficient of an update treats an output already at an action bound.
+///
+/// In a config file: `pi_update = "anti-windup"` (the default) or `pi_update = "paper"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PiUpdate {
+    /// The paper's update exactly: beta delta L L^T (a - pi(s)) for every output, so a pi
+    /// saturated at a bound can keep growing beyond it.
+    Paper,
+    /// Anti-windup: the coefficient of an output already at an action bound is dropped when it
+    /// would push further outward (the gradient through the clip is zero there). The default.
+    #[default]
+    AntiWindup,
+}
+
+/// What one update did. Borrows the model's scratch (for [`UpdateInfo::weights`]) until it is
+/// dropped; copy out what is needed to keep.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct UpdateInfo {
+pub struct UpdateInfo<'a> {
     /// The temporal difference delta = y - Q(s, a).
     pub delta: f64,
-    /// Atoms removed by KOMP.
+    /// The squared Bellman error 0.5 delta^2 (what the trainer averages as its loss).
+    pub loss: f64,
+    /// The weight row appended at s, one entry per output [V, pi_1..pi_q, L's lower
+    /// triangle] (see [`Knaf`]), before KOMP pruned.
+    pub weights: &'a [f64],
+    /// Atoms removed by KOMP (the new one included, if it was dropped).
     pub removed: usize,
-    /// Whether the new atom was kept.
+    /// Whether the new atom is in the dictionary after pruning (rkhs's
+    /// [`rkhs::PruneReport::kept_new`]).
     pub kept: bool,
+}
+
+/// Builds a [`Knaf`] with non-default settings; start from [`Knaf::builder`].
+#[derive(Debug, Clone)]
+#[must_use]
+pub struct KnafBuilder {
+    kernel: Gaussian,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    l0: f64,
+    density_tolerance: f64,
+    komp: KompParams,
+}
+
+impl KnafBuilder {
+    /// The constant added to L's diagonal. Default 0.3 (as [`crate::TrainConfig::default`];
+    /// the paper's is 0.01).
+    pub fn l0(mut self, l0: f64) -> Self {
+        self.l0 = l0;
+        self
+    }
+
+    /// The tolerance of the density rho (see [`Density`]). Default 0.7.
+    pub fn density_tolerance(mut self, tolerance: f64) -> Self {
+        self.density_tolerance = tolerance;
+        self
+    }
+
+    /// The KOMP parameters of [V, pi, L] (jitter, refresh interval). Default
+    /// [`KompParams::default`]. They are saved with the model.
+    pub fn komp(mut self, params: KompParams) -> Self {
+        self.komp = params;
+        self
+    }
+
+    /// The zero model (V = 0, pi = 0, L = l0 I, rho = 0); checks every setting.
+    pub fn build(self) -> Result<Knaf> {
+        let q = self.low.len();
+        if q == 0 {
+            return Err(Error::Config {
+                what: "action bounds",
+                message: "need at least one action dimension".into(),
+            });
+        }
+        check_bounds(q, &self.low, &self.high)?;
+        if !self.l0.is_finite() {
+            return Err(Error::Config {
+                what: "l0",
+                message: format!("must be finite, got {}", self.l0),
+            });
+        }
+        let f = SparseExpansion::new(self.kernel.clone(), outputs_for(q), self.komp)?;
+        let density = Density::new(self.kernel, self.density_tolerance)?;
+        Ok(Knaf {
+            f,
+            q,
+            low: self.low,
+            high: self.high,
+            l0: self.l0,
+            density,
+            scratch: Scratch::default(),
+        })
+    }
 }
 
 /// A KNAF model: V, pi and L over one shared dictionary, plus the density of visited states.
@@ -186,7 +269,8 @@ fn check_bounds(q: usize, low: &[f64], high: &[f64]) -> Result<()> {
 
 impl Knaf {
     /// The zero model (V = 0, pi = 0, L = l0 I, rho = 0) for states in R^p (p = bandwidths'
-    /// length) and actions in the box [low, high].
+    /// length) and actions in the box [low, high], with the default KOMP parameters; see
+    /// [`Knaf::builder`] for those.
     pub fn new(
         kernel: Gaussian,
         low: Vec<f64>,
@@ -194,31 +278,33 @@ impl Knaf {
         l0: f64,
         density_tolerance: f64,
     ) -> Result<Self> {
-        let q = low.len();
-        if q == 0 {
-            return Err(Error::Config {
-                what: "action bounds",
-                message: "need at least one action dimension".into(),
-            });
-        }
-        check_bounds(q, &low, &high)?;
-        if !l0.is_finite() {
-            return Err(Error::Config {
-                what: "l0",
-                message: format!("must be finite, got {l0}"),
-            });
-        }
-        let f = SparseExpansion::new(kernel.clone(), outputs_for(q), KompParams::default())?;
-        let density = Density::new(kernel, density_tolerance)?;
-        Ok(Knaf {
-            f,
-            q,
+        Knaf::builder(kernel, low, high)
+            .l0(l0)
+            .density_tolerance(density_tolerance)
+            .build()
+    }
+
+    /// A builder of the zero model for states in R^p (p = the kernel's dimension) and actions
+    /// in the box [low, high], to set l0, the density's tolerance and the KOMP parameters.
+    ///
+    /// ```
+    /// let kernel = rkhs::Gaussian::isotropic(5, 0.75)?;
+    /// let m = knaf::Knaf::builder(kernel, vec![-0.3], vec![0.3])
+    ///     .l0(0.01)
+    ///     .komp(rkhs::KompParams::default().jitter(1e-8).refresh_interval(None))
+    ///     .build()?;
+    /// assert_eq!(m.expansion().params().jitter, 1e-8);
+    /// Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn builder(kernel: Gaussian, low: Vec<f64>, high: Vec<f64>) -> KnafBuilder {
+        KnafBuilder {
+            kernel,
             low,
             high,
-            l0,
-            density,
-            scratch: Scratch::default(),
-        })
+            l0: 0.3,
+            density_tolerance: 0.7,
+            komp: KompParams::default(),
+        }
     }
 
     /// Recomputes the inverse Gram matrices of [V, pi, L] and of rho from scratch (what loading
@@ -406,24 +492,27 @@ impl Knaf {
         f[0] - 0.5 * t.iter().map(|v| v * v).sum::<f64>()
     }
 
-    /// One step of Algorithm 1 on the sample (s, a, r, s'), `terminal` when s' ended the episode
-    /// in a terminal state (then y = r). Then rho += k(s, .), pruned with its own budget.
+    /// One step of Algorithm 1 on the sample (s, a, r, s'): `s_next` is `Some(s')`, or `None`
+    /// when the step ended in a terminal state (then y = r). Then rho += k(s, .), pruned with
+    /// its own budget.
     ///
     /// delta is computed from the model before the (1 - lambda) shrink; pi(s) and L(s) in the
     /// new coefficients are read after it; the new atom is not shrunk:
     /// V: alpha delta; pi: beta delta L L^T x (zero for an output at a bound pushing outward,
-    /// with [`Rates::antiwindup`]); L: -zeta delta (x x^T L), lower triangle, with
+    /// with [`PiUpdate::AntiWindup`]); L: -zeta delta (x x^T L), lower triangle, with
     /// x = a - pi(s). For q = 1 the last is the paper's -zeta delta L x^2; for q > 1 it is
     /// the exact semi-gradient of the advantage under the L L^T convention used in Q.
+    ///
+    /// A non-finite delta or new weight is [`Error::NonFinite`] and appends nothing (after a
+    /// non-finite weight the existing weights have already been shrunk by (1 - lambda)).
     pub fn update(
         &mut self,
         s: &[f64],
         a: &[f64],
         r: f64,
-        s_next: &[f64],
-        terminal: bool,
+        s_next: Option<&[f64]>,
         rates: &Rates,
-    ) -> Result<UpdateInfo> {
+    ) -> Result<UpdateInfo<'_>> {
         let q = self.q;
         let m = self.f.outputs();
         let n = self.f.len();
@@ -444,14 +533,15 @@ impl Knaf {
         sc.cache.valid = false;
         self.f.eval_from_similarities(&sc.sims, &mut sc.out);
         let q_sa = self.q_from_outputs(&sc.out, a, &mut sc.l, &mut sc.x, &mut sc.tmp);
-        let v_next = if terminal {
-            0.0
-        } else {
-            // Same bits as eval_into; the row is kept for acting at s' next.
-            sc.cache.fill(&self.f, s_next);
-            self.f
-                .eval_from_similarities(&sc.cache.sims, &mut sc.out_next);
-            sc.out_next[0]
+        let v_next = match s_next {
+            None => 0.0,
+            Some(s_next) => {
+                // Same bits as eval_into; the row is kept for acting at s' next.
+                sc.cache.fill(&self.f, s_next);
+                self.f
+                    .eval_from_similarities(&sc.cache.sims, &mut sc.out_next);
+                sc.out_next[0]
+            }
         };
         let y = r + rates.gamma * v_next;
         let delta = y - q_sa;
@@ -481,7 +571,7 @@ impl Knaf {
                 acc += sc.l[i * q + j] * sc.tmp[j];
             }
             sc.w[1 + i] = rates.beta * delta * acc;
-            if rates.antiwindup {
+            if rates.pi_update == PiUpdate::AntiWindup {
                 let p = sc.out[1 + i];
                 let outward = (p >= self.high[i] && sc.w[1 + i] > 0.0)
                     || (p <= self.low[i] && sc.w[1 + i] < 0.0);
@@ -519,6 +609,8 @@ impl Knaf {
         self.scratch = sc;
         Ok(UpdateInfo {
             delta,
+            loss: 0.5 * delta * delta,
+            weights: &self.scratch.w,
             removed: report.removed,
             kept: report.kept_new,
         })

@@ -146,7 +146,8 @@ impl Checkpoint {
             CHECKPOINT_VERSION,
             "checkpoint",
             "which saves the whole trainer state in another layout, and cannot be resumed \
-             from an older one; train again, or start from the run's policy.knaf with --init",
+             from an older one; train again, or start from a current-version policy file with \
+             --init",
         )
     }
 }

@@ -473,15 +473,12 @@ impl<E: Resumable + Clone> Trainer<E> {
                 self.action[i] = (self.action[i] + sd * n).clamp(low[i], high[i]);
             }
             let tr = self.env.step(&self.action, &mut self.next_obs);
-            let info = match st.model.update(
-                &st.obs,
-                &self.action,
-                tr.reward,
-                &self.next_obs,
-                tr.terminated,
-                &rates,
-            ) {
-                Ok(info) => info,
+            let s_next = (!tr.terminated).then_some(&self.next_obs[..]);
+            let loss = match st
+                .model
+                .update(&st.obs, &self.action, tr.reward, s_next, &rates)
+            {
+                Ok(info) => info.loss,
                 Err(Error::NonFinite { what, value }) => {
                     return Err(Error::Diverged {
                         step: t,
@@ -491,10 +488,9 @@ impl<E: Resumable + Clone> Trainer<E> {
                 }
                 Err(e) => return Err(e),
             };
-            let be = 0.5 * info.delta * info.delta;
             let slot = (t % window) as usize;
-            st.bellman_sum += be - st.bellman_ring[slot];
-            st.bellman_ring[slot] = be;
+            st.bellman_sum += loss - st.bellman_ring[slot];
+            st.bellman_ring[slot] = loss;
             if slot == 0 {
                 // Re-sum once per window so rounding in the running sum cannot build up.
                 st.bellman_sum = st.bellman_ring.iter().sum();

@@ -2,8 +2,8 @@
 //! checkpoint/resume, bad policy files and divergence.
 
 use knaf::{
-    Checkpoint, Environment, Error, Knaf, Observer, PolicyFile, Provenance, Rates, TrainConfig,
-    Trainer, Transition,
+    Checkpoint, Environment, Error, Knaf, Observer, PiUpdate, PolicyFile, Provenance, Rates,
+    TrainConfig, Trainer, Transition,
 };
 use rkhs::{Gaussian, Kernel};
 
@@ -15,18 +15,18 @@ fn rates() -> Rates {
         beta: 0.4,
         zeta: 0.3,
         eps: 0.0,
-        antiwindup: true,
+        pi_update: PiUpdate::AntiWindup,
     }
 }
 
 /// A saturated pi is not pushed further outward with anti-windup; without it, it winds up.
 #[test]
 fn antiwindup_keeps_pi_at_the_bound() {
-    let run = |antiwindup: bool| {
+    let run = |pi_update: PiUpdate| {
         let k = Gaussian::isotropic(1, 1.0).unwrap();
         let mut m = Knaf::new(k, vec![-0.3], vec![0.3], 1.0, 0.7).unwrap();
         let r = Rates {
-            antiwindup,
+            pi_update,
             gamma: 0.0,
             lambda: 0.0,
             alpha: 0.1,
@@ -38,16 +38,16 @@ fn antiwindup_keeps_pi_at_the_bound() {
             let s = [0.01 * f64::from(i % 5)];
             if i < 100 {
                 // Acting at the upper bound is rewarded: pi goes up to the bound.
-                m.update(&s, &[0.3], 1.0, &s, true, &r).unwrap();
+                m.update(&s, &[0.3], 1.0, None, &r).unwrap();
             } else {
                 // Then acting below it is punished: the update pushes pi up, past the bound.
-                m.update(&s, &[0.0], -1.0, &s, true, &r).unwrap();
+                m.update(&s, &[0.0], -1.0, None, &r).unwrap();
             }
         }
         m.expansion().eval(&[0.02])[1]
     };
-    let with = run(true);
-    let without = run(false);
+    let with = run(PiUpdate::AntiWindup);
+    let without = run(PiUpdate::Paper);
     // One update may overshoot the bound (it is checked before the step); none goes further.
     assert!(with < 1.0, "raw pi with anti-windup: {with}");
     assert!(
@@ -63,11 +63,15 @@ fn one_update_matches_a_hand_computation_q1() {
     let mut m = Knaf::new(k.clone(), vec![-1.0], vec![1.0], 0.5, 0.7).unwrap();
     let (s, a, r, s2) = ([0.0, 0.0], [0.6], 2.0, [1.0, 0.0]);
     // Empty model: V = 0, pi = 0, L = l0 = 0.5. Q = -1/2 (0.5 * 0.6)^2 = -0.045.
-    let info = m.update(&s, &a, r, &s2, false, &rates()).unwrap();
+    let info = m.update(&s, &a, r, Some(&s2), &rates()).unwrap();
     let delta = 2.0 + 0.045;
     assert!((info.delta - delta).abs() < 1e-12);
-    assert!(info.kept);
+    assert!((info.loss - 0.5 * delta * delta).abs() < 1e-12);
+    assert!(info.kept && info.removed == 0);
+    let row = info.weights.to_vec();
     let w = m.expansion().weight(0).to_vec();
+    // The new atom is not shrunk: its weights are the row the update appended.
+    assert_eq!(row, w);
     assert_eq!(w.len(), 3);
     assert!((w[0] - 0.5 * delta).abs() < 1e-12); // alpha delta
     assert!((w[1] - 0.4 * delta * 0.25 * 0.6).abs() < 1e-12); // beta delta L L^T x
@@ -81,7 +85,7 @@ fn one_update_matches_a_hand_computation_q1() {
     let k12 = k.similarity(&s, &s2);
     let y = 1.0 + 0.9 * v0 * k12;
     let delta2 = y - q_before;
-    let info = m.update(&s, &a, 1.0, &s2, false, &rates()).unwrap();
+    let info = m.update(&s, &a, 1.0, Some(&s2), &rates()).unwrap();
     assert!(
         (info.delta - delta2).abs() < 1e-12,
         "{} vs {delta2}",
@@ -102,7 +106,7 @@ fn one_update_matches_a_hand_computation_q2_and_l_stays_lower_triangular() {
     let k = Gaussian::isotropic(1, 1.0).unwrap();
     let mut m = Knaf::new(k, vec![-1.0, -1.0], vec![1.0, 1.0], 0.5, 0.7).unwrap();
     let a = [0.4, -0.2];
-    let info = m.update(&[0.0], &a, 1.0, &[0.0], true, &rates()).unwrap();
+    let info = m.update(&[0.0], &a, 1.0, None, &rates()).unwrap();
     // L = 0.5 I: t = L^T x = 0.5 x; Q = -1/2 |t|^2; terminal: y = r.
     let q = -0.5 * (0.25 * (0.16 + 0.04));
     let delta = 1.0 - q;
@@ -189,6 +193,7 @@ fn steer_config() -> TrainConfig {
         test_steps: 100,
         tests_to_pass: 0,
         checkpoint_interval: 10_000,
+        noise_correlation: 0.0,
         ..TrainConfig::default()
     }
 }
@@ -231,6 +236,9 @@ fn small_config(steps: u64) -> TrainConfig {
         test_interval: 2_000,
         checkpoint_interval: 1_500,
         seed: 42,
+        // The settings the golden digest was first pinned with.
+        l0: 0.01,
+        noise_correlation: 0.0,
         ..TrainConfig::default()
     }
 }
@@ -457,7 +465,7 @@ fn divergence_stops_the_run_and_names_the_step() {
     .rates(0);
     let mut e = None;
     for _ in 0..10 {
-        if let Err(err) = m.update(&s, &[0.0], 1e300, &s, false, &rates) {
+        if let Err(err) = m.update(&s, &[0.0], 1e300, Some(&s), &rates) {
             e = Some(err);
             break;
         }
@@ -505,12 +513,62 @@ fn config_files_reject_unknown_keys_and_bad_values() {
             .to_string()
             .contains("noise_correlation")
     );
-    // The repository's configs all load.
-    for w in ["round", "maze", "circuit1", "circuit2"] {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join(format!("../../configs/{w}.toml"));
-        TrainConfig::load(&p).unwrap();
+}
+
+#[test]
+fn configs_default_toml_is_exactly_the_default_config() {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    assert_eq!(TrainConfig::load(&p).unwrap(), TrainConfig::default());
+    // Every key is written out, the [sim] table's included, so that the file documents them.
+    let text = std::fs::read_to_string(&p).unwrap();
+    let table: toml::Table = toml::from_str(&text).unwrap();
+    let written: toml::Table = toml::from_str(&TrainConfig::default().to_toml()).unwrap();
+    for (k, v) in &written {
+        assert!(table.contains_key(k), "configs/default.toml lacks {k}");
+        if let toml::Value::Table(sub) = v {
+            for k2 in sub.keys() {
+                assert!(
+                    table[k].as_table().unwrap().contains_key(k2),
+                    "configs/default.toml lacks {k}.{k2}"
+                );
+            }
+        }
     }
+}
+
+#[test]
+fn the_paper_config_is_the_default_with_the_papers_l0_update_and_noise() {
+    let p = TrainConfig::paper();
+    assert_eq!(
+        (p.l0, p.pi_update, p.noise_correlation),
+        (0.01, PiUpdate::Paper, 0.0)
+    );
+    let d = TrainConfig::default();
+    assert_eq!(
+        TrainConfig {
+            l0: d.l0,
+            pi_update: d.pi_update,
+            noise_correlation: d.noise_correlation,
+            ..p.clone()
+        },
+        d
+    );
+    // The paper's robot values (SPEC.md): gamma, step sizes, lambda, bandwidth, budget, noise.
+    assert_eq!(
+        (p.gamma, p.lambda, p.bandwidth.clone()),
+        (0.99, 1e-6, vec![0.75])
+    );
+    for (s, v) in [
+        (&p.alpha, 0.25),
+        (&p.beta, 0.25),
+        (&p.zeta, 0.001),
+        (&p.eps, 3.0),
+        (&p.noise, 0.2),
+    ] {
+        assert_eq!(s.at(0), v);
+        assert_eq!(s.at(1_000_000), v);
+    }
+    p.validate().unwrap();
 }
 
 #[test]
@@ -575,15 +633,15 @@ fn acting_with_cached_similarities_matches_the_plain_policy_bit_for_bit() {
         let s_next = [s[0] + 0.2 * a[0], s[1] + 0.1 * (uniform() - 0.5)];
         let terminal = s_next[0].abs() > 1.5;
         let reward = 1.0 - s_next[0] * s_next[0];
-        let i1 = cached
-            .update(&s, &a, reward, &s_next, terminal, &r)
-            .unwrap();
-        let i2 = plain.update(&s, &a, reward, &s_next, terminal, &r).unwrap();
+        let next = (!terminal).then_some(&s_next[..]);
+        let i1 = cached.update(&s, &a, reward, next, &r).unwrap();
+        let i2 = plain.update(&s, &a, reward, next, &r).unwrap();
         assert_eq!(
             i1.delta.to_bits(),
             i2.delta.to_bits(),
             "delta at step {step}"
         );
+        assert_eq!(i1.weights, i2.weights, "weights at step {step}");
         kept += usize::from(i1.kept);
         unchanged += usize::from(i1.removed == 1 && !i1.kept);
         // Restart away from s' now and then, so the cached row does not match.
@@ -633,14 +691,6 @@ fn the_sim_table_names_sim2d_profiles_and_crash_rules() {
 fn policy_files_keep_their_simulator_settings_and_config() {
     let dir = std::env::temp_dir().join(format!("knaf-prov-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let m = Knaf::new(
-        Gaussian::isotropic(5, 0.75).unwrap(),
-        vec![-0.3],
-        vec![0.3],
-        0.01,
-        0.7,
-    )
-    .unwrap();
     let mut cfg = small_config(100);
     cfg.sim = knaf::SimSettings {
         profile: sim2d::SensorProfile::GymGazebo,
@@ -653,6 +703,15 @@ fn policy_files_keep_their_simulator_settings_and_config() {
         t0: 100.0,
         power: 0.5,
     });
+    // KOMP parameters set when building are saved with the model.
+    let komp = rkhs::KompParams::default()
+        .jitter(1e-8)
+        .refresh_interval(Some(16));
+    let m = Knaf::builder(Gaussian::isotropic(5, 0.75).unwrap(), vec![-0.3], vec![0.3])
+        .l0(0.01)
+        .komp(komp)
+        .build()
+        .unwrap();
     let trained = dir.join("trained.knaf");
     PolicyFile {
         model: m.clone(),
@@ -663,6 +722,8 @@ fn policy_files_keep_their_simulator_settings_and_config() {
     let p = PolicyFile::load(&trained).unwrap();
     assert_eq!(p.sim_settings(), &cfg.sim);
     assert_eq!(p.config(), Some(&cfg));
+    assert_eq!(p.model.expansion().params(), &komp);
+    assert_eq!(p.model.l0(), 0.01);
     assert_eq!(p.provenance.seed, cfg.seed);
     assert_eq!(p.provenance.steps, 100);
     // A composite records the simulator settings but no training config.
