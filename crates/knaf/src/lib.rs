@@ -6,7 +6,7 @@
 //! pruned by KOMP after every step, plus a density rho of visited states ([`Density`]) that
 //! composition uses to decide which policy speaks where.
 //!
-//! - [`Knaf`]: the model and one update; [`TrainConfig`]: the hyper-parameters (paper defaults)
+//! - [`Knaf`]: the model and one update; [`TrainConfig`]: the hyper-parameters (`default()` and `paper()`)
 //!   with [`Schedule`]s; [`Trainer`]: the loop, periodic tests with the authors' protocol
 //!   ([`evaluate`]), metrics, checkpoints, and an [`Observer`] (this crate never prints).
 //! - [`Environment`]: Gymnasium semantics (terminated vs truncated), implemented for
