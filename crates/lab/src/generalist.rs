@@ -100,15 +100,10 @@ pub fn compose_specialists(
     let composite = compose::compose(&models, &plan.compose)?;
     let secs = start.elapsed().as_secs_f64();
     let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
+    let label = format!("of the specialists {}", names.join(" + "));
     PolicyFile {
         model: composite.clone(),
-        provenance: Provenance::composite(
-            format!("composite of the specialists {}", names.join(" + ")),
-            plan.compose.seed,
-            specialists
-                .first()
-                .map_or_else(|| plan.config.sim.clone(), |p| p.sim_settings().clone()),
-        ),
+        provenance: crate::crossval::composite_provenance(&label, specialists, &plan.compose),
     }
     .save(&layout.composite())?;
     Ok((composite, secs))

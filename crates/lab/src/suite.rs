@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use sim2d::{Drivability, LatticeParams, Pose, World};
+use sim2d::{Drivability, Family, FamilyParams, LatticeParams, Pose, World};
 
 use crate::error::{Error, Result};
 use crate::heldout::SuiteWorld;
@@ -25,6 +25,27 @@ pub struct ManifestEntry {
     /// Family parameters that differ from the defaults.
     #[serde(default)]
     pub params: BTreeMap<String, toml::Value>,
+}
+
+impl ManifestEntry {
+    /// The generator parameters: the family's defaults with this entry's overrides.
+    pub fn family_params(&self) -> Result<FamilyParams> {
+        let bad = |message: String| Error::Invalid {
+            what: "manifest",
+            message: format!("world {:?}: {message}", self.name),
+        };
+        let family: Family = self.family.parse().map_err(|e| bad(format!("{e}")))?;
+        let mut params = FamilyParams::defaults(family);
+        for (k, v) in &self.params {
+            let value = match v {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                other => return Err(bad(format!("parameter {k} must be a number, got {other}"))),
+            };
+            params.set(k, value).map_err(|e| bad(format!("{e}")))?;
+        }
+        Ok(params)
+    }
 }
 
 /// A manifest file: the worlds, and the seed of the random start poses.
