@@ -270,7 +270,7 @@ fn draw(
     let label = lab::crossval::label(&(0..policies.len()).collect::<Vec<_>>());
     let what = combine.name();
     for (name, world) in paper::WORLDS.iter().zip(worlds) {
-        let r = lab::crossval::test_in(controller, world, &sim, protocol)?;
+        let r = lab::crossval::test_in(controller, world, sim, protocol)?;
         let title = format!(
             "{what} {label} in {name}: reward {:.0}, {} crashes",
             r.reward, r.crashes

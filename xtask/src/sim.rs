@@ -113,7 +113,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
         steps: args.steps,
         seed: 0,
     };
-    let r = lab::crossval::test_in(&file.model, &args.world, &sim, protocol)?;
+    let r = lab::crossval::test_in(&file.model, &args.world, sim, protocol)?;
     let poses: Vec<Pose> = r
         .trajectory
         .iter()

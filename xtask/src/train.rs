@@ -300,7 +300,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         seed: args.seed,
     };
     let r =
-        lab::crossval::test_in(&policy.model, &args.world, &sim, protocol).with_context(|| {
+        lab::crossval::test_in(&policy.model, &args.world, sim, protocol).with_context(|| {
             format!(
                 "testing {} in {}",
                 args.policy.display(),

@@ -348,7 +348,9 @@ fn mismatched_policies_are_named_errors() {
     ));
     let blend =
         |t| ComposeOptions::default().method(Method::Blend(Shares::default().temperature(t)));
-    let cases: [(ComposeOptions, fn(&Error) -> bool); 6] = [
+    // Options, and what the error they give must be.
+    type Case = (ComposeOptions, fn(&Error) -> bool);
+    let cases: [Case; 6] = [
         (
             ComposeOptions::default().eps(f64::NAN),
             |e| matches!(e, Error::InvalidEps { value } if value.is_nan()),

@@ -14,12 +14,14 @@ use crate::error::Result;
 ///
 /// ```toml
 /// [sim]
-/// profile = "paper"                              # or "gym-gazebo"
+/// profile = "paper"                              # or "gym-gazebo", "sector-min"
 /// crash = { rule = "clearance", distance = 0.2 } # or rule = "scan-below"
 /// speed = 0.15
 /// max_turn_rate = 0.3
 /// dt = 0.1
 /// range_noise = 0.0
+/// max_range = 20.0
+/// reset = "spawn"                                # or "spawn-region"
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

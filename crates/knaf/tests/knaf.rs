@@ -537,6 +537,17 @@ fn configs_default_toml_is_exactly_the_default_config() {
 }
 
 #[test]
+fn configs_generalist_toml_is_the_default_with_its_overrides() {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/generalist.toml");
+    let mut want = TrainConfig {
+        max_steps: 150_000,
+        ..TrainConfig::default()
+    };
+    want.sim.reset = sim2d::ResetMode::SpawnRegion;
+    assert_eq!(TrainConfig::load(&p).unwrap(), want);
+}
+
+#[test]
 fn the_paper_config_is_the_default_with_the_papers_l0_update_and_noise() {
     let p = TrainConfig::paper();
     assert_eq!(

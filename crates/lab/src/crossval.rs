@@ -154,7 +154,7 @@ pub fn crossval_set(
             }
             let rewards = worlds
                 .iter()
-                .map(|w| Ok(test_in(controller, w, &sim, protocol)?.reward))
+                .map(|w| Ok(test_in(controller, w, sim, protocol)?.reward))
                 .collect::<Result<Vec<f64>>>()?;
             Ok(Row {
                 subset: s.clone(),
