@@ -1,0 +1,78 @@
+//! The committed suites: generated from their manifests byte for byte, and the held-out suite
+//! shares no world with the worlds settings are chosen on.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use lab::suite::{Manifest, ManifestEntry};
+
+fn worlds() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds")
+}
+
+fn manifest(set: &str) -> Manifest {
+    Manifest::load(&worlds().join(set).join("manifest.toml")).unwrap()
+}
+
+/// The committed world files are what their manifest generates (one world per family and
+/// suite, to keep the test short).
+#[test]
+fn committed_worlds_match_their_manifests() {
+    for set in ["heldout", "train", "validation"] {
+        let m = manifest(set);
+        let mut families = HashSet::new();
+        for e in m.world.iter().filter(|e| families.insert(e.family.clone())) {
+            let g = sim2d::generate(&e.name, &e.family_params().unwrap(), e.seed).unwrap();
+            let path = worlds().join(set).join(format!("{}.toml", e.name));
+            let committed = std::fs::read_to_string(&path).unwrap();
+            assert_eq!(g.to_toml(), committed, "{}", path.display());
+        }
+    }
+    assert!(manifest("heldout").world.len() >= 24);
+}
+
+#[test]
+fn the_heldout_suite_shares_no_world_with_training_or_validation() {
+    let key = |e: &ManifestEntry| (e.family.clone(), e.seed);
+    let held: HashSet<_> = manifest("heldout").world.iter().map(key).collect();
+    let families: HashSet<_> = held.iter().map(|(f, _)| f.clone()).collect();
+    assert!(families.len() >= 6, "{families:?}");
+    for set in ["train", "validation"] {
+        for e in &manifest(set).world {
+            assert!(
+                !held.contains(&key(e)),
+                "{set} uses held-out world {:?}",
+                key(e)
+            );
+            assert!(!e.name.starts_with("corridor-loop-"), "{}", e.name);
+        }
+    }
+}
+
+#[test]
+fn manifest_parameters_are_checked() {
+    let entry = |params: &str| -> ManifestEntry {
+        toml::from_str(&format!(
+            "name = \"w\"\nfamily = \"open-room\"\nseed = 1\nparams = {params}\n"
+        ))
+        .unwrap()
+    };
+    assert!(entry("{ width = 5 }").family_params().is_ok());
+    let e = entry("{ widht = 5 }")
+        .family_params()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("widht"), "{e}");
+    let e = entry("{ width = \"wide\" }")
+        .family_params()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("must be a number"), "{e}");
+    let e = entry("{}");
+    let bad = ManifestEntry {
+        family: "lava-lake".into(),
+        ..e
+    };
+    let msg = bad.family_params().unwrap_err().to_string();
+    assert!(msg.contains("lava-lake"), "{msg}");
+}
