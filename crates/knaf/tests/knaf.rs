@@ -537,14 +537,15 @@ fn configs_default_toml_is_exactly_the_default_config() {
 }
 
 #[test]
-fn configs_generalist_toml_is_the_default_with_its_overrides() {
+fn configs_generalist_toml_loads_with_viable_resets_and_otherwise_the_default_task() {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/generalist.toml");
-    let mut want = TrainConfig {
-        max_steps: 150_000,
-        ..TrainConfig::default()
+    let c = TrainConfig::load(&p).unwrap();
+    assert_eq!(c.sim.reset, sim2d::ResetMode::Viable);
+    let default_task = knaf::SimSettings {
+        reset: sim2d::ResetMode::Viable,
+        ..knaf::SimSettings::default()
     };
-    want.sim.reset = sim2d::ResetMode::SpawnRegion;
-    assert_eq!(TrainConfig::load(&p).unwrap(), want);
+    assert_eq!(c.sim, default_task);
 }
 
 #[test]

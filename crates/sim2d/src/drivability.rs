@@ -417,30 +417,74 @@ impl Drivability {
     /// kernel has fewer than `n` states.
     #[must_use]
     pub fn viable_poses(&self, n: usize, seed: u64) -> Vec<Pose> {
-        let mut kernel: Vec<usize> = (0..self.state.len())
-            .filter(|&s| self.state[s] & ALIVE != 0)
-            .collect();
+        let sampler = self.sampler();
+        let mut kernel: Vec<u32> = sampler.states.to_vec();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let take = n.min(kernel.len());
         for t in 0..take {
             let u = rng.random_range(t..kernel.len());
             kernel.swap(t, u);
         }
-        let k_bins = self.params.yaw_bins;
-        let h = self.params.cell;
-        kernel[..take]
-            .iter()
-            .map(|&s| {
-                let k = s % k_bins;
-                let cell = s / k_bins;
-                let (i, j) = (cell % self.nx, cell / self.nx);
-                Pose::new(
-                    self.origin[0] + i as f64 * h,
-                    self.origin[1] + j as f64 * h,
-                    wrap_angle(k as f64 * TAU / k_bins as f64),
-                )
-            })
-            .collect()
+        kernel[..take].iter().map(|&s| sampler.pose(s)).collect()
+    }
+
+    /// A sampler of the kernel's states, for random resets: cheap to clone (the states are
+    /// shared), and it draws uniformly among them.
+    #[must_use]
+    pub fn sampler(&self) -> ViableSampler {
+        ViableSampler {
+            states: (0..self.state.len())
+                .filter(|&s| self.state[s] & ALIVE != 0)
+                .map(|s| u32::try_from(s).expect("lattices have fewer than 2^32 states"))
+                .collect(),
+            origin: self.origin,
+            cell: self.params.cell,
+            nx: self.nx,
+            yaw_bins: self.params.yaw_bins,
+        }
+    }
+}
+
+/// Draws poses uniformly from a viability kernel (see [`Drivability::sampler`]): cell centres
+/// at bin headings from which the robot can drive forever.
+#[derive(Clone, Debug)]
+pub struct ViableSampler {
+    states: std::sync::Arc<[u32]>,
+    origin: [f64; 2],
+    cell: f64,
+    nx: usize,
+    yaw_bins: usize,
+}
+
+impl ViableSampler {
+    /// The number of states to draw from.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether the kernel is empty.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// A uniformly drawn kernel pose, `None` if the kernel is empty.
+    pub fn sample(&self, rng: &mut impl Rng) -> Option<Pose> {
+        (!self.states.is_empty())
+            .then(|| self.pose(self.states[rng.random_range(0..self.states.len())]))
+    }
+
+    fn pose(&self, s: u32) -> Pose {
+        let s = s as usize;
+        let k = s % self.yaw_bins;
+        let cell = s / self.yaw_bins;
+        let (i, j) = (cell % self.nx, cell / self.nx);
+        Pose::new(
+            self.origin[0] + i as f64 * self.cell,
+            self.origin[1] + j as f64 * self.cell,
+            wrap_angle(k as f64 * TAU / self.yaw_bins as f64),
+        )
     }
 }
 

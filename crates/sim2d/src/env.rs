@@ -128,7 +128,7 @@ impl From<CrashRule> for CrashRuleRepr {
     }
 }
 
-/// Where `reset` puts the robot. In serde formats: `"spawn"` or `"spawn-region"`.
+/// Where `reset` puts the robot. In serde formats: `"spawn"`, `"spawn-region"` or `"viable"`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ResetMode {
@@ -136,8 +136,15 @@ pub enum ResetMode {
     #[default]
     Spawn,
     /// A uniformly random pose of the world's `[spawn_region]` that passes the crash check,
-    /// drawn from the reset generator (rejection sampling).
+    /// drawn from the reset generator (rejection sampling). The region only bounds where the
+    /// robot may be put: a pose that passes the crash check may still face a wall too close to
+    /// turn away, or lie outside the world's walls; see [`ResetMode::Viable`].
     SpawnRegion,
+    /// A uniformly random pose of the world's viability kernel (see [`crate::Drivability`]):
+    /// in the free region connected to the spawn, from where this robot can drive forever.
+    /// The kernel is computed once, when the environment is built (tens to hundreds of
+    /// milliseconds), and shared by its clones.
+    Viable,
 }
 
 /// Environment parameters, validated by [`EnvParamsBuilder::build`]. Defaults: the paper's
@@ -428,6 +435,8 @@ pub struct Env {
     clearance_lb: f64,
     reset_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
+    /// The viability kernel's poses, for [`ResetMode::Viable`].
+    viable: Option<crate::ViableSampler>,
 }
 
 /// How far the exact clearance query in `step_into` looks (metres): farther obstacles only
@@ -459,8 +468,23 @@ impl Env {
         world
             .check_clearance(params.crash.distance())
             .map_err(invalid)?;
+        let viable = if params.reset == ResetMode::Viable {
+            let lattice = crate::LatticeParams {
+                robot: params.robot,
+                crash_distance: params.crash.distance(),
+                ..crate::LatticeParams::default()
+            };
+            let sampler = crate::Drivability::check(&world, &lattice)?.sampler();
+            if sampler.is_empty() {
+                return Err(invalid(WorldProblem::NoViablePose));
+            }
+            Some(sampler)
+        } else {
+            None
+        };
         let lidar = params.lidar();
         let mut env = Self {
+            viable,
             pose: world.spawn(),
             scratch: vec![0.0; lidar.scratch_len()],
             scan: vec![0.0; lidar.scan_len()],
@@ -633,6 +657,11 @@ impl Env {
                     self.params.crash.distance(),
                     SPAWN_REGION_TRIES,
                 )
+                .unwrap_or_else(|| self.world.spawn()),
+            ResetMode::Viable => self
+                .viable
+                .as_ref()
+                .and_then(|v| v.sample(&mut self.reset_rng))
                 .unwrap_or_else(|| self.world.spawn()),
         };
         self.steps = 0;

@@ -218,6 +218,9 @@ pub enum WorldProblem {
     /// The environment asks for random resets but the world has no `[spawn_region]`.
     #[error("random resets need a [spawn_region] table in the world file")]
     NoSpawnRegion,
+    /// The environment asks for viable resets but no pose of the world can drive forever.
+    #[error("viable resets found no pose from which the robot can drive forever in this world")]
+    NoViablePose,
 }
 
 /// What is wrong with a simulation parameter.

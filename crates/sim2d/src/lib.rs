@@ -121,7 +121,7 @@ mod pose;
 mod svg;
 mod world;
 
-pub use drivability::{Drivability, LatticeParams, Report};
+pub use drivability::{Drivability, LatticeParams, Report, ViableSampler};
 pub use env::{
     Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, RobotParams, Step, StepOutcome,
 };
