@@ -101,7 +101,7 @@ pub fn test_in<C: Controller + ?Sized>(
     sim: &SimSettings,
     protocol: Protocol,
 ) -> Result<knaf::TestResult> {
-    let mut env = paper::env(world, sim, protocol.seed)?;
+    let mut env = paper::env(world, &protocol.test_settings(sim), protocol.seed)?;
     Ok(knaf::evaluate(c, &mut env, protocol.steps, protocol.seed)?)
 }
 

@@ -145,7 +145,7 @@ pub fn test_from<C: Controller + ?Sized>(
     let w = world_from(world, start)?;
     let sim = SimSettings {
         range_noise: condition.range_noise,
-        ..sim.clone()
+        ..protocol.test_settings(sim)
     };
     let env = sim2d::Env::new(w, sim.params(protocol.seed)?)?;
     Ok(if condition.turn_noise > 0.0 {

@@ -43,7 +43,8 @@ pub const TABLE2: [(&str, [i64; 4]); 15] = [
 ];
 
 /// The authors' test protocol: `steps` steps of the deterministic policy from the world's
-/// spawn (`env.reset(Some(seed))`), counting a crash and resetting on each terminal state.
+/// spawn (`env.reset(Some(seed))`), counting a crash and resetting to the spawn on each
+/// terminal state, whatever resets the policy was trained with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Protocol {
     /// Steps of the test (the paper: 1,000).
@@ -58,6 +59,16 @@ impl Protocol {
         Protocol {
             steps: config.test_steps,
             seed: 0,
+        }
+    }
+}
+
+impl Protocol {
+    /// `sim` as the protocol tests with it: resets to the spawn.
+    pub fn test_settings(&self, sim: &SimSettings) -> SimSettings {
+        SimSettings {
+            reset: sim2d::ResetMode::Spawn,
+            ..sim.clone()
         }
     }
 }

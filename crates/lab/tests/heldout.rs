@@ -166,3 +166,27 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
     assert_eq!(out.summary(1, 0, |_| true).unwrap().driven, 4);
     assert!(out.summary(0, 1, |_| true).is_none());
 }
+
+#[test]
+fn tests_start_at_the_start_pose_whatever_resets_the_policy_trained_with() {
+    let dir = tmp("resets");
+    let worlds = suite(&dir);
+    let circle = Constant(0.3);
+    let trained_with = SimSettings {
+        reset: sim2d::ResetMode::Viable,
+        ..SimSettings::default()
+    };
+    for (start, pose) in worlds[0].starts.iter().enumerate() {
+        let r = heldout::test_from(
+            &circle,
+            &worlds[0].path,
+            *pose,
+            &trained_with,
+            &CONDITIONS[0],
+            Protocol { steps: 10, seed: 0 },
+        )
+        .unwrap();
+        assert_eq!(r.trajectory[0], (pose.x, pose.y), "start {start}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
