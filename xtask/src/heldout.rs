@@ -121,7 +121,7 @@ fn bench(
             .title(&title)
             .trajectory(&poses)
             .crashes(&r.crash_indices)
-            .write(pictures.join(format!("worst-{}.svg", e.name)))?;
+            .write(pictures.join(format!("worst-{}.svg", e.name.replace(['/', '\\'], "-"))))?;
     }
     println!("{md}");
     Ok(out)
