@@ -76,6 +76,10 @@ pub struct GeneralistArgs {
     /// Output directory.
     #[arg(long, default_value = "runs/generalist")]
     pub out: PathBuf,
+    /// Skip the domain-randomised baseline (its training, on the specialists' total step
+    /// budget, is most of the command's time).
+    #[arg(long)]
+    pub no_baseline: bool,
 }
 
 /// Tests `entries` on `worlds` under every condition, then writes the tables and the clean
@@ -247,32 +251,33 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
             .sum::<usize>(),
         composite.model_order()
     );
-    let bars = MultiProgress::new();
-    let mut obs = crate::train::bar(&bars, "randomized", specialist_steps);
-    let dr = generalist::train_randomized(&plan, specialist_steps, &layout, &mut obs)?;
-    println!(
-        "domain randomisation: {} steps, model order {}",
-        dr.steps, dr.model_order
-    );
-    let randomized = PolicyFile::load(&layout.randomized())?;
+    let randomized = if args.no_baseline {
+        None
+    } else {
+        let bars = MultiProgress::new();
+        let mut obs = crate::train::bar(&bars, "randomized", specialist_steps);
+        let dr = generalist::train_randomized(&plan, specialist_steps, &layout, &mut obs)?;
+        println!(
+            "domain randomisation: {} steps, model order {}",
+            dr.steps, dr.model_order
+        );
+        Some(PolicyFile::load(&layout.randomized())?)
+    };
     let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
     let paper_composite = compose::compose(&paper_models, &compose::ComposeOptions::default())?;
     let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
     let extra = runtimes(&["switching".into(), "mixture".into()], &spec_models)?;
-    let mut names = vec![
-        "composite".to_string(),
-        "randomized".into(),
-        "paper-1/2/3/4".into(),
-    ];
+    let mut names = vec!["composite".to_string(), "paper-1/2/3/4".into()];
     names.extend(paper::names());
     names.extend(plan.worlds.iter().map(|(n, _)| format!("specialist-{n}")));
     let spec_sim = specialists[0].sim_settings().clone();
     let paper_sim = paper_files[0].sim_settings().clone();
-    let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> = vec![
-        (&composite, &spec_sim),
-        (&randomized.model, &spec_sim),
-        (&paper_composite, &paper_sim),
-    ];
+    let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> =
+        vec![(&composite, &spec_sim), (&paper_composite, &paper_sim)];
+    if let Some(r) = &randomized {
+        names.insert(1, "randomized".into());
+        controllers.insert(1, (&r.model, &spec_sim));
+    }
     controllers.extend(
         paper_models
             .iter()
