@@ -543,6 +543,7 @@ fn configs_generalist_toml_loads_with_viable_resets_and_otherwise_the_default_ta
     assert_eq!(c.sim.reset, sim2d::ResetMode::Viable);
     let default_task = knaf::SimSettings {
         reset: sim2d::ResetMode::Viable,
+        profile: sim2d::SensorProfile::SectorMin,
         ..knaf::SimSettings::default()
     };
     assert_eq!(c.sim, default_task);
