@@ -1,17 +1,55 @@
-//! The AVX2 + FMA builds of the hot loops and their baseline builds give the same bits: every
-//! dispatched entry point is run twice on seeded data, once as dispatched and once forced onto
-//! the baseline build with [`baseline_only`], and the outputs are compared bit for bit.
+//! Every build of the hot loops this CPU can run gives the same bits as the baseline build:
+//! each dispatched entry point is run on seeded data once per supported [`SimdLevel`] (forced
+//! with [`with_level`]), and every output is compared bit for bit with the baseline's.
 //!
-//! On a CPU with AVX2 and FMA the first run uses FMA instructions, four lanes wide, and the
-//! second the `fma` calls of the scalar baseline code; elsewhere both take the baseline build
-//! and the tests hold trivially.
+//! Each test prints the builds it compared (`cargo test -p rkhs dispatch -- --nocapture`), and
+//! checks that every forced run really took the build it was forced onto. On a CPU with
+//! AVX-512 that is baseline, avx2 and avx512; with AVX2 and FMA only, baseline and avx2; a CPU
+//! with neither has only the baseline build, and the tests then say that they compared nothing.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::exp::baseline_only;
 use crate::gram::GramInverse;
+use crate::simd::{SimdLevel, take_ran, with_level};
 use crate::{Expansion, Gaussian, Kernel, KompParams, SparseExpansion};
+
+/// Runs `run` under every supported build, checks that the dispatch took that build, compares
+/// each result with the baseline's bit for bit, and returns the builds run (baseline first).
+#[track_caller]
+fn compare_builds(what: &str, run: impl Fn() -> Vec<f64>) -> Vec<SimdLevel> {
+    let runs: Vec<(SimdLevel, Vec<f64>)> = SimdLevel::supported()
+        .map(|level| {
+            let out = with_level(level, || {
+                take_ran();
+                let out = run();
+                assert_eq!(
+                    take_ran(),
+                    Some(level),
+                    "{what}: forced onto {level}, the dispatch took another build"
+                );
+                out
+            });
+            (level, out)
+        })
+        .collect();
+    let (base_level, base) = &runs[0];
+    assert_eq!(*base_level, SimdLevel::Baseline);
+    for (level, out) in &runs[1..] {
+        assert_same_bits(&format!("{what} ({level})"), out, base);
+    }
+    runs.into_iter().map(|(l, _)| l).collect()
+}
+
+/// Prints which builds a test compared.
+fn report(test: &str, levels: &[SimdLevel]) {
+    let names: Vec<&str> = levels.iter().map(|l| l.name()).collect();
+    if levels.len() < 2 {
+        println!("{test}: only the baseline build runs on this CPU; nothing compared");
+    } else {
+        println!("{test}: compared {} bit for bit", names.join(", "));
+    }
+}
 
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
@@ -24,7 +62,7 @@ fn assert_same_bits(what: &str, wide: &[f64], base: &[f64]) {
         assert_eq!(
             a.to_bits(),
             b.to_bits(),
-            "{what}[{i}]: dispatched {a:e} vs baseline {b:e}"
+            "{what}[{i}]: wide build {a:e} vs baseline {b:e}"
         );
     }
 }
@@ -51,11 +89,12 @@ fn exp_is_bit_identical() {
     xs.extend([
         0.0, -0.0, -1e-300, -1e-17, -0.5, -708.0, -707.9, -709.0, -1e308,
     ]);
-    let mut wide = xs.clone();
-    crate::exp::exp_nonpositive_in_place(&mut wide);
-    let mut base = xs;
-    baseline_only(|| crate::exp::exp_nonpositive_in_place(&mut base));
-    assert_same_bits("exp", &wide, &base);
+    let levels = compare_builds("exp", || {
+        let mut ys = xs.clone();
+        crate::exp::exp_nonpositive_in_place(&mut ys);
+        ys
+    });
+    report("exp", &levels);
 }
 
 /// Kernel values, evaluation (both weighted-sum paths: M <= 8 in lanes, M = 11 sequential),
@@ -105,9 +144,8 @@ fn evaluation_is_bit_identical() {
             out.push(f.norm_sq());
             out
         };
-        let wide = run();
-        let base = baseline_only(run);
-        assert_same_bits(&format!("eval n={n} d={d} m={m}"), &wide, &base);
+        let levels = compare_builds(&format!("eval n={n} d={d} m={m}"), run);
+        report(&format!("eval n={n} d={d} m={m}"), &levels);
     }
 }
 
@@ -137,9 +175,8 @@ fn gram_inverse_updates_are_bit_identical() {
             );
             u
         };
-        let wide = run();
-        let base = baseline_only(run);
-        assert_same_bits(&format!("gram n={n}"), &wide, &base);
+        let levels = compare_builds(&format!("gram n={n}"), run);
+        report(&format!("gram n={n}"), &levels);
     }
 }
 
@@ -179,8 +216,33 @@ fn online_regression_is_bit_identical() {
             );
             out
         };
-        let wide = run();
-        let base = baseline_only(run);
-        assert_same_bits(&format!("online eps={eps}"), &wide, &base);
+        let levels = compare_builds(&format!("online eps={eps}"), run);
+        report(&format!("online eps={eps}"), &levels);
     }
+}
+
+/// The comparisons above cover every build this CPU supports, and the levels are named and
+/// parsed consistently.
+#[test]
+fn every_supported_build_is_compared() {
+    let levels = compare_builds("exp (coverage)", || {
+        let mut v = vec![-0.25, -3.0, -700.0];
+        crate::exp::exp_nonpositive_in_place(&mut v);
+        v
+    });
+    let supported: Vec<SimdLevel> = SimdLevel::supported().collect();
+    assert_eq!(levels, supported);
+    assert_eq!(levels.last().copied(), Some(SimdLevel::detected()));
+    for l in SimdLevel::ALL {
+        assert_eq!(SimdLevel::parse(l.name()).unwrap(), l);
+        assert_eq!(SimdLevel::parse(&l.name().to_uppercase()).unwrap(), l);
+    }
+    assert!(SimdLevel::parse("avx").is_err());
+    // The CPU's features, so that the output says what "supported" meant here.
+    println!(
+        "this CPU supports {:?}; the widest, {}, is what runs by default",
+        supported,
+        SimdLevel::detected()
+    );
+    report("coverage", &levels);
 }

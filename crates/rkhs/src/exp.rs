@@ -1,74 +1,17 @@
-//! A vectorisable `exp` for the non-positive arguments of Gaussian kernels, and the
-//! CPU-feature dispatch of the hot loops that use it.
+//! A vectorisable `exp` for the non-positive arguments of Gaussian kernels (the hot loops that
+//! use it are dispatched on the CPU's features by `crate::simd`).
 //!
 //! `f64::exp` is a libm call per element, which the compiler cannot vectorise. The kernel loops
 //! here compute `exp` with a polynomial on a reduced argument written with explicit fused
 //! multiply-adds (`f64::mul_add`). A fused multiply-add is one correctly rounded IEEE operation,
-//! so it gives the same bits whether it runs as an FMA instruction, two or four lanes wide, or
+//! so it gives the same bits whether it runs as an FMA instruction, at any vector width, or
 //! as a call to the `fma` of Rust's compiler-builtins (correctly rounded in software on a CPU
-//! without FMA); LLVM never fuses a plain `a * b + c` on its own. So results are reproducible across machines, and only machines without FMA hardware
+//! without FMA); LLVM never fuses a plain `a * b + c` on its own.
+//! So results are reproducible across machines, and only machines without FMA hardware
 //! are slower. Accuracy: relative error below 4e-16 on [-708, 0] (measured against `f64::exp` in
 //! the tests); arguments below -708 give 0.
 
-/// Defines a function whose body is compiled twice, for AVX2 + FMA and for the baseline target,
-/// and picks one at run time. Both builds perform the same IEEE operations in the same order
-/// (every fused multiply-add is an explicit `mul_add`, an FMA instruction in the first build and
-/// an `fma` call in the second), so they return the same bits.
-macro_rules! multiversion {
-    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$m])*
-        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[inline(always)]
-            fn inner($($arg: $ty),*) $(-> $ret)? $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx2,fma")]
-                unsafe fn wide($($arg: $ty),*) $(-> $ret)? {
-                    inner($($arg),*)
-                }
-                if $crate::exp::has_avx2_fma() {
-                    // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                    return unsafe { wide($($arg),*) };
-                }
-            }
-            inner($($arg),*)
-        }
-    };
-}
-pub(crate) use multiversion;
-
-/// Whether the CPU has AVX2 and FMA, the features of the wide build of [`multiversion!`].
-///
-/// In the crate's unit tests, [`baseline_only`] makes this false on the calling thread, so that
-/// the tests can run both builds on one machine and compare their bits.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub(crate) fn has_avx2_fma() -> bool {
-    #[cfg(test)]
-    if FORCE_BASELINE.with(std::cell::Cell::get) {
-        return false;
-    }
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-}
-
-#[cfg(test)]
-thread_local! {
-    static FORCE_BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f` with every dispatched function of the crate taking its baseline build on this
-/// thread (test builds only).
-#[cfg(test)]
-pub(crate) fn baseline_only<R>(f: impl FnOnce() -> R) -> R {
-    struct Reset(bool);
-    impl Drop for Reset {
-        fn drop(&mut self) {
-            FORCE_BASELINE.with(|c| c.set(self.0));
-        }
-    }
-    let _reset = Reset(FORCE_BASELINE.with(|c| c.replace(true)));
-    f()
-}
+use crate::simd::multiversion;
 
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);

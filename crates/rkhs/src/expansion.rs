@@ -5,7 +5,7 @@ use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::exp::multiversion;
+use crate::simd::multiversion;
 use crate::kernel::{AtomColumns, Gaussian, Kernel};
 
 /// The largest number of outputs M an expansion may have (a guard against hostile files).

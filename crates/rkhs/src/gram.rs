@@ -5,7 +5,7 @@
 //! contiguous with a stride equal to the capacity. Every operation reads or writes only that
 //! triangle, so a step touches N^2 / 2 numbers.
 
-use crate::exp::multiversion;
+use crate::simd::multiversion;
 
 #[derive(Debug, Clone, Default)]
 pub(crate) struct GramInverse {
@@ -141,11 +141,22 @@ impl GramInverse {
 fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
-        if crate::exp::has_avx2_fma() {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            return unsafe { symv_lower_avx2(data, stride, k, u) };
+        use crate::simd::SimdLevel;
+        match SimdLevel::active() {
+            // The AVX-512 build reuses the 256-bit kernel: its four partial sums per dot product
+            // are one 256-bit register, and the loop is bound by memory, not by vector width.
+            SimdLevel::Avx512 | SimdLevel::Avx2 => {
+                #[cfg(test)]
+                crate::simd::note_ran(SimdLevel::active());
+                // SAFETY: the active level is one the CPU supports, and both include AVX2 and
+                // FMA.
+                return unsafe { symv_lower_avx2(data, stride, k, u) };
+            }
+            SimdLevel::Baseline => {}
         }
     }
+    #[cfg(test)]
+    crate::simd::note_ran(crate::simd::SimdLevel::Baseline);
     symv_lower_with(data, stride, k, u, prefix4_portable);
 }
 

@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::exp::{EXP_CUTOFF, exp_nonpos, multiversion};
+use crate::exp::{EXP_CUTOFF, exp_nonpos};
+use crate::simd::multiversion;
 
 /// A positive-definite kernel k(x, y) on R^d.
 ///
@@ -270,8 +271,12 @@ multiversion! {
     /// the d dimensions (one pass over memory instead of d), then exponentiated together, which
     /// gives the CPU several independent exp chains to overlap. Per atom the operations and
     /// their order are those of `Gaussian::exponent`, so both give the same bits.
-    fn gaussian_chunk(x: &[f64], atoms: AtomColumns<'_>, precisions: &[f64], out: &mut [f64]) {
-        const BLOCK: usize = 16;
+    fn gaussian_chunk<const BLOCK: usize = [16, 16, 16]>(
+        x: &[f64],
+        atoms: AtomColumns<'_>,
+        precisions: &[f64],
+        out: &mut [f64],
+    ) {
         let n = out.len();
         let full = n / BLOCK * BLOCK;
         for (b, o) in out[..full].chunks_exact_mut(BLOCK).enumerate() {

@@ -69,6 +69,7 @@ mod expansion;
 pub mod file;
 mod gram;
 mod kernel;
+mod simd;
 mod sparse;
 
 /// Internals that only the workspace's criterion benchmarks call; not part of the public API
@@ -85,4 +86,5 @@ pub use faer;
 pub use error::{Error, FileProblem, Result};
 pub use expansion::{Expansion, MAX_OUTPUTS};
 pub use kernel::{AtomColumns, Gaussian, Kernel};
+pub use simd::{FORCE_BUILD_VAR, SimdLevel};
 pub use sparse::{KompParams, PruneReport, SparseExpansion};
