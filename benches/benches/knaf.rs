@@ -1,51 +1,139 @@
-//! Training throughput: the full KNAF step (exploration, simulation, update, KOMP prune, density
-//! update) at steady model orders of about 250 and 1000, in Maze with the paper's sensor.
+//! Training throughput: the whole KNAF step at model orders 100 to 2000, in Maze with the
+//! paper's sensor (5 beams) and bandwidth 0.75, the figures to compare with the authors' Python.
 //!
-//! A model of the wanted order is grown first (a small KOMP budget lets the dictionary grow);
-//! each measurement then continues a clone of that run for the timed number of steps.
+//! A run is grown first with a small KOMP budget (`GROW_EPS`), which keeps almost every sample,
+//! until its model order reaches the target; each measurement then continues a clone of that
+//! run for the timed number of steps, with the same budget, so the order keeps growing slowly
+//! while it is measured (the range is printed).
+//!
+//! - `knaf_step/maze/order=N/beams=5`: `Trainer::run`, the step as training runs it (pi(s) plus
+//!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
+//!   density update).
+//! - `knaf_step/nosim/order=N`: the same model fed a recorded stream of the simulator's
+//!   transitions: `Knaf::act_into` then `Knaf::update` per step, nothing else.
+//!
+//! `RKHS_FORCE_BUILD=baseline|avx2|avx512` picks the build of rkhs's loops; the bench prints the
+//! one that ran. `KNAF_BENCH_ORDERS=250,1000` measures only those orders (and grows no further).
+//! Run with `cargo bench -p benches --bench knaf`.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use knaf::{Silent, TrainConfig, Trainer};
+use knaf::{Environment, Knaf, Silent, TrainConfig, Trainer};
+
+/// The paper's bandwidth (metres).
+const BANDWIDTH: f64 = 0.75;
+/// The budget that lets the dictionary grow (almost every sample is kept).
+const GROW_EPS: f64 = 1e-4;
+/// The model orders measured.
+const ORDERS: [usize; 5] = [100, 250, 500, 1000, 2000];
+/// Transitions recorded for the simulator-free bench (replayed cyclically).
+const RECORDED: usize = 4096;
 
 fn world() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds/maze.toml")
 }
 
-/// A run in Maze whose model order has reached `target`.
-fn grown(target: usize, eps: f64, bandwidth: f64) -> Trainer<sim2d::Env> {
-    let cfg = TrainConfig {
-        eps: eps.into(),
-        bandwidth: vec![bandwidth],
+fn config() -> TrainConfig {
+    TrainConfig {
+        eps: GROW_EPS.into(),
+        bandwidth: vec![BANDWIDTH],
         tests_to_pass: 0,
         test_interval: u64::MAX / 2,
         checkpoint_interval: u64::MAX / 2,
         max_steps: 0,
         seed: 1,
         ..TrainConfig::default()
-    };
-    let env = cfg.sim.env(&world(), 1).expect("maze loads");
-    let mut t = Trainer::new(cfg, env, None).expect("valid config");
+    }
+}
+
+/// Continues `t` until its model order reaches `target`, in small slices.
+fn grow(t: &mut Trainer<sim2d::Env>, target: usize) {
     while t.model().model_order() < target && t.step() < 3_000_000 {
-        t.set_max_steps(t.step() + 5_000);
+        t.set_max_steps(t.step() + 100);
         t.run(&mut Silent).expect("training runs");
     }
-    t
+}
+
+/// One recorded step of the simulator: (s, a, r, s', terminal).
+struct Recorded {
+    s: Vec<f64>,
+    a: Vec<f64>,
+    r: f64,
+    s_next: Vec<f64>,
+    terminal: bool,
+}
+
+/// `RECORDED` transitions of the simulator under the model's policy plus white exploration
+/// noise, uniform with standard deviation 0.3 (the noise's seed is fixed).
+fn record(model: &Knaf, cfg: &TrainConfig) -> Vec<Recorded> {
+    use rand::{Rng, SeedableRng};
+    let mut env = cfg.sim.env(&world(), 2).expect("maze loads");
+    let mut model = model.clone();
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let (low, high) = Environment::action_bounds(&env);
+    let mut s = vec![0.0; Environment::observation_dim(&env)];
+    Environment::reset(&mut env, None, &mut s);
+    let mut a = vec![0.0; low.len()];
+    let mut s_next = s.clone();
+    let mut out = Vec::with_capacity(RECORDED);
+    while out.len() < RECORDED {
+        model.act_into(&s, &mut a);
+        for (i, v) in a.iter_mut().enumerate() {
+            *v = (*v + r.random_range(-0.52..0.52)).clamp(low[i], high[i]);
+        }
+        let tr = Environment::step(&mut env, &a, &mut s_next);
+        out.push(Recorded {
+            s: s.clone(),
+            a: a.clone(),
+            r: tr.reward,
+            s_next: s_next.clone(),
+            terminal: tr.terminated,
+        });
+        if tr.terminated || tr.truncated {
+            Environment::reset(&mut env, None, &mut s);
+        } else {
+            std::mem::swap(&mut s, &mut s_next);
+        }
+    }
+    out
 }
 
 fn bench_steps(c: &mut Criterion) {
+    eprintln!(
+        "knaf_step: rkhs build {} (RKHS_FORCE_BUILD={:?})",
+        rkhs::SimdLevel::active(),
+        rkhs::SimdLevel::from_env().map_err(|e| e.to_string())
+    );
+    let only: Option<Vec<usize>> = std::env::var("KNAF_BENCH_ORDERS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
     let mut group = c.benchmark_group("knaf_step");
     group.throughput(Throughput::Elements(1));
-    group.measurement_time(Duration::from_secs(8));
-    for (target, eps, bw) in [(250usize, 0.005, 0.75), (1000, 0.002, 0.35)] {
-        let base = grown(target, eps, bw);
+    group.sample_size(10);
+    group.warm_up_time(Duration::from_millis(500));
+    group.measurement_time(Duration::from_secs(2));
+    let cfg = config();
+    let env = cfg.sim.env(&world(), 1).expect("maze loads");
+    let mut run = Trainer::new(cfg.clone(), env, None).expect("valid config");
+    let last = only
+        .as_ref()
+        .and_then(|o| o.iter().copied().max())
+        .unwrap_or(usize::MAX);
+    for target in ORDERS.into_iter().filter(|&t| t <= last) {
+        grow(&mut run, target);
+        if only.as_ref().is_some_and(|o| !o.contains(&target)) {
+            continue;
+        }
+        let base = run.clone();
         let order = base.model().model_order();
         eprintln!(
-            "knaf_step: grown to model order {order} after {} steps (eps {eps}, bandwidth {bw})",
+            "knaf_step: grown to model order {order} after {} steps (eps {GROW_EPS}, bandwidth \
+             {BANDWIDTH})",
             base.step()
         );
+        let mut max_order = order;
         group.bench_function(format!("maze/order={target}/beams=5"), |b| {
             b.iter_custom(|iters| {
                 let mut t = base.clone();
@@ -53,10 +141,35 @@ fn bench_steps(c: &mut Criterion) {
                 let start = Instant::now();
                 t.run(&mut Silent).expect("training runs");
                 let e = start.elapsed();
-                black_box(t.model().model_order());
+                max_order = max_order.max(black_box(t.model().model_order()));
                 e
             })
         });
+        eprintln!("knaf_step/maze/order={target}: model order {order}..={max_order} measured");
+
+        let stream = record(base.model(), &cfg);
+        let mut max_order = order;
+        group.bench_function(format!("nosim/order={target}"), |b| {
+            b.iter_custom(|iters| {
+                let mut model = base.model().clone();
+                let mut a = vec![0.0; model.action_dim()];
+                let t0 = base.step();
+                let start = Instant::now();
+                for i in 0..iters {
+                    let tr = &stream[i as usize % stream.len()];
+                    model.act_into(&tr.s, &mut a);
+                    let rates = cfg.rates(t0 + i);
+                    let info = model
+                        .update(&tr.s, &tr.a, tr.r, &tr.s_next, tr.terminal, &rates)
+                        .expect("update runs");
+                    black_box(info);
+                }
+                let e = start.elapsed();
+                max_order = max_order.max(model.model_order());
+                e
+            })
+        });
+        eprintln!("knaf_step/nosim/order={target}: model order {order}..={max_order} measured");
     }
     group.finish();
 }

@@ -2,8 +2,13 @@
 //! (d = 5 laser ranges, M = 3 outputs), the floor of the exponentials that evaluation has to
 //! compute, and one steady-state append-plus-prune step of online sparse regression (POLK).
 //!
-//! Run with `cargo bench -p benches --bench rkhs`; the figures and the machine they were
-//! measured on are in docs/PERFORMANCE.md.
+//! The floors: `floor/fma_peak` (the core's fused multiply-add rate at 256 and 512 bits) and
+//! `floor/triangle_pass/n=N` (one read of the lower triangle of an N x N matrix laid out like the
+//! inverse Gram matrix, the memory floor of every O(N^2) KOMP step).
+//!
+//! `RKHS_FORCE_BUILD=baseline|avx2|avx512` picks the build of rkhs's loops; the bench prints the
+//! one that ran. Run with `cargo bench -p benches --bench rkhs`; the figures and the machine
+//! they were measured on are in docs/PERFORMANCE.md.
 
 use std::cell::RefCell;
 use std::hint::black_box;
@@ -48,6 +53,11 @@ fn random_expansion(seed: u64, n: usize) -> Expansion {
 /// `f64::exp` (libm, one call per value) and by the crate's vectorised exp. The exponents are
 /// the real ones of a query against the atoms, so both floors see the evaluation's inputs.
 fn eval(c: &mut Criterion) {
+    eprintln!(
+        "rkhs bench: build {} (RKHS_FORCE_BUILD={:?})",
+        rkhs::SimdLevel::active(),
+        rkhs::SimdLevel::from_env().map_err(|e| e.to_string())
+    );
     let mut group = c.benchmark_group("eval");
     for n in [100, 250, 1000, 4000] {
         let f = random_expansion(1, n);
@@ -172,9 +182,12 @@ struct StepStats {
 fn append_and_prune(c: &mut Criterion) {
     let mut group = c.benchmark_group("append_and_prune");
     // (target order, eps) found by streaming this benchmark's data with these eps.
-    for (n, eps) in [(250, EPS_250), (1000, EPS_1000)] {
+    for (n, eps) in POLK_ORDERS {
+        if !order_selected(n) {
+            continue;
+        }
         let mut polk = Polk::new(eps, 5);
-        for _ in 0..WARMUP_STEPS {
+        for _ in 0..WARMUP_STEPS_PER_ATOM * n {
             let (x, w) = polk.next_sample();
             polk.step(&x, &w);
         }
@@ -220,52 +233,69 @@ fn append_and_prune(c: &mut Criterion) {
     group.finish();
 }
 
-/// Budgets that hold the model order near 250 and 1000 atoms on this benchmark's stream.
-const EPS_250: f64 = 2.5e-2;
-const EPS_1000: f64 = 9e-4;
-/// Steps streamed before measuring, enough for the order to settle.
-const WARMUP_STEPS: usize = 20_000;
+/// Budgets that hold the model order near 100, 250, 500, 1000 and 2000 atoms on this
+/// benchmark's stream.
+const POLK_ORDERS: [(usize, f64); 5] = [
+    (100, 0.2),
+    (250, 2.5e-2),
+    (500, 5e-3),
+    (1000, 9e-4),
+    (2000, 1.7e-4),
+];
+/// Steps streamed before measuring, per atom of the target order: enough for it to settle.
+const WARMUP_STEPS_PER_ATOM: usize = 20;
 
-/// The machine's f64 fused multiply-add peak: `FMA_CHAINS` independent chains of 4-wide FMAs
-/// (enough to cover the FMA latency), nothing loaded from memory. Every O(N^2) product with the
-/// inverse Gram matrix needs N^2 multiply-adds, so N^2 / this rate is a floor on one
-/// append-and-prune step (and on one KNAF training step) at model order N.
+/// Whether the order `n` is among `RKHS_BENCH_ORDERS` (comma-separated; all when unset).
+fn order_selected(n: usize) -> bool {
+    std::env::var("RKHS_BENCH_ORDERS").map_or(true, |v| {
+        v.split(',').any(|x| x.trim().parse() == Ok(n))
+    })
+}
+
+/// The machine's f64 fused multiply-add peak: `FMA_CHAINS` independent chains of fused
+/// multiply-adds, `LANES` wide (enough chains to cover the FMA latency), nothing loaded from
+/// memory, compiled for AVX2 + FMA (`f64x4`) and for AVX-512 (`f64x8`) when the CPU has them.
+/// Every O(N^2) product with the inverse Gram matrix needs N^2 multiply-adds, so N^2 / this
+/// rate is a floor on one append-and-prune step (and on one KNAF training step) at order N.
 fn fma_peak(c: &mut Criterion) {
-    const FMA_CHAINS: usize = 10;
+    const FMA_CHAINS: usize = 12;
     const ROUNDS: usize = 25_000;
     let mut group = c.benchmark_group("floor");
+    group.measurement_time(Duration::from_secs(2));
     group.throughput(Throughput::Elements((ROUNDS * FMA_CHAINS * 4) as u64));
-    group.bench_function("fma_peak/f64", |b| {
+    group.bench_function("fma_peak/f64x4", |b| {
         b.iter(|| {
             let mut acc = [[1.0f64; 4]; FMA_CHAINS];
             let (a, c) = (black_box(0.999_999), black_box(1e-9));
-            fma_rounds(&mut acc, a, c, ROUNDS);
+            fma_rounds(&mut acc, a, c, ROUNDS, false);
             black_box(acc)
         })
     });
+    if has_avx512() {
+        group.throughput(Throughput::Elements((ROUNDS * FMA_CHAINS * 8) as u64));
+        group.bench_function("fma_peak/f64x8", |b| {
+            b.iter(|| {
+                let mut acc = [[1.0f64; 8]; FMA_CHAINS];
+                let (a, c) = (black_box(0.999_999), black_box(1e-9));
+                fma_rounds(&mut acc, a, c, ROUNDS, true);
+                black_box(acc)
+            })
+        });
+    }
     group.finish();
 }
 
-/// `ROUNDS` rounds of acc = acc * a + c on every lane; compiled for AVX2 + FMA when available,
-/// where the lanes of one chain become one 256-bit `vfmadd`.
-fn fma_rounds<const C: usize>(acc: &mut [[f64; 4]; C], a: f64, c: f64, rounds: usize) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2,fma")]
-        fn wide<const C: usize>(acc: &mut [[f64; 4]; C], a: f64, c: f64, rounds: usize) {
-            for _ in 0..rounds {
-                for chain in acc.iter_mut() {
-                    for v in chain.iter_mut() {
-                        *v = v.mul_add(a, c);
-                    }
-                }
-            }
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            return unsafe { wide(acc, a, c, rounds) };
-        }
-    }
+fn has_avx512() -> bool {
+    rkhs::SimdLevel::Avx512.is_supported()
+}
+
+#[inline(always)]
+fn fma_rounds_body<const L: usize, const C: usize>(
+    acc: &mut [[f64; L]; C],
+    a: f64,
+    c: f64,
+    rounds: usize,
+) {
     for _ in 0..rounds {
         for chain in acc.iter_mut() {
             for v in chain.iter_mut() {
@@ -275,5 +305,112 @@ fn fma_rounds<const C: usize>(acc: &mut [[f64; 4]; C], a: f64, c: f64, rounds: u
     }
 }
 
-criterion_group!(benches, eval, eval_batch, append_and_prune, fma_peak);
+/// `rounds` rounds of acc = acc * a + c on every lane, where the lanes of one chain become one
+/// `vfmadd` (256-bit, or 512-bit when `wide512`).
+fn fma_rounds<const L: usize, const C: usize>(
+    acc: &mut [[f64; L]; C],
+    a: f64,
+    c: f64,
+    rounds: usize,
+    wide512: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        fn w512<const L: usize, const C: usize>(
+            acc: &mut [[f64; L]; C],
+            a: f64,
+            c: f64,
+            rounds: usize,
+        ) {
+            fma_rounds_body(acc, a, c, rounds);
+        }
+        #[target_feature(enable = "avx2,fma")]
+        fn w256<const L: usize, const C: usize>(
+            acc: &mut [[f64; L]; C],
+            a: f64,
+            c: f64,
+            rounds: usize,
+        ) {
+            fma_rounds_body(acc, a, c, rounds);
+        }
+        if wide512 && has_avx512() {
+            // SAFETY: the CPU supports AVX-512 F and VL, checked just above.
+            return unsafe { w512(acc, a, c, rounds) };
+        }
+        if rkhs::SimdLevel::Avx2.is_supported() {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            return unsafe { w256(acc, a, c, rounds) };
+        }
+    }
+    fma_rounds_body(acc, a, c, rounds);
+}
+
+/// The memory floor of a KOMP step: one pass over the lower triangle of an N x N matrix stored
+/// as `GramInverse` stores it (rows contiguous, the stride the capacity, a power of two here as
+/// there), summing with 32 independent accumulators so that nothing but the loads limits it.
+/// Throughput in bytes of the triangle (N (N + 1) / 2 f64).
+fn triangle_pass(c: &mut Criterion) {
+    let mut group = c.benchmark_group("floor");
+    group.measurement_time(Duration::from_secs(2));
+    for n in [100usize, 250, 500, 1000, 2000, 4000] {
+        let stride = n.next_power_of_two().max(4);
+        let mut r = rng(9);
+        let data: Vec<f64> = (0..n * stride).map(|_| r.random_range(-1.0..1.0)).collect();
+        group.throughput(Throughput::Bytes((n * (n + 1) / 2 * 8) as u64));
+        group.bench_function(format!("triangle_pass/n={n}"), |b| {
+            b.iter(|| black_box(sum_lower(black_box(&data), stride, n)))
+        });
+    }
+    group.finish();
+}
+
+#[inline(always)]
+fn sum_lower_body(data: &[f64], stride: usize, n: usize) -> f64 {
+    let mut acc = [0.0f64; 32];
+    let mut rest = 0.0;
+    for i in 0..n {
+        let row = &data[i * stride..i * stride + i + 1];
+        let mut chunks = row.chunks_exact(32);
+        for ch in &mut chunks {
+            for (a, &v) in acc.iter_mut().zip(ch) {
+                *a += v;
+            }
+        }
+        rest += chunks.remainder().iter().sum::<f64>();
+    }
+    acc.iter().sum::<f64>() + rest
+}
+
+fn sum_lower(data: &[f64], stride: usize, n: usize) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        fn w512(data: &[f64], stride: usize, n: usize) -> f64 {
+            sum_lower_body(data, stride, n)
+        }
+        #[target_feature(enable = "avx2,fma")]
+        fn w256(data: &[f64], stride: usize, n: usize) -> f64 {
+            sum_lower_body(data, stride, n)
+        }
+        if has_avx512() {
+            // SAFETY: the CPU supports AVX-512 F and VL, checked just above.
+            return unsafe { w512(data, stride, n) };
+        }
+        if rkhs::SimdLevel::Avx2.is_supported() {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            return unsafe { w256(data, stride, n) };
+        }
+    }
+    sum_lower_body(data, stride, n)
+}
+
+criterion_group!(
+    benches,
+    eval,
+    eval_batch,
+    append_and_prune,
+    fma_peak,
+    triangle_pass
+);
 criterion_main!(benches);

@@ -270,33 +270,22 @@ multiversion! {
     /// Atoms are taken `BLOCK` at a time with their partial exponents held in registers across
     /// the d dimensions (one pass over memory instead of d), then exponentiated together, which
     /// gives the CPU several independent exp chains to overlap. Per atom the operations and
-    /// their order are those of `Gaussian::exponent`, so both give the same bits.
-    fn gaussian_chunk<const BLOCK: usize = [16, 16, 16]>(
+    /// their order are those of `Gaussian::exponent`, so both give the same bits, whatever the
+    /// block size. The block sizes were measured (docs/PERFORMANCE.md): 16 atoms (four 256-bit
+    /// registers) is best for AVX2, whose 16 vector registers a block of 32 or 64 spills; 64
+    /// atoms (eight 512-bit registers of the 32) for AVX-512, 1.5x faster than 16 there.
+    fn gaussian_chunk<const BLOCK: usize = [16, 16, 64]>(
         x: &[f64],
         atoms: AtomColumns<'_>,
         precisions: &[f64],
         out: &mut [f64],
     ) {
-        let n = out.len();
-        let full = n / BLOCK * BLOCK;
-        for (b, o) in out[..full].chunks_exact_mut(BLOCK).enumerate() {
-            let start = b * BLOCK;
-            let mut acc = [0.0f64; BLOCK];
-            for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
-                let col: &[f64; BLOCK] = atoms.column(i)[start..start + BLOCK]
-                    .try_into()
-                    .expect("a block of the column");
-                let h = -0.5 * p;
-                for (a, &c) in acc.iter_mut().zip(col) {
-                    let d = c - xi;
-                    *a = (d * d).mul_add(h, *a);
-                }
-            }
-            for (o, &a) in o.iter_mut().zip(&acc) {
-                *o = exp_nonpos(a);
-            }
+        let mut full = gaussian_blocks::<BLOCK>(x, atoms, precisions, out, 0);
+        if BLOCK > 16 {
+            // What is left of a wide block, 16 atoms at a time.
+            full = gaussian_blocks::<16>(x, atoms, precisions, out, full);
         }
-        // The last n mod BLOCK atoms, dimension by dimension.
+        // The last atoms (fewer than a block), dimension by dimension.
         let tail = &mut out[full..];
         tail.fill(0.0);
         for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
@@ -311,6 +300,39 @@ multiversion! {
             *o = exp_nonpos(*o);
         }
     }
+}
+
+/// The kernel values of atoms `from..` of the chunk, `B` at a time (see `gaussian_chunk`), as
+/// far as whole blocks go; returns where they stopped. Inlined into each build of
+/// `gaussian_chunk`.
+#[inline(always)]
+fn gaussian_blocks<const B: usize>(
+    x: &[f64],
+    atoms: AtomColumns<'_>,
+    precisions: &[f64],
+    out: &mut [f64],
+    from: usize,
+) -> usize {
+    let n = out.len();
+    let end = from + (n - from) / B * B;
+    for (b, o) in out[from..end].chunks_exact_mut(B).enumerate() {
+        let start = from + b * B;
+        let mut acc = [0.0f64; B];
+        for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
+            let col: &[f64; B] = atoms.column(i)[start..start + B]
+                .try_into()
+                .expect("a block of the column");
+            let h = -0.5 * p;
+            for (a, &c) in acc.iter_mut().zip(col) {
+                let d = c - xi;
+                *a = (d * d).mul_add(h, *a);
+            }
+        }
+        for (o, &a) in o.iter_mut().zip(&acc) {
+            *o = exp_nonpos(a);
+        }
+    }
+    end
 }
 
 #[track_caller]
