@@ -1,10 +1,10 @@
 //! Training throughput: the whole KNAF step at model orders 100 to 2000, in Maze with the
 //! paper's sensor (5 beams) and bandwidth 0.75, the figures to compare with the authors' Python.
 //!
-//! A run is grown first with a small KOMP budget (`GROW_EPS`), which keeps almost every sample,
-//! until its model order reaches the target; each measurement then continues a clone of that
-//! run for the timed number of steps, with the same budget, so the order keeps growing slowly
-//! while it is measured (the range is printed).
+//! A run is grown first with a small KOMP budget (`GROW_EPS`, divided by 4 whenever the order
+//! stalls), until its model order reaches the target; each measurement then continues a clone
+//! of that run for the timed number of steps, with the same budget, so the order keeps growing
+//! slowly while it is measured (the range is printed).
 //!
 //! - `knaf_step/maze/order=N/beams=5`: `Trainer::run`, the step as training runs it (pi(s) plus
 //!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
@@ -24,7 +24,7 @@ use knaf::{Environment, Knaf, Silent, TrainConfig, Trainer};
 
 /// The paper's bandwidth (metres).
 const BANDWIDTH: f64 = 0.75;
-/// The budget that lets the dictionary grow (almost every sample is kept).
+/// The budget that lets the dictionary grow at first (see `grow` for how it shrinks).
 const GROW_EPS: f64 = 1e-4;
 /// The model orders measured.
 const ORDERS: [usize; 5] = [100, 250, 500, 1000, 2000];
@@ -35,9 +35,9 @@ fn world() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds/maze.toml")
 }
 
-fn config() -> TrainConfig {
+fn config(eps: f64) -> TrainConfig {
     TrainConfig {
-        eps: GROW_EPS.into(),
+        eps: eps.into(),
         bandwidth: vec![BANDWIDTH],
         tests_to_pass: 0,
         test_interval: u64::MAX / 2,
@@ -48,11 +48,26 @@ fn config() -> TrainConfig {
     }
 }
 
-/// Continues `t` until its model order reaches `target`, in small slices.
-fn grow(t: &mut Trainer<sim2d::Env>, target: usize) {
-    while t.model().model_order() < target && t.step() < 3_000_000 {
+/// Continues `t` until its model order reaches `target`, in slices of 100 steps. A budget
+/// lets the order grow only so far (at bandwidth 0.75 in Maze, eps = 1e-4 stops near 500
+/// atoms), so whenever `STALL_STEPS` steps grew the order by less than 2%, the run restarts
+/// from its model with a quarter of the budget (`eps` is updated).
+fn grow(t: &mut Trainer<sim2d::Env>, eps: &mut f64, target: usize) {
+    const STALL_STEPS: u64 = 20_000;
+    let mut mark = (t.step(), t.model().model_order());
+    while t.model().model_order() < target {
         t.set_max_steps(t.step() + 100);
         t.run(&mut Silent).expect("training runs");
+        let order = t.model().model_order();
+        if t.step() - mark.0 >= STALL_STEPS {
+            if order * 50 < mark.1 * 51 {
+                *eps /= 4.0;
+                let cfg = config(*eps);
+                let env = cfg.sim.env(&world(), 1).expect("maze loads");
+                *t = Trainer::new(cfg, env, Some(t.model().clone())).expect("valid config");
+            }
+            mark = (t.step(), order);
+        }
     }
 }
 
@@ -114,23 +129,24 @@ fn bench_steps(c: &mut Criterion) {
     group.sample_size(10);
     group.warm_up_time(Duration::from_millis(500));
     group.measurement_time(Duration::from_secs(2));
-    let cfg = config();
-    let env = cfg.sim.env(&world(), 1).expect("maze loads");
-    let mut run = Trainer::new(cfg.clone(), env, None).expect("valid config");
+    let mut eps = GROW_EPS;
+    let env = config(eps).sim.env(&world(), 1).expect("maze loads");
+    let mut run = Trainer::new(config(eps), env, None).expect("valid config");
     let last = only
         .as_ref()
         .and_then(|o| o.iter().copied().max())
         .unwrap_or(usize::MAX);
     for target in ORDERS.into_iter().filter(|&t| t <= last) {
-        grow(&mut run, target);
+        grow(&mut run, &mut eps, target);
+        let cfg = config(eps);
         if only.as_ref().is_some_and(|o| !o.contains(&target)) {
             continue;
         }
         let base = run.clone();
         let order = base.model().model_order();
         eprintln!(
-            "knaf_step: grown to model order {order} after {} steps (eps {GROW_EPS}, bandwidth \
-             {BANDWIDTH})",
+            "knaf_step: grown to model order {order} after {} steps of the last restart (eps \
+             {eps:e}, bandwidth {BANDWIDTH})",
             base.step()
         );
         let mut max_order = order;

@@ -247,9 +247,8 @@ const WARMUP_STEPS_PER_ATOM: usize = 20;
 
 /// Whether the order `n` is among `RKHS_BENCH_ORDERS` (comma-separated; all when unset).
 fn order_selected(n: usize) -> bool {
-    std::env::var("RKHS_BENCH_ORDERS").map_or(true, |v| {
-        v.split(',').any(|x| x.trim().parse() == Ok(n))
-    })
+    std::env::var("RKHS_BENCH_ORDERS")
+        .map_or(true, |v| v.split(',').any(|x| x.trim().parse() == Ok(n)))
 }
 
 /// The machine's f64 fused multiply-add peak: `FMA_CHAINS` independent chains of fused
@@ -368,7 +367,6 @@ fn triangle_pass(c: &mut Criterion) {
 #[inline(always)]
 fn sum_lower_body(data: &[f64], stride: usize, n: usize) -> f64 {
     let mut acc = [0.0f64; 32];
-    let mut rest = 0.0;
     for i in 0..n {
         let row = &data[i * stride..i * stride + i + 1];
         let mut chunks = row.chunks_exact(32);
@@ -377,9 +375,12 @@ fn sum_lower_body(data: &[f64], stride: usize, n: usize) -> f64 {
                 *a += v;
             }
         }
-        rest += chunks.remainder().iter().sum::<f64>();
+        // The row's last (i + 1) mod 32 entries into the first accumulators: no serial chain.
+        for (a, &v) in acc.iter_mut().zip(chunks.remainder()) {
+            *a += v;
+        }
     }
-    acc.iter().sum::<f64>() + rest
+    acc.iter().sum::<f64>()
 }
 
 fn sum_lower(data: &[f64], stride: usize, n: usize) -> f64 {

@@ -5,8 +5,8 @@ use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::simd::multiversion;
 use crate::kernel::{AtomColumns, Gaussian, Kernel};
+use crate::simd::multiversion;
 
 /// The largest number of outputs M an expansion may have (a guard against hostile files).
 pub const MAX_OUTPUTS: usize = 1 << 16;
