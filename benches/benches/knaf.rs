@@ -178,10 +178,11 @@ fn bench_steps(c: &mut Criterion) {
                     let tr = &stream[i as usize % stream.len()];
                     model.act_into(&tr.s, &mut a);
                     let rates = cfg.rates(t0 + i);
+                    let next = (!tr.terminal).then_some(tr.s_next.as_slice());
                     let info = model
-                        .update(&tr.s, &tr.a, tr.r, &tr.s_next, tr.terminal, &rates)
+                        .update(&tr.s, &tr.a, tr.r, next, &rates)
                         .expect("update runs");
-                    black_box(info);
+                    black_box(info.delta);
                 }
                 let e = start.elapsed();
                 max_order = max_order.max(model.model_order());
