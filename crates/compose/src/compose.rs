@@ -1,12 +1,11 @@
 //! Algorithm 2 (composition with conflict resolution) and the least-squares baseline.
 
 use faer::Mat;
-use faer::linalg::solvers::Solve;
 use knaf::{Density, Knaf};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use rkhs::{Expansion, Gaussian, KompParams, SparseExpansion};
+use rkhs::{Expansion, Gaussian, Kernel, KompParams, SparseExpansion};
 
 use crate::error::{Error, Result};
 
@@ -344,56 +343,58 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
         pooled.shuffle(&mut rng);
     }
 
-    let mut pi = Expansion::new(kernel.clone(), m)?;
-    match opts.method {
-        Method::Blend(shares) => {
-            let weights = solve_blend(policies, &pooled, &shares, opts.ridge)?;
-            for (i, p) in pooled.iter().enumerate() {
-                let w: Vec<f64> = (0..m).map(|j| weights[(i, j)]).collect();
-                pi.try_push(&p.atom, &w)?;
-            }
-        }
-        Method::Sequential {
-            resolution, refine, ..
-        } => {
-            let winners: Vec<&Pooled> = pooled
-                .iter()
-                .filter(|p| wins(policies, p, resolution))
-                .collect();
-            let mut cur = vec![0.0; m];
-            let mut delta = vec![0.0; m];
-            for p in &winners {
-                pi.eval_into(&p.atom, &mut cur);
-                for ((d, t), c) in delta.iter_mut().zip(&p.target).zip(&cur) {
-                    *d = t - c;
+    let params = KompParams::default();
+    // The interpolant of targets `y` at the chosen atoms, compressed.
+    let fit = |chosen: &[&Pooled], y: Option<Mat<f64>>| {
+        let atoms = Mat::from_fn(chosen.len(), kernel.dim(), |i, j| chosen[i].atom[j]);
+        let y = y.unwrap_or_else(|| Mat::from_fn(chosen.len(), m, |i, j| chosen[i].target[j]));
+        SparseExpansion::interpolate(
+            kernel.clone(),
+            atoms.as_ref(),
+            y.as_ref(),
+            opts.ridge,
+            params,
+            opts.eps,
+        )
+        .map(|(s, _)| s)
+    };
+    // Fitting and compressing the composite (O(N^3)) and summing the densities (O(N^3) in
+    // their own atoms) are independent: the same result on any number of threads.
+    let (sparse, density) = rayon::join(
+        || -> Result<SparseExpansion<Gaussian>> {
+            Ok(match opts.method {
+                Method::Blend(shares) => {
+                    let all: Vec<&Pooled> = pooled.iter().collect();
+                    fit(&all, Some(blend_targets(policies, &pooled, &shares)))?
                 }
-                pi.push(&p.atom, &delta);
-            }
-            if refine && !winners.is_empty() {
-                let weights = solve_interpolation(&kernel, &winners, m, opts.ridge)?;
-                for (i, w) in pi.weights_mut().chunks_exact_mut(m).enumerate() {
-                    for (j, v) in w.iter_mut().enumerate() {
-                        *v = weights[(i, j)];
+                Method::Sequential {
+                    resolution, refine, ..
+                } => {
+                    let winners: Vec<&Pooled> = pooled
+                        .iter()
+                        .filter(|p| wins(policies, p, resolution))
+                        .collect();
+                    if refine && !winners.is_empty() {
+                        fit(&winners, None)?
+                    } else {
+                        let mut pi = Expansion::new(kernel.clone(), m)?;
+                        let mut cur = vec![0.0; m];
+                        let mut delta = vec![0.0; m];
+                        for p in &winners {
+                            pi.eval_into(&p.atom, &mut cur);
+                            for ((d, t), c) in delta.iter_mut().zip(&p.target).zip(&cur) {
+                                *d = t - c;
+                            }
+                            pi.push(&p.atom, &delta);
+                        }
+                        SparseExpansion::compress(pi, params, opts.eps)?.0
                     }
                 }
-            }
-        }
-        Method::LeastSquares => {
-            let all: Vec<&Pooled> = pooled.iter().collect();
-            let weights = solve_interpolation(&kernel, &all, m, opts.ridge)?;
-            for (i, p) in all.iter().enumerate() {
-                let w: Vec<f64> = (0..m).map(|j| weights[(i, j)]).collect();
-                pi.try_push(&p.atom, &w)?;
-            }
-        }
-    }
-    // The two O(N^3) steps are independent: compress the composite while summing the
-    // densities (the same result on any number of threads).
-    let (sparse, density) = rayon::join(
-        || -> Result<_> {
-            let mut sparse = SparseExpansion::from_expansion(pi, KompParams::default())?;
-            sparse.prune(opts.eps);
-            Ok(sparse)
+                Method::LeastSquares => {
+                    let all: Vec<&Pooled> = pooled.iter().collect();
+                    fit(&all, None)?
+                }
+            })
         },
         || sum_densities(policies),
     );
@@ -421,103 +422,48 @@ fn mix(d: &[f64], v: &[f64], t: f64, g: &mut [f64]) {
     }
 }
 
-/// [`Method::Blend`]'s weights over the pooled atoms (in policy order): one Gram matrix K of
-/// the pooled atoms gives every policy's outputs f_i = K_i W_i and dictionary density at every
-/// atom, then (K + ridge I) W = sum_i g_i f_i.
-fn solve_blend(
-    policies: &[&Knaf],
-    pooled: &[Pooled],
-    shares: &Shares,
-    ridge: f64,
-) -> Result<Mat<f64>> {
-    use rkhs::Kernel;
-    let kernel = policies[0].kernel();
+/// [`Method::Blend`]'s targets at the pooled atoms (in pool order): sum_i g_i(s) f_i(s), with
+/// each policy's outputs and dictionary density from one pass over its atoms.
+fn blend_targets(policies: &[&Knaf], pooled: &[Pooled], shares: &Shares) -> Mat<f64> {
+    use rayon::prelude::*;
     let m = policies[0].expansion().outputs();
-    let n = pooled.len();
-    let mut k = Mat::<f64>::zeros(n, n);
-    for j in 0..n {
-        k[(j, j)] = 1.0;
-        for i in j + 1..n {
-            let v = kernel.similarity(&pooled[i].atom, &pooled[j].atom);
-            k[(i, j)] = v;
-            k[(j, i)] = v;
-        }
-    }
-    // Blocks of the pooled atoms by policy, with their weights.
-    let mut blocks = Vec::with_capacity(policies.len());
-    let mut start = 0;
-    for p in policies {
-        let w: Vec<f64> = p.expansion().iter().flat_map(|(_, w)| w.to_vec()).collect();
-        let len = w.len() / m;
-        blocks.push((start, len, w));
-        start += len;
-    }
     let q = policies.len();
-    let (mut f, mut d, mut v, mut g) = (vec![0.0; q * m], vec![0.0; q], vec![0.0; q], vec![0.0; q]);
-    let mut y = Mat::<f64>::zeros(n, m);
-    for (i, p) in pooled.iter().enumerate() {
-        for (b, (start, len, w)) in blocks.iter().enumerate() {
-            let fb = &mut f[b * m..(b + 1) * m];
-            fb.fill(0.0);
-            let mut dict = 0.0;
-            for (j, wj) in (*start..start + len).zip(w.chunks_exact(m)) {
-                let kij = k[(i, j)];
-                dict += kij;
-                for (o, x) in fb.iter_mut().zip(wj) {
-                    *o += kij * x;
+    let rows: Vec<Vec<f64>> = pooled
+        .par_iter()
+        .map(|p| {
+            let (mut f, mut d, mut v, mut g) =
+                (vec![0.0; q * m], vec![0.0; q], vec![0.0; q], vec![0.0; q]);
+            let mut sims = Vec::new();
+            for (b, policy) in policies.iter().enumerate() {
+                let e = policy.expansion();
+                sims.resize(e.len(), 0.0);
+                e.similarities_into(&p.atom, &mut sims);
+                let fb = &mut f[b * m..(b + 1) * m];
+                e.eval_from_similarities(&sims, fb);
+                d[b] = if shares.resolution == Resolution::Dictionary {
+                    sims.iter().sum()
+                } else {
+                    density(policy, &p.atom, shares.resolution)
+                };
+                v[b] = fb[0];
+            }
+            mix(&d, &v, shares.temperature, &mut g);
+            let mut y = vec![0.0; m];
+            for (b, gb) in g.iter().enumerate() {
+                for (o, yo) in y.iter_mut().enumerate() {
+                    *yo += gb * f[b * m + o];
                 }
             }
-            d[b] = if shares.resolution == Resolution::Dictionary {
-                dict
-            } else {
-                density(policies[b], &p.atom, shares.resolution)
-            };
-            v[b] = fb[0];
-        }
-        mix(&d, &v, shares.temperature, &mut g);
-        for (b, gb) in g.iter().enumerate() {
-            for o in 0..m {
-                y[(i, o)] += gb * f[b * m + o];
-            }
-        }
-    }
-    for i in 0..n {
-        k[(i, i)] += ridge;
-    }
-    solve_ridged(&k, y, ridge)
+            y
+        })
+        .collect();
+    Mat::from_fn(pooled.len(), m, |i, j| rows[i][j])
 }
 
-/// W = (K + ridge I)^{-1} Y over the chosen atoms.
-fn solve_interpolation(
-    kernel: &Gaussian,
-    chosen: &[&Pooled],
-    m: usize,
-    ridge: f64,
-) -> Result<Mat<f64>> {
-    use rkhs::Kernel;
-    let n = chosen.len();
-    let k = Mat::from_fn(n, n, |i, j| {
-        kernel.similarity(&chosen[i].atom, &chosen[j].atom) + if i == j { ridge } else { 0.0 }
-    });
-    let y = Mat::from_fn(n, m, |i, j| chosen[i].target[j]);
-    solve_ridged(&k, y, ridge)
-}
-
-/// K^{-1} Y for the ridged Gram matrix K of the pooled atoms, by Cholesky.
-fn solve_ridged(k: &Mat<f64>, y: Mat<f64>, ridge: f64) -> Result<Mat<f64>> {
-    let n = k.nrows();
-    if n == 0 {
-        return Ok(y);
-    }
-    let llt = k
-        .as_ref()
-        .llt(faer::Side::Lower)
-        .map_err(|_| Error::NotPositiveDefinite { atoms: n, ridge })?;
-    Ok(llt.solve(y.as_ref()))
-}
-
-/// rho of the composite: the sum of the components' densities (their masses add), pruned with
-/// the first policy's density tolerance.
+/// rho of the composite: the sum of the components' densities (their masses add), exactly:
+/// the atoms of every component, with the first policy's density tolerance. Not pruned here
+/// (pruning would cost O(N^3) in the pooled density atoms and remove little: each component is
+/// already pruned); its inverse Gram matrix is computed if and when the composite trains on.
 fn sum_densities(policies: &[&Knaf]) -> Result<Density> {
     let first = policies[0].density();
     let mut e = Expansion::new(first.expansion().kernel().clone(), 1)?;
@@ -529,7 +475,6 @@ fn sum_densities(policies: &[&Knaf]) -> Result<Density> {
         mass += p.density().mass();
     }
     let tol = first.tolerance();
-    let mut s = SparseExpansion::from_expansion(e, KompParams::default())?;
-    s.prune(tol * tol);
+    let s = SparseExpansion::deferred(e, KompParams::default())?;
     Ok(Density::from_expansion(s, tol, mass)?)
 }

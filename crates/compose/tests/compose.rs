@@ -487,3 +487,28 @@ fn composing_many_policies_does_not_depend_on_their_order() {
         assert!((ma - mb).abs() <= 1e-9 * ma, "masses {ma} vs {mb}");
     }
 }
+
+#[test]
+fn the_composite_density_is_the_sum_of_the_densities() {
+    let policies: Vec<Knaf> = (0..3)
+        .map(|i| policy(1.0 + 0.7 * i as f64, 0.1, 40 + i))
+        .collect();
+    let refs: Vec<&Knaf> = policies.iter().collect();
+    let c = compose(&refs, &ComposeOptions::default()).unwrap();
+    let atoms: usize = policies.iter().map(|p| p.density().len()).sum();
+    assert_eq!(
+        c.density().len(),
+        atoms,
+        "every component's density atom is kept"
+    );
+    let mut r = ChaCha8Rng::seed_from_u64(41);
+    for _ in 0..50 {
+        let x: Vec<f64> = (0..3).map(|_| r.random_range(0.5..3.5)).collect();
+        let want: f64 = policies.iter().map(|p| p.density().value(&x)).sum();
+        let got = c.density().value(&x);
+        assert!(
+            (got - want).abs() <= 1e-12 * (1.0 + want),
+            "{got} against {want} at {x:?}"
+        );
+    }
+}

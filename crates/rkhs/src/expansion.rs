@@ -235,6 +235,27 @@ impl<K: Kernel> Expansion<K> {
         }
     }
 
+    /// Keeps the atoms whose index is in `kept` (ascending), in their order.
+    pub(crate) fn retain_sorted(&mut self, kept: &[usize]) {
+        let (d, m) = (self.dim(), self.outputs);
+        for (to, &from) in kept.iter().enumerate() {
+            debug_assert!(from >= to);
+            if from != to {
+                self.points.copy_within(from * d..(from + 1) * d, to * d);
+                self.weights.copy_within(from * m..(from + 1) * m, to * m);
+                for c in &mut self.columns {
+                    c[to] = c[from];
+                }
+            }
+        }
+        let k = kept.len();
+        self.points.truncate(k * d);
+        self.weights.truncate(k * m);
+        for c in &mut self.columns {
+            c.truncate(k);
+        }
+    }
+
     /// Removes every atom.
     pub fn clear(&mut self) {
         self.points.clear();
@@ -421,19 +442,32 @@ impl<K: Kernel> Expansion<K> {
     /// linear algebra (a Cholesky factorisation, a solve), which faer provides.
     pub fn gram(&self) -> faer::Mat<f64> {
         let n = self.len();
-        let mut sims = vec![0.0; n];
         let mut k = faer::Mat::zeros(n, n);
-        for i in 0..n {
-            self.similarities_into(self.atom(i), &mut sims);
-            for (j, &s) in sims.iter().enumerate() {
-                k[(i, j)] = s;
+        // Column j holds k(d_i, d_j) for every i: one contiguous write per atom (the matrix
+        // is column-major).
+        for j in 0..n {
+            let col = k.col_mut(j).try_as_col_major_mut();
+            if let Some(col) = col {
+                self.similarities_into(self.atom(j), col.as_slice_mut());
+            } else {
+                let mut sims = vec![0.0; n];
+                self.similarities_into(self.atom(j), &mut sims);
+                for (i, &s) in sims.iter().enumerate() {
+                    k[(i, j)] = s;
+                }
             }
         }
-        // Exact symmetry, whatever the rounding of the two evaluation orders.
-        for i in 0..n {
-            for j in 0..i {
-                let v = k[(i, j)];
-                k[(j, i)] = v;
+        // Exact symmetry, whatever the rounding of the two evaluation orders: the upper
+        // triangle takes the lower one's values, in tiles that stay in cache.
+        const TILE: usize = 64;
+        for jb in (0..n).step_by(TILE) {
+            for ib in (jb..n).step_by(TILE) {
+                for j in jb..(jb + TILE).min(n) {
+                    for i in ib.max(j + 1)..(ib + TILE).min(n) {
+                        let v = k[(i, j)];
+                        k[(j, i)] = v;
+                    }
+                }
             }
         }
         k

@@ -61,6 +61,8 @@
 //! version.
 #![warn(missing_docs)]
 
+mod compress;
+mod dense;
 #[cfg(test)]
 mod dispatch_tests;
 mod error;

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::dense;
 use crate::error::{Error, Result};
 use crate::expansion::Expansion;
 use crate::gram::GramInverse;
@@ -124,6 +125,8 @@ pub struct PruneReport {
 pub struct SparseExpansion<K = Gaussian> {
     f: Expansion<K>,
     inv: GramInverse,
+    /// Whether `inv` is still to be computed ([`SparseExpansion::deferred`]).
+    deferred: bool,
     params: KompParams,
     changes_since_refresh: usize,
     /// ids[n]: the stable id of the atom in slot n.
@@ -159,12 +162,98 @@ impl<K: Kernel> SparseExpansion<K> {
         Ok(s)
     }
 
+    /// Wraps an existing expansion without factorising its Gram matrix: O(1). The inverse is
+    /// computed (O(N^3), as in [`SparseExpansion::from_expansion`]) when something first needs
+    /// it: an append, a prune, [`SparseExpansion::removal_costs_into`] or
+    /// [`SparseExpansion::inverse_gram`], or [`SparseExpansion::refresh`]. For an expansion
+    /// that is only evaluated, saved or composed, it is never computed.
+    ///
+    /// A Gram matrix that is not numerically positive definite is not an error here: when the
+    /// inverse is needed and K + jitter I fails to factorise, the inverse of K + s I is used
+    /// for the smallest s = jitter * 10^k that factorises (an atom that nearly repeats another
+    /// is then nearly free to remove, as it should be). Call [`SparseExpansion::refresh`]
+    /// first to get the error of [`SparseExpansion::from_expansion`] instead.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for invalid `params`.
+    pub fn deferred(f: Expansion<K>, params: KompParams) -> Result<Self> {
+        params.validate()?;
+        let mut s = Self::wrap(f, params);
+        s.deferred = !s.f.is_empty();
+        Ok(s)
+    }
+
+    /// Whether the inverse Gram matrix is computed (false after [`SparseExpansion::deferred`]
+    /// until it is first needed).
+    pub fn has_inverse(&self) -> bool {
+        !self.deferred
+    }
+
+    /// Computes the inverse if it was deferred, shifting the diagonal if need be (see
+    /// [`SparseExpansion::deferred`]).
+    fn ready(&mut self) {
+        if self.deferred {
+            self.inv = GramInverse::from_dense(self.shifted_inverse().as_ref());
+            self.deferred = false;
+            self.changes_since_refresh = 0;
+        }
+    }
+
+    /// (K + s I)^{-1} for the smallest s = jitter * 10^k (k >= 0) whose Cholesky succeeds.
+    fn shifted_inverse(&self) -> faer::Mat<f64> {
+        let n = self.f.len();
+        let k = self.f.gram();
+        let mut shift = self.params.jitter;
+        loop {
+            if let Ok(l) = dense::cholesky(k.clone(), shift, faer::Par::Seq) {
+                return dense::inverse(l.as_ref(), faer::Par::Seq);
+            }
+            // K is positive semi-definite with a unit diagonal: once the shift exceeds N the
+            // matrix is strictly diagonally dominant and the factorisation cannot fail.
+            if shift > n as f64 + 1.0 {
+                return faer::Mat::from_fn(n, n, |i, j| {
+                    if i == j {
+                        1.0 / (k[(i, i)] + shift)
+                    } else {
+                        0.0
+                    }
+                });
+            }
+            shift *= 10.0;
+        }
+    }
+
+    /// Assembles an expansion from its parts (for [`SparseExpansion::compress`]).
+    pub(crate) fn from_parts(
+        f: Expansion<K>,
+        inv: GramInverse,
+        params: KompParams,
+        ids: Vec<u64>,
+        next_id: u64,
+        removed: Vec<u64>,
+    ) -> Self {
+        SparseExpansion {
+            f,
+            inv,
+            deferred: false,
+            params,
+            changes_since_refresh: 0,
+            ids,
+            next_id,
+            removed,
+            u: Vec::new(),
+            sims: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
     /// `f` with an empty inverse and scratch (the inverse is valid only for an empty `f`).
     fn wrap(f: Expansion<K>, params: KompParams) -> Self {
         let n = f.len() as u64;
         SparseExpansion {
             f,
             inv: GramInverse::default(),
+            deferred: false,
             params,
             changes_since_refresh: 0,
             ids: (0..n).collect(),
@@ -247,6 +336,13 @@ impl<K: Kernel> SparseExpansion<K> {
             self.f.len(),
             "removal cost output has the wrong length"
         );
+        if self.deferred {
+            let v = self.shifted_inverse();
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = norm_sq(self.f.weight(j)) / v[(j, j)];
+            }
+            return;
+        }
         for (j, o) in out.iter_mut().enumerate() {
             *o = self.removal_cost(j);
         }
@@ -274,6 +370,9 @@ impl<K: Kernel> SparseExpansion<K> {
     /// or fed to, dense linear algebra such as [`SparseExpansion::fresh_inverse_gram`], and
     /// faer is the crate's matrix type (re-exported as [`crate::faer`]).
     pub fn inverse_gram(&self) -> faer::Mat<f64> {
+        if self.deferred {
+            return self.shifted_inverse();
+        }
         self.inv.to_dense()
     }
 
@@ -283,21 +382,15 @@ impl<K: Kernel> SparseExpansion<K> {
     /// # Errors
     /// [`Error::NotPositiveDefinite`] when G is not numerically positive definite.
     pub fn fresh_inverse_gram(&self) -> Result<faer::Mat<f64>> {
-        use faer::linalg::solvers::DenseSolveCore;
         let n = self.f.len();
-        let mut g = self.f.gram();
-        for i in 0..n {
-            g[(i, i)] += self.params.jitter;
-        }
-        let llt = g.as_ref().llt(faer::Side::Lower).map_err(|e| {
-            let faer::linalg::solvers::LltError::NonPositivePivot { index } = e;
-            Error::NotPositiveDefinite {
+        let l = dense::cholesky(self.f.gram(), self.params.jitter, faer::Par::Seq).map_err(
+            |pivot| Error::NotPositiveDefinite {
                 atoms: n,
-                pivot: index,
+                pivot,
                 jitter: self.params.jitter,
-            }
-        })?;
-        Ok(llt.inverse())
+            },
+        )?;
+        Ok(dense::inverse(l.as_ref(), faer::Par::Seq))
     }
 
     /// Recomputes the inverse Gram matrix from scratch.
@@ -308,6 +401,7 @@ impl<K: Kernel> SparseExpansion<K> {
     pub fn refresh(&mut self) -> Result<()> {
         let v = self.fresh_inverse_gram()?;
         self.inv = GramInverse::from_dense(v.as_ref());
+        self.deferred = false;
         self.changes_since_refresh = 0;
         Ok(())
     }
@@ -337,6 +431,7 @@ impl<K: Kernel> SparseExpansion<K> {
     /// [`SparseExpansion::next_atom_id`]. O(N^2).
     #[track_caller]
     pub fn push(&mut self, x: &[f64], w: &[f64]) {
+        self.ready();
         let n = self.f.len();
         let mut sims = std::mem::take(&mut self.sims);
         sims.resize(n, 0.0);
@@ -407,6 +502,7 @@ impl<K: Kernel> SparseExpansion<K> {
         assert_eq!(x.len(), self.f.dim(), "atom has the wrong dimension");
         assert_eq!(w.len(), m, "weights have the wrong length");
         assert_eq!(sims.len(), n, "similarities have the wrong length");
+        self.ready();
         self.removed.clear();
         let new_id = self.next_id;
         self.next_id += 1;
@@ -449,6 +545,7 @@ impl<K: Kernel> SparseExpansion<K> {
     /// stays <= eps. The ids removed are in [`SparseExpansion::last_removed`];
     /// [`PruneReport::kept_new`] says whether the newest atom survived.
     pub fn prune(&mut self, eps: f64) -> PruneReport {
+        self.ready();
         self.removed.clear();
         // The newest atom, if it is still there: the one with the last id given.
         let newest = self.next_id.checked_sub(1);
