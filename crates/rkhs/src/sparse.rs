@@ -223,19 +223,21 @@ impl<K: Kernel> SparseExpansion<K> {
         }
     }
 
-    /// Assembles an expansion from its parts (for [`SparseExpansion::compress`]).
+    /// Assembles an expansion from its parts (for [`SparseExpansion::compress`]); `inv`
+    /// `None` defers the inverse.
     pub(crate) fn from_parts(
         f: Expansion<K>,
-        inv: GramInverse,
+        inv: Option<GramInverse>,
         params: KompParams,
         ids: Vec<u64>,
         next_id: u64,
         removed: Vec<u64>,
     ) -> Self {
+        let deferred = inv.is_none() && !f.is_empty();
         SparseExpansion {
             f,
-            inv,
-            deferred: false,
+            inv: inv.unwrap_or_default(),
+            deferred,
             params,
             changes_since_refresh: 0,
             ids,

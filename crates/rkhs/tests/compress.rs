@@ -32,7 +32,7 @@ fn max_abs_diff(a: &Mat<f64>, b: &Mat<f64>) -> f64 {
     d
 }
 
-fn check_against_two_calls(f: Expansion, eps: f64) {
+fn check_against_two_calls(f: Expansion, eps: f64) -> usize {
     let mut reference = SparseExpansion::from_expansion(f.clone(), params()).unwrap();
     let want = reference.prune(eps);
     let (got_s, got) = SparseExpansion::compress(f, params(), eps).unwrap();
@@ -63,7 +63,8 @@ fn check_against_two_calls(f: Expansion, eps: f64) {
             );
         }
     }
-    // Kept atoms stay in their order, and the inverse is the fresh one of what is left.
+    // Kept atoms stay in their order; the inverse is deferred.
+    assert!(!got_s.has_inverse() || got_s.is_empty());
     let ids = got_s.atom_ids();
     assert!(ids.windows(2).all(|w| w[0] < w[1]), "kept order {ids:?}");
     let fresh = got_s.fresh_inverse_gram().unwrap();
@@ -74,6 +75,7 @@ fn check_against_two_calls(f: Expansion, eps: f64) {
         "inverse off by {} (scale {scale})",
         max_abs_diff(&fresh, &kept)
     );
+    got.removed
 }
 
 #[test]
@@ -81,6 +83,9 @@ fn compress_matches_from_expansion_then_prune() {
     for (seed, eps) in [(1, 0.0), (2, 0.05), (3, 0.5), (4, 5.0), (5, 1e9)] {
         check_against_two_calls(random_expansion(seed, 60, 3, 2, 0.8, 2.0), eps);
     }
+    // More removals than one batch of columns.
+    let removed = check_against_two_calls(random_expansion(6, 300, 2, 1, 0.8, 3.0), 20.0);
+    assert!(removed > 130, "{removed} removed");
 }
 
 #[test]
