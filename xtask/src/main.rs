@@ -12,6 +12,7 @@ mod figures;
 mod r#gen;
 mod heldout;
 mod sim;
+mod stress;
 mod train;
 
 #[derive(Debug, Parser)]
@@ -55,6 +56,9 @@ enum Command {
     GenWorld(r#gen::GenWorldArgs),
     /// Generate every world of a manifest next to it, and its contact sheet.
     GenSuite(r#gen::GenSuiteArgs),
+    /// Replay the reliability cases (concurrent runs, resume mismatches, kill -9, invalid
+    /// configs, worlds, files and flags, a huge eval) and print their outcomes and peak memory.
+    Stress(stress::StressArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -83,6 +87,7 @@ fn main() -> Result<()> {
         Command::Generalist(args) => heldout::generalist(args),
         Command::GenWorld(args) => r#gen::gen_world(args),
         Command::GenSuite(args) => r#gen::gen_suite(args),
+        Command::Stress(args) => stress::stress(args),
         Command::Ci => ci(),
     }
 }

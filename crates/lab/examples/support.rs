@@ -23,18 +23,20 @@ impl Controller for Recording<'_> {
         self.policy.action_dim()
     }
     fn act(&self, s: &[f64], out: &mut [f64]) {
-        self.sims
-            .lock()
-            .unwrap()
-            .push(self.policy.expansion().max_similarity(s));
+        if let Ok(mut sims) = self.sims.lock() {
+            sims.push(self.policy.expansion().max_similarity(s));
+        }
         self.policy.act(s, out);
     }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let file = PolicyFile::load(args[1].as_ref())?;
-    let worlds = suite::load(args[2].as_ref(), 4)?;
+    let [_, policy, manifest] = args.as_slice() else {
+        return Err("usage: support POLICY.knaf MANIFEST.toml".into());
+    };
+    let file = PolicyFile::load(policy.as_ref())?;
+    let worlds = suite::load(manifest.as_ref(), 4)?;
     let protocol = Protocol::default();
     let mut before_crash = Vec::new();
     let mut driving = Vec::new();
@@ -44,8 +46,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 policy: &file.model,
                 sims: Mutex::new(Vec::new()),
             };
-            let r = test_from(&rec, &w.path, start, file.sim_settings(), &CONDITIONS[0], protocol)?;
-            let sims = rec.sims.into_inner().unwrap();
+            let r = test_from(
+                &rec,
+                &w.path,
+                start,
+                file.sim_settings(),
+                &CONDITIONS[0],
+                protocol,
+            )?;
+            let sims = rec.sims.into_inner().unwrap_or_default();
+            if sims.is_empty() {
+                continue;
+            }
             let mut mins = Vec::new();
             for (k, &c) in r.crash_indices.iter().enumerate() {
                 let step = c - 1 - k;
@@ -69,11 +81,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 r.crashes,
                 sorted[sorted.len() / 20],
                 sorted[sorted.len() / 2],
-                mins.iter().map(|m| (m * 1000.0).round() / 1000.0).collect::<Vec<_>>()
+                mins.iter()
+                    .map(|m| (m * 1000.0).round() / 1000.0)
+                    .collect::<Vec<_>>()
             );
         }
     }
-    let share = |v: &[f64], t: f64| v.iter().filter(|&&x| x < t).count() as f64 / v.len().max(1) as f64;
+    let share =
+        |v: &[f64], t: f64| v.iter().filter(|&&x| x < t).count() as f64 / v.len().max(1) as f64;
     for t in [0.05, 0.1, 0.2, 0.3, 0.5] {
         println!(
             "similarity < {t}: {:.0}% of the 20-step windows before {} crashes, {:.1}% of the steps of crash-free tests",
