@@ -41,16 +41,28 @@ pub enum Error {
         /// Its value.
         value: f64,
     },
-    /// Training diverged: an update at training step `step` met a non-finite number (raised
-    /// by [`crate::Trainer::run`]).
-    #[error("diverged at step {step}: {what} is not finite ({value})")]
+    /// Training diverged at training step `step` (raised by [`crate::Trainer::run`]): an
+    /// update met a non-finite number, or the model ran away (see [`Divergence`]).
+    #[error("diverged at step {step}: {reason}")]
     Diverged {
-        /// The training step.
+        /// The training step whose update diverged (not counted in the trainer's steps).
         step: u64,
         /// What diverged.
-        what: &'static str,
-        /// Its value.
-        value: f64,
+        reason: Divergence,
+    },
+    /// A setting cannot change when a run is resumed (it is fixed in the model).
+    #[error(
+        "config: {field} cannot change on resume ({why}): the run has {old}, the new config {new}"
+    )]
+    FixedSetting {
+        /// The config field.
+        field: &'static str,
+        /// Its value in the run.
+        old: String,
+        /// The value asked for.
+        new: String,
+        /// Why it is fixed.
+        why: &'static str,
     },
     /// The observer asked to stop.
     #[error("stopped by the observer at step {step}")]
@@ -71,6 +83,50 @@ pub enum Error {
         path: PathBuf,
         /// The error.
         source: std::io::Error,
+    },
+}
+
+/// Why a training run was stopped as diverged.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Divergence {
+    /// An update met a non-finite number (see [`Error::NonFinite`]).
+    #[error("{what} is not finite ({value})")]
+    NonFinite {
+        /// What was not finite.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A weight of the policy pi grew beyond [`crate::PI_WEIGHT_BOUND`] widths of its action
+    /// bound: pi's step size is far too large for the task.
+    #[error(
+        "a weight of pi (action {action}) is {value:.3e}, beyond {bound:.3e} \
+         ({} times the action range); the pi step size beta is too large",
+        crate::PI_WEIGHT_BOUND
+    )]
+    PiWeight {
+        /// The action dimension.
+        action: usize,
+        /// The weight.
+        value: f64,
+        /// The bound it crossed.
+        bound: f64,
+    },
+    /// The model order grew beyond [`crate::ORDER_BOUND`] atoms more than the run started with
+    /// and beyond half the steps run: KOMP keeps almost every sample (the budget eps is too
+    /// small for the size of the updates, or the step sizes too large).
+    #[error(
+        "the model order is {order} after {steps} steps (bound {bound}): KOMP keeps almost every \
+         sample; eps is too small or the step sizes too large"
+    )]
+    ModelOrder {
+        /// The model order.
+        order: usize,
+        /// Steps run (in this run's count).
+        steps: u64,
+        /// The order bound it crossed.
+        bound: usize,
     },
 }
 

@@ -42,14 +42,15 @@ mod train;
 pub use config::TrainConfig;
 pub use density::Density;
 pub use env::{Environment, Transition};
-pub use error::{Error, Result};
+pub use error::{Divergence, Error, Result};
 pub use model::{Knaf, KnafBuilder, PiUpdate, Rates, UpdateInfo, outputs_for};
 pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
+    SettingChange,
 };
 pub use schedule::{Schedule, Shape};
 pub use sim::SimSettings;
 pub use train::{
-    Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
-    TestRecord, TestResult, Trainer, TrainerState, evaluate,
+    Checkpoint, Controller, EpisodeRecord, Finish, ORDER_BOUND, Observer, PI_WEIGHT_BOUND,
+    Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState, evaluate,
 };

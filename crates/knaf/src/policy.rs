@@ -13,10 +13,11 @@ use crate::train::Checkpoint;
 
 /// The kind tag of policy files.
 pub const POLICY_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFPOL");
-/// The payload version of policy files this build writes and reads. Version 2 records the
-/// simulator settings and the training config as typed data; version 1 held the config as
-/// TOML text and is refused.
-pub const POLICY_VERSION: u32 = 2;
+/// The payload version of policy files this build writes. Version 3 adds
+/// [`Provenance::changes`], the settings changed deliberately on resume; version 2 (the
+/// simulator settings and the training config as typed data, no changes) is still read;
+/// version 1 held the config as TOML text and is refused.
+pub const POLICY_VERSION: u32 = 3;
 /// The kind tag of checkpoint files.
 pub const CHECKPOINT_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFCKPT");
 /// The payload version of checkpoint files. Version 3 holds one [`crate::TrainerState`]
@@ -46,6 +47,70 @@ pub struct Provenance {
     /// the config's schedules are untagged, which bincode cannot decode.
     #[serde(with = "crate::config::option_as_toml")]
     pub config: Option<TrainConfig>,
+    /// Settings changed deliberately when the run was resumed, in the order they were made
+    /// (empty for a run trained with one config throughout, and for a composite). `config`
+    /// holds the settings of the last stretch.
+    pub changes: Vec<SettingChange>,
+}
+
+/// One setting changed deliberately when a run was resumed from a checkpoint.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SettingChange {
+    /// The training step the run was resumed at.
+    pub step: u64,
+    /// The setting, as a config key path (`beta`, `sim.range_noise`, `seed`, `world`).
+    pub field: String,
+    /// Its value before, as TOML text (a hash for a world's content).
+    pub old: String,
+    /// Its value after.
+    pub new: String,
+}
+
+impl std::fmt::Display for SettingChange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} changed from {} to {} at step {}",
+            self.field, self.old, self.new, self.step
+        )
+    }
+}
+
+/// Version 2's provenance: [`Provenance`] without `changes`.
+#[derive(Deserialize)]
+struct ProvenanceV2 {
+    source: String,
+    seed: u64,
+    steps: u64,
+    crate_version: String,
+    sim: SimSettings,
+    #[serde(with = "crate::config::option_as_toml")]
+    config: Option<TrainConfig>,
+}
+
+/// Version 2's policy file.
+#[derive(Deserialize)]
+struct PolicyFileV2 {
+    model: Knaf,
+    provenance: ProvenanceV2,
+}
+
+impl From<PolicyFileV2> for PolicyFile {
+    fn from(p: PolicyFileV2) -> Self {
+        let v = p.provenance;
+        PolicyFile {
+            model: p.model,
+            provenance: Provenance {
+                source: v.source,
+                seed: v.seed,
+                steps: v.steps,
+                crate_version: v.crate_version,
+                sim: v.sim,
+                config: v.config,
+                changes: Vec::new(),
+            },
+        }
+    }
 }
 
 impl Provenance {
@@ -59,6 +124,7 @@ impl Provenance {
             crate_version: env!("CARGO_PKG_VERSION").into(),
             sim: config.sim.clone(),
             config: Some(config),
+            changes: Vec::new(),
         }
     }
 
@@ -72,6 +138,7 @@ impl Provenance {
             crate_version: env!("CARGO_PKG_VERSION").into(),
             sim,
             config: None,
+            changes: Vec::new(),
         }
     }
 }
@@ -92,17 +159,26 @@ impl PolicyFile {
         Ok(rkhs::file::save(path, POLICY_KIND, POLICY_VERSION, self)?)
     }
 
-    /// Reads a policy; a bad file is an error naming the file and the problem, and a file of
-    /// an older payload version is refused with both versions named.
+    /// Reads a policy (the current payload version or version 2); a bad file is an error
+    /// naming the file and the problem, and a file of an older payload version is refused
+    /// with both versions named.
     pub fn load(path: &Path) -> Result<Self> {
-        let p: PolicyFile = load_current(
-            path,
-            POLICY_KIND,
-            POLICY_VERSION,
-            "policy",
-            "which records the simulator settings and the training config as typed data; \
-             train again to write the current version",
-        )?;
+        let bytes = read(path)?;
+        let is_v2 =
+            rkhs::file::split(&bytes).is_ok_and(|(h, _)| h.kind == POLICY_KIND && h.version == 2);
+        let p: PolicyFile = if is_v2 {
+            decode::<PolicyFileV2>(path, &bytes, POLICY_KIND, 2)?.into()
+        } else {
+            decode_current(
+                path,
+                &bytes,
+                POLICY_KIND,
+                POLICY_VERSION,
+                "policy",
+                "which records the simulator settings and the training config as typed data; \
+                 train again to write the current version",
+            )?
+        };
         if let Some(c) = &p.provenance.config
             && c.sim != p.provenance.sim
         {
@@ -140,8 +216,9 @@ impl Checkpoint {
     /// Reads a checkpoint. Only the current payload version resumes: an older one has another
     /// layout, and reading it as the current one would misplace every field.
     pub fn load(path: &Path) -> Result<Self> {
-        load_current(
+        decode_current(
             path,
+            &read(path)?,
             CHECKPOINT_KIND,
             CHECKPOINT_VERSION,
             "checkpoint",
@@ -160,24 +237,41 @@ fn bad_file(path: &Path, message: String) -> Error {
     .into()
 }
 
-/// Reads a `kind` file of exactly payload version `version`; an older version is an error
-/// naming the file, what it is (`what`), both versions and why it cannot be read (`why`).
-fn load_current<T: DeserializeOwned>(
+fn read(path: &Path) -> Result<Vec<u8>> {
+    Ok(std::fs::read(path).map_err(|source| rkhs::Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?)
+}
+
+/// Decodes the bytes of a `kind` file of payload version `version` read from `path`.
+fn decode<T: DeserializeOwned>(
     path: &Path,
+    bytes: &[u8],
+    kind: rkhs::file::Kind,
+    version: u32,
+) -> Result<T> {
+    let bad = |problem| rkhs::Error::BadFile {
+        path: path.to_path_buf(),
+        problem,
+    };
+    Ok(rkhs::file::decode(bytes, kind, version).map_err(bad)?.0)
+}
+
+/// Decodes a `kind` file of exactly payload version `version`; an older version is an error
+/// naming the file, what it is (`what`), both versions and why it cannot be read (`why`).
+fn decode_current<T: DeserializeOwned>(
+    path: &Path,
+    bytes: &[u8],
     kind: rkhs::file::Kind,
     version: u32,
     what: &str,
     why: &str,
 ) -> Result<T> {
-    let bytes = std::fs::read(path).map_err(|source| rkhs::Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let bad = |problem| rkhs::Error::BadFile {
+    let (header, _) = rkhs::file::split(bytes).map_err(|problem| rkhs::Error::BadFile {
         path: path.to_path_buf(),
         problem,
-    };
-    let (header, _) = rkhs::file::split(&bytes).map_err(bad)?;
+    })?;
     if header.kind == kind && header.version < version {
         return Err(bad_file(
             path,
@@ -187,5 +281,5 @@ fn load_current<T: DeserializeOwned>(
             ),
         ));
     }
-    Ok(rkhs::file::decode(&bytes, kind, version).map_err(bad)?.0)
+    decode(path, bytes, kind, version)
 }

@@ -8,8 +8,46 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::env::Environment;
-use crate::error::{Error, Result};
+use crate::error::{Divergence, Error, Result};
 use crate::model::Knaf;
+
+/// How far a weight of the policy pi may grow, in widths of its action range (high - low),
+/// before [`Trainer::run`] stops the run as diverged ([`Divergence::PiWeight`]). pi is clipped
+/// to its action range, so a weight of many ranges only cancels others; normal runs stay
+/// below about 10 ranges, a pi step size of 1,000 times the default below about 3,000.
+pub const PI_WEIGHT_BOUND: f64 = 1e5;
+
+/// How many atoms a run may add to the model order it started with before an order above
+/// half the steps run counts as runaway ([`Divergence::ModelOrder`]). Normal runs keep a few
+/// hundred atoms over hundreds of thousands of steps.
+pub const ORDER_BOUND: usize = 2_000;
+
+/// A non-finite weight, or the first pi weight beyond [`PI_WEIGHT_BOUND`] widths of its action
+/// range.
+fn weight_runaway(model: &Knaf) -> Option<Divergence> {
+    let f = model.expansion().expansion();
+    let (low, high) = model.action_bounds();
+    let m = f.outputs();
+    for w in f.weights().chunks_exact(m) {
+        if let Some(&value) = w.iter().find(|v| !v.is_finite()) {
+            return Some(Divergence::NonFinite {
+                what: "a weight of the model",
+                value,
+            });
+        }
+        for (i, (l, h)) in low.iter().zip(high).enumerate() {
+            let bound = PI_WEIGHT_BOUND * (h - l);
+            if w[1 + i].abs() > bound {
+                return Some(Divergence::PiWeight {
+                    action: i,
+                    value: w[1 + i],
+                    bound,
+                });
+            }
+        }
+    }
+    None
+}
 
 /// One finished training episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -232,6 +270,89 @@ pub struct Checkpoint {
     pub env_state: Vec<f64>,
 }
 
+impl Checkpoint {
+    /// Checks that the checkpoint is one to continue from: every weight, the observation, the
+    /// noise state and the Bellman window finite, and no pi weight beyond [`PI_WEIGHT_BOUND`]
+    /// (the weight checks of [`Trainer::run`]'s divergence test, which hands out only
+    /// checkpoints that pass).
+    ///
+    /// # Errors
+    /// The [`Divergence`] found.
+    pub fn health(&self) -> std::result::Result<(), Divergence> {
+        let st = &self.state;
+        if let Some(d) = weight_runaway(&st.model) {
+            return Err(d);
+        }
+        for (what, values) in [
+            ("the observation", &st.obs[..]),
+            ("the exploration noise state", &st.noise_state[..]),
+            ("the Bellman-error window", &st.bellman_ring[..]),
+            ("the environment state", &self.env_state[..]),
+        ] {
+            if let Some(&value) = values.iter().find(|v| !v.is_finite()) {
+                return Err(Divergence::NonFinite { what, value });
+            }
+        }
+        Ok(())
+    }
+
+    /// The checkpoint with its run's config replaced by `config`, to continue with other
+    /// settings (smaller step sizes after a divergence, for example). The Bellman-error window
+    /// is resized (keeping its latest values); the exploration generator, the noise state and
+    /// the episode in progress carry on. The settings fixed in the model (`bandwidth`, `l0`,
+    /// `density_tolerance`) cannot change.
+    ///
+    /// # Errors
+    /// [`Error::FixedSetting`] naming a fixed setting that differs, or the config's own
+    /// validation error.
+    pub fn with_config(mut self, config: TrainConfig) -> Result<Checkpoint> {
+        config.validate()?;
+        let old = &self.state.config;
+        let why = "it is fixed in the model";
+        if config.bandwidth != old.bandwidth {
+            return Err(Error::FixedSetting {
+                field: "bandwidth",
+                old: format!("{:?}", old.bandwidth),
+                new: format!("{:?}", config.bandwidth),
+                why,
+            });
+        }
+        for (field, a, b) in [
+            ("l0", old.l0, config.l0),
+            (
+                "density_tolerance",
+                old.density_tolerance,
+                config.density_tolerance,
+            ),
+        ] {
+            if a.to_bits() != b.to_bits() {
+                return Err(Error::FixedSetting {
+                    field,
+                    old: a.to_string(),
+                    new: b.to_string(),
+                    why,
+                });
+            }
+        }
+        let st = &mut self.state;
+        let window = config.bellman_window as usize;
+        if window != st.bellman_ring.len() {
+            // Slot (t mod window) holds step t's value: carry over the latest steps that both
+            // windows hold.
+            let old_w = st.bellman_ring.len() as u64;
+            let keep = st.step.min(old_w).min(window as u64);
+            let mut ring = vec![0.0; window];
+            for t in st.step - keep..st.step {
+                ring[(t % window as u64) as usize] = st.bellman_ring[(t % old_w) as usize];
+            }
+            st.bellman_sum = ring.iter().sum();
+            st.bellman_ring = ring;
+        }
+        st.config = config;
+        Ok(self)
+    }
+}
+
 /// An environment whose state can be saved into and restored from a checkpoint.
 pub trait Resumable: Environment {
     /// The state to save.
@@ -280,6 +401,9 @@ pub struct Trainer<E> {
     /// Scratch: the next observation and the action of the step in progress.
     next_obs: Vec<f64>,
     action: Vec<f64>,
+    /// The model order beyond which a runaway order is looked for (the starting order plus
+    /// [`ORDER_BOUND`]).
+    order_bound: usize,
 }
 
 /// Checks that `model` fits `env`'s state and action dimensions.
@@ -336,6 +460,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             tests: Vec::new(),
         };
         Ok(Trainer {
+            order_bound: state.model.model_order() + ORDER_BOUND,
             state,
             env,
             test_env,
@@ -370,6 +495,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         env.reset(Some(state.config.seed), &mut vec![0.0; p]);
         env.restore_state(&env_state)?;
         Ok(Trainer {
+            order_bound: state.model.model_order() + ORDER_BOUND,
             state,
             env,
             test_env,
@@ -384,6 +510,12 @@ impl<E: Resumable + Clone> Trainer<E> {
             state: self.state.clone(),
             env_state: self.env.save_state(),
         }
+    }
+
+    /// Sets how many atoms the run may add to its current model order before an order above
+    /// half the steps run counts as runaway (default [`ORDER_BOUND`]).
+    pub fn set_order_bound(&mut self, atoms: usize) {
+        self.order_bound = self.state.model.model_order() + atoms;
     }
 
     /// Raises (or lowers) the step cap, so that [`Trainer::run`] can continue a finished run.
@@ -482,12 +614,24 @@ impl<E: Resumable + Clone> Trainer<E> {
                 Err(Error::NonFinite { what, value }) => {
                     return Err(Error::Diverged {
                         step: t,
-                        what,
-                        value,
+                        reason: Divergence::NonFinite { what, value },
                     });
                 }
                 Err(e) => return Err(e),
             };
+            let order = st.model.model_order();
+            let runaway = weight_runaway(&st.model).or_else(|| {
+                (order > self.order_bound && order as u64 > (t + 1) / 2).then_some(
+                    Divergence::ModelOrder {
+                        order,
+                        steps: t + 1,
+                        bound: self.order_bound,
+                    },
+                )
+            });
+            if let Some(reason) = runaway {
+                return Err(Error::Diverged { step: t, reason });
+            }
             let slot = (t % window) as usize;
             st.bellman_sum += loss - st.bellman_ring[slot];
             st.bellman_ring[slot] = loss;

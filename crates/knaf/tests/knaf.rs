@@ -419,7 +419,7 @@ fn bad_policy_files_are_clear_errors() {
     let e = PolicyFile::load(&old).unwrap_err().to_string();
     assert!(
         e.contains("old-policy.knaf")
-            && e.contains("policy format version 1 predates this build's version 2"),
+            && e.contains("policy format version 1 predates this build's version 3"),
         "{e}"
     );
     let e = PolicyFile::load(&dir.join("missing.knaf"))
@@ -447,7 +447,10 @@ fn divergence_stops_the_run_and_names_the_step() {
     };
     let mut t = Trainer::new(cfg, round_env(), None).unwrap();
     match t.run(&mut knaf::Silent) {
-        Err(Error::Diverged { step, what, .. }) => {
+        Err(Error::Diverged {
+            step,
+            reason: knaf::Divergence::NonFinite { what, .. },
+        }) => {
             assert!(step > 0 && step < 10_000, "step {step}");
             // The step of the update that failed, which was not counted.
             assert_eq!(step, t.step());
@@ -609,7 +612,7 @@ fn golden_digest_of_a_tiny_seeded_run() {
     let summary = (t.model().model_order(), t.episodes().len(), bytes.len());
     assert_eq!(
         (h, summary),
-        (17_665_342_510_752_511_876, (14, 19, 2007)),
+        (15_958_679_834_841_808_133, (14, 19, 2008)),
         "golden digest changed"
     );
 }
@@ -765,4 +768,71 @@ fn policy_files_keep_their_simulator_settings_and_config() {
         e.contains("contradiction.knaf") && e.contains("simulator settings"),
         "{e}"
     );
+}
+
+#[test]
+fn version_2_policy_files_still_load_with_no_setting_changes() {
+    // Version 2's layout: the provenance without `changes`, the config as TOML text.
+    #[derive(serde::Serialize)]
+    struct ProvenanceV2 {
+        source: String,
+        seed: u64,
+        steps: u64,
+        crate_version: String,
+        sim: knaf::SimSettings,
+        config: Option<String>,
+    }
+    #[derive(serde::Serialize)]
+    struct PolicyV2 {
+        model: Knaf,
+        provenance: ProvenanceV2,
+    }
+    let cfg = small_config(100);
+    let m = Knaf::new(
+        Gaussian::isotropic(5, 0.75).unwrap(),
+        vec![-0.3],
+        vec![0.3],
+        0.01,
+        0.7,
+    )
+    .unwrap();
+    let v2 = PolicyV2 {
+        model: m.clone(),
+        provenance: ProvenanceV2 {
+            source: "a world".into(),
+            seed: cfg.seed,
+            steps: 100,
+            crate_version: "0.1.0".into(),
+            sim: cfg.sim.clone(),
+            config: Some(cfg.to_toml()),
+        },
+    };
+    let dir = std::env::temp_dir().join(format!("knaf-v2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("v2.knaf");
+    std::fs::write(
+        &path,
+        rkhs::file::encode(knaf::POLICY_KIND, 2, &v2).unwrap(),
+    )
+    .unwrap();
+    let p = PolicyFile::load(&path).unwrap();
+    assert_eq!(encode(&p.model), encode(&m));
+    assert_eq!(p.config(), Some(&cfg));
+    assert_eq!(p.provenance.steps, 100);
+    assert!(p.provenance.changes.is_empty());
+    // The current version keeps the changes.
+    let mut provenance = Provenance::trained("a world", 100, cfg.clone());
+    provenance.changes.push(knaf::SettingChange {
+        step: 50,
+        field: "beta".into(),
+        old: "0.25".into(),
+        new: "0.1".into(),
+    });
+    PolicyFile {
+        model: m,
+        provenance: provenance.clone(),
+    }
+    .save(&path)
+    .unwrap();
+    assert_eq!(PolicyFile::load(&path).unwrap().provenance, provenance);
 }
