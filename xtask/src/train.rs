@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use knaf::{Checkpoint, EpisodeRecord, Observer, PolicyFile, Progress, TrainConfig, Trainer};
+use knaf::{Checkpoint, EpisodeRecord, Observer, PolicyFile, Progress, TrainConfig};
 use lab::{RunDir, RunLayout, RunOutput, Start, TrainJob};
 
 use crate::repo_root;
@@ -31,10 +31,18 @@ pub struct TrainArgs {
     /// Output directory.
     #[arg(long, default_value = "runs/train")]
     pub out: PathBuf,
-    /// Continue from DIR/checkpoint.knaf.
+    /// Continue from DIR/checkpoint.knaf (or DIR/checkpoint.good.knaf if the latest is not
+    /// healthy), in the run's world with the run's settings: a --world of other content, a
+    /// --config or --seed that differs is refused unless --allow-changes.
     #[arg(long)]
     pub resume: bool,
-    /// Start from an existing policy (a composite included) instead of zero.
+    /// With --resume: continue with the --world, --config and --seed given where they differ
+    /// from the run's (smaller step sizes after a divergence, say); the policy's provenance
+    /// records each change.
+    #[arg(long, requires = "resume")]
+    pub allow_changes: bool,
+    /// Start from an existing policy (a composite included) or a checkpoint's model instead
+    /// of zero.
     #[arg(long)]
     pub init: Option<PathBuf>,
 }
@@ -116,7 +124,8 @@ pub(crate) struct BarObserver {
 }
 
 impl BarObserver {
-    fn new(bars: &MultiProgress, job: &TrainJob, t: &Trainer<sim2d::Env>) -> Self {
+    fn new(bars: &MultiProgress, p: &lab::Prepared) -> Self {
+        let (job, t) = (p.job(), p.trainer());
         let mut o = bar(
             bars,
             &format!("{}/{}", job.name, t.config().seed),
@@ -182,8 +191,13 @@ impl Observer for BarObserver {
 pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
     let bars = MultiProgress::new();
     let mut outs = Vec::new();
-    for r in lab::train_many(jobs, |job, t| BarObserver::new(&bars, job, t)) {
-        let (out, obs) = r?;
+    for r in lab::train_many(jobs, |p| {
+        for f in p.lock().removed() {
+            let _ = bars.println(format!("removed a stale temporary file {}", f.display()));
+        }
+        BarObserver::new(&bars, p)
+    }) {
+        let (out, obs) = r.map_err(with_hint)?;
         let s = &out.summary;
         obs.bar.finish_with_message(format!(
             "{:?} at {} steps, order {}, test {:.0}, {:.1} s",
@@ -210,6 +224,33 @@ pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
     Ok(outs)
 }
 
+/// A divergence says how to continue from the run's last good checkpoint.
+fn with_hint(e: lab::Error) -> anyhow::Error {
+    let hint = match &e {
+        lab::Error::Training {
+            world,
+            good_checkpoint: Some((path, _)),
+            source,
+        } if matches!(**source, knaf::Error::Diverged { .. }) => {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            Some(format!(
+                "to continue from the last good checkpoint with smaller step sizes: cargo xtask \
+                 train --world {} --out {} --resume --allow-changes --config SMALLER.toml",
+                world.display(),
+                dir.display()
+            ))
+        }
+        lab::Error::ResumeMismatch { .. } => {
+            Some("to continue with the new settings: add --allow-changes to --resume".into())
+        }
+        _ => None,
+    };
+    match hint {
+        Some(h) => anyhow::Error::new(e).context(h),
+        None => e.into(),
+    }
+}
+
 /// 1000 as "1,000".
 fn thousands(n: u64) -> String {
     let s = n.to_string();
@@ -224,10 +265,11 @@ fn thousands(n: u64) -> String {
 }
 
 pub fn train(args: TrainArgs) -> Result<()> {
-    let mut config = match &args.config {
-        Some(p) => TrainConfig::load(p)?,
-        None => TrainConfig::default(),
+    let loaded = match &args.config {
+        Some(p) => Some(TrainConfig::load(p)?),
+        None => None,
     };
+    let mut config = loaded.clone().unwrap_or_default();
     if let Some(s) = args.seed {
         config.seed = s;
     }
@@ -236,10 +278,13 @@ pub fn train(args: TrainArgs) -> Result<()> {
     }
     let start = match (&args.init, args.resume) {
         (Some(_), true) => bail!("--init and --resume exclude each other"),
-        (Some(p), false) => Start::Init(Box::new(PolicyFile::load(p)?.model)),
-        (None, true) => Start::Resume {
+        (Some(p), false) => Start::Init(Box::new(knaf::load_model(p)?)),
+        (None, true) => Start::Resume(lab::Resume {
             max_steps: args.max_steps,
-        },
+            config: loaded,
+            seed: args.seed,
+            allow_changes: args.allow_changes,
+        }),
         (None, false) => Start::Fresh,
     };
     let name = args

@@ -46,7 +46,7 @@ pub use error::{Divergence, Error, Result};
 pub use model::{Knaf, KnafBuilder, PiUpdate, Rates, UpdateInfo, outputs_for};
 pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
-    SettingChange,
+    SettingChange, load_model,
 };
 pub use schedule::{Schedule, Shape};
 pub use sim::SimSettings;

@@ -229,6 +229,19 @@ impl Checkpoint {
     }
 }
 
+/// Reads the model of a policy file or of a checkpoint (to start a run from either).
+///
+/// # Errors
+/// As [`PolicyFile::load`] or [`Checkpoint::load`], whichever the file's kind says it is.
+pub fn load_model(path: &Path) -> Result<Knaf> {
+    let bytes = read(path)?;
+    if rkhs::file::split(&bytes).is_ok_and(|(h, _)| h.kind == CHECKPOINT_KIND) {
+        Ok(Checkpoint::load(path)?.state.model)
+    } else {
+        Ok(PolicyFile::load(path)?.model)
+    }
+}
+
 fn bad_file(path: &Path, message: String) -> Error {
     rkhs::Error::BadFile {
         path: path.to_path_buf(),

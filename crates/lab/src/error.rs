@@ -38,23 +38,66 @@ pub enum Error {
         /// What was wrong.
         message: String,
     },
-    /// A training run failed; its files are in `dir`.
-    #[error("training in {} failed: {source}{}", world.display(), checkpoint_note(checkpoint))]
+    /// A training run failed.
+    #[error("training in {} failed: {source}{}", world.display(), checkpoint_note(good_checkpoint))]
     Training {
         /// The world file.
         world: PathBuf,
-        /// The last checkpoint this run wrote, if any.
-        checkpoint: Option<PathBuf>,
+        /// The run's last good checkpoint and its step, if this run has one.
+        good_checkpoint: Option<(PathBuf, u64)>,
         /// The cause.
         source: Box<knaf::Error>,
     },
+    /// Another process holds the run directory.
+    #[error(
+        "{}: the run directory is in use by another run ({holder}); wait for it to finish or \
+         write elsewhere",
+        dir.display()
+    )]
+    RunLocked {
+        /// The directory.
+        dir: PathBuf,
+        /// Who holds it, from its lock file.
+        holder: String,
+    },
+    /// Resuming with settings other than the run's, without allowing changes.
+    #[error(
+        "{}: resuming with other settings than the run's: {}; allow the changes explicitly to \
+         continue with the new settings (the policy's provenance records them)",
+        record.display(),
+        differences_note(differences)
+    )]
+    ResumeMismatch {
+        /// The run's record (`run.toml`).
+        record: PathBuf,
+        /// Each field that differs: (field, the run's value, the new value).
+        differences: Vec<(String, String, String)>,
+    },
+    /// A run record (`run.toml`) or a checkpoint does not match its run.
+    #[error("{}: {message}", path.display())]
+    BadRunRecord {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
 }
 
-fn checkpoint_note(c: &Option<PathBuf>) -> String {
+fn checkpoint_note(c: &Option<(PathBuf, u64)>) -> String {
     match c {
-        Some(p) => format!(" (the run's last checkpoint is {})", p.display()),
-        None => " (the run wrote no checkpoint)".into(),
+        Some((p, step)) => format!(
+            " (the run's last good checkpoint is {}, at step {step})",
+            p.display()
+        ),
+        None => " (the run has no good checkpoint)".into(),
     }
+}
+
+fn differences_note(d: &[(String, String, String)]) -> String {
+    d.iter()
+        .map(|(field, old, new)| format!("{field} is {old} in the run, {new} now"))
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// The `lab` result type.

@@ -8,9 +8,10 @@ use std::time::Instant;
 use compose::ComposeOptions;
 use knaf::{Knaf, Observer, PolicyFile, Provenance, TrainConfig, Trainer};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::layout::{RunDir, RunLayout};
 use crate::multiworld::MultiWorld;
+use crate::ownership::RunLock;
 use crate::paper;
 use crate::train::{RunSummary, Start, TrainJob};
 
@@ -129,11 +130,8 @@ pub fn train_randomized(
         .map(|(_, w)| paper::env(w, &config.sim, config.seed))
         .collect::<Result<Vec<_>>>()?;
     let env = MultiWorld::new(envs, config.seed)?;
-    let dir = layout.randomized_run();
-    std::fs::create_dir_all(dir.dir()).map_err(|source| Error::Io {
-        path: dir.dir().to_path_buf(),
-        source,
-    })?;
+    // The run's directory is this process's for the run's life.
+    let _lock = RunLock::acquire(&layout.randomized_run())?;
     let mut t = Trainer::new(config.clone(), env, None)?;
     let start = Instant::now();
     let finish = t.run(observer)?;

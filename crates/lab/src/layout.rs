@@ -27,6 +27,19 @@ impl RunDir {
     pub fn checkpoint(&self) -> PathBuf {
         self.dir.join("checkpoint.knaf")
     }
+    /// The latest checkpoint that passed [`knaf::Checkpoint::health`], kept under its own name
+    /// so that no later write can replace it with a diverged one.
+    pub fn good_checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoint.good.knaf")
+    }
+    /// What the run is ([`crate::RunRecord`]).
+    pub fn record(&self) -> PathBuf {
+        self.dir.join("run.toml")
+    }
+    /// The lock file ([`crate::RunLock`]).
+    pub fn lock(&self) -> PathBuf {
+        self.dir.join("run.lock")
+    }
     /// One row per training episode.
     pub fn metrics(&self) -> PathBuf {
         self.dir.join("metrics.csv")
@@ -42,6 +55,19 @@ impl RunDir {
     /// The final test drive.
     pub fn trajectory(&self) -> PathBuf {
         self.dir.join("trajectory.svg")
+    }
+    /// Every file a run writes, the lock aside: what a new run in the directory replaces.
+    pub fn files(&self) -> [PathBuf; 8] {
+        [
+            self.record(),
+            self.checkpoint(),
+            self.good_checkpoint(),
+            self.policy(),
+            self.metrics(),
+            self.tests(),
+            self.curves(),
+            self.trajectory(),
+        ]
     }
 }
 

@@ -1,7 +1,8 @@
 //! The experiments as a library, shared by the `cargo xtask` runner, the tests and (later) the
 //! Python package.
 //!
-//! - [`RunLayout`] and [`RunDir`]: where every file of an experiment lives.
+//! - [`RunLayout`] and [`RunDir`]: where every file of an experiment lives; [`RunLock`] and
+//!   [`RunRecord`]: a run directory's one owner and its identity.
 //! - [`train`](mod@train): one training run or many side by side ([`train_many`]), reporting to a
 //!   [`knaf::Observer`]; [`paper_jobs`] is the paper's four worlds.
 //! - [`crossval`](mod@crossval): every subset of a policy set combined ([`Combine`]: merged by
@@ -21,6 +22,7 @@ pub mod generalist;
 pub mod heldout;
 mod layout;
 pub mod multiworld;
+mod ownership;
 pub mod paper;
 pub mod plot;
 pub mod report;
@@ -30,5 +32,9 @@ pub mod train;
 pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};
 pub use error::{Error, Result};
 pub use layout::{RunDir, RunLayout};
+pub use ownership::{RUN_RECORD_VERSION, RunLock, RunRecord, config_differences, content_hash};
 pub use paper::Protocol;
-pub use train::{RunOutput, RunSummary, Start, TrainJob, paper_jobs, train, train_many};
+pub use train::{
+    Prepared, Resume, RunOutput, RunSummary, Start, TrainJob, paper_jobs, prepare, train,
+    train_many,
+};

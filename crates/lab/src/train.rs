@@ -2,16 +2,18 @@
 //! and checkpoints into its [`RunDir`] and reporting to an observer.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use knaf::{
     Checkpoint, EpisodeRecord, Finish, Knaf, Observer, PolicyFile, Progress, Provenance,
-    TestRecord, TestResult, TrainConfig, Trainer,
+    SettingChange, TestRecord, TestResult, TrainConfig, Trainer,
 };
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::layout::{RunDir, RunLayout};
+use crate::ownership::{RunLock, RunRecord, config_differences, content_hash};
 use crate::paper;
 
 /// How a run starts.
@@ -21,11 +23,25 @@ pub enum Start {
     Fresh,
     /// From an existing policy (a composite included).
     Init(Box<Knaf>),
-    /// From the run directory's checkpoint, optionally with a new step cap.
-    Resume {
-        /// The new step cap, to continue a run that reached its old one.
-        max_steps: Option<u64>,
-    },
+    /// From the run directory's latest healthy checkpoint (`checkpoint.knaf`, or
+    /// `checkpoint.good.knaf` if the latest fails [`Checkpoint::health`]).
+    Resume(Resume),
+}
+
+/// How a run is resumed. The world of the job and the settings asked for here are compared
+/// with the run's record (`run.toml`); any difference (world content, a config key, the seed,
+/// the sensor profile) is refused unless `allow_changes`, and then recorded in the run's
+/// record and its policy's provenance.
+#[derive(Debug, Clone, Default)]
+pub struct Resume {
+    /// The new step cap, to continue a run that reached its old one (not a change).
+    pub max_steps: Option<u64>,
+    /// The config asked for (`None`: the run's own).
+    pub config: Option<TrainConfig>,
+    /// The seed asked for (`None`: the config's).
+    pub seed: Option<u64>,
+    /// Continue with the settings asked for where they differ from the run's.
+    pub allow_changes: bool,
 }
 
 /// One training run to do.
@@ -35,7 +51,8 @@ pub struct TrainJob {
     pub world: PathBuf,
     /// A short name of the world, for progress and tables.
     pub name: String,
-    /// The hyper-parameters (ignored on resume: the checkpoint's are used).
+    /// The hyper-parameters (ignored on resume: the run's are used, or those of
+    /// [`Resume::config`]).
     pub config: TrainConfig,
     /// Where the run's files go.
     pub dir: RunDir,
@@ -79,13 +96,46 @@ pub struct RunOutput {
     pub tests: Vec<TestRecord>,
     /// The final deterministic test.
     pub final_test: TestResult,
+    /// The run directory's lock, held while this value (or a clone) lives, so that the caller
+    /// writes the run's other files (metrics, pictures) as its owner.
+    pub lock: Arc<RunLock>,
 }
 
-/// Forwards to the caller's observer and writes each checkpoint into the run directory.
+/// A run ready to train: its directory locked, its record written, its trainer built.
+#[derive(Debug)]
+pub struct Prepared {
+    job: TrainJob,
+    trainer: Trainer<sim2d::Env>,
+    lock: RunLock,
+    record: RunRecord,
+    good: Option<(PathBuf, u64)>,
+}
+
+impl Prepared {
+    /// The job.
+    pub fn job(&self) -> &TrainJob {
+        &self.job
+    }
+    /// The trainer.
+    pub fn trainer(&self) -> &Trainer<sim2d::Env> {
+        &self.trainer
+    }
+    /// The run's record.
+    pub fn record(&self) -> &RunRecord {
+        &self.record
+    }
+    /// The directory's lock (with the stale temporary files it removed).
+    pub fn lock(&self) -> &RunLock {
+        &self.lock
+    }
+}
+
+/// Forwards to the caller's observer and writes each checkpoint into the run directory, and
+/// each that passes [`Checkpoint::health`] as the good checkpoint too.
 struct Checkpointing<'a> {
     inner: &'a mut dyn Observer,
-    path: PathBuf,
-    wrote: bool,
+    dir: &'a RunDir,
+    good: Option<(PathBuf, u64)>,
 }
 
 impl Observer for Checkpointing<'_> {
@@ -99,61 +149,158 @@ impl Observer for Checkpointing<'_> {
         self.inner.test(t);
     }
     fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
-        c.save(&self.path)?;
-        self.wrote = true;
+        c.save(&self.dir.checkpoint())?;
+        if c.health().is_ok() {
+            let path = self.dir.good_checkpoint();
+            c.save(&path)?;
+            self.good = Some((path, c.state.step));
+        }
         self.inner.checkpoint(c)
     }
 }
 
-/// Builds the trainer of `job`.
-pub fn trainer(job: &TrainJob) -> Result<Trainer<sim2d::Env>> {
-    Ok(match &job.start {
-        Start::Resume { max_steps } => {
-            let path = job.dir.checkpoint();
-            let ck = Checkpoint::load(&path).map_err(|e| Error::Missing {
-                path: path.clone(),
-                problem: format!("resuming needs the run's checkpoint: {e}"),
-            })?;
-            let env = paper::env(&job.world, &ck.state.config.sim, ck.state.config.seed)?;
-            let mut t = Trainer::resume(ck, env)?;
-            if let Some(m) = max_steps {
-                t.set_max_steps(*m);
-            }
-            t
-        }
+/// Locks the job's directory and builds its trainer. A fresh run (or one from `--init`)
+/// removes the files of any earlier run in the directory and writes its record; a resumed
+/// run checks the record against the job (see [`Resume`]).
+pub fn prepare(job: TrainJob) -> Result<Prepared> {
+    let lock = RunLock::acquire(&job.dir)?;
+    let (trainer, record, good) = match &job.start {
+        Start::Resume(r) => resume(&job, r)?,
         Start::Fresh | Start::Init(_) => {
-            let init = match &job.start {
-                Start::Init(m) => Some((**m).clone()),
-                _ => None,
+            for f in job.dir.files() {
+                match std::fs::remove_file(&f) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(Error::Io { path: f, source: e });
+                    }
+                    _ => {}
+                }
+            }
+            let (init, start) = match &job.start {
+                Start::Init(m) => (Some((**m).clone()), "init"),
+                _ => (None, "fresh"),
             };
+            let record = RunRecord::new(&job.world, &job.config, start)?;
             let env = paper::env(&job.world, &job.config.sim, job.config.seed)?;
-            Trainer::new(job.config.clone(), env, init)?
+            let t = Trainer::new(job.config.clone(), env, init)?;
+            record.save(&job.dir.record())?;
+            (t, record, None)
         }
+    };
+    Ok(Prepared {
+        job,
+        trainer,
+        lock,
+        record,
+        good,
     })
 }
 
-/// Runs `trainer` (built by [`trainer`] from `job`) to its end, writing checkpoints and then
-/// the policy file into the job's directory, and runs the final deterministic test.
-pub fn run(
-    job: TrainJob,
-    mut trainer: Trainer<sim2d::Env>,
-    observer: &mut dyn Observer,
-) -> Result<RunOutput> {
-    let dir = job.dir.dir();
-    std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+/// The trainer, record and good checkpoint of a resumed run.
+#[allow(clippy::type_complexity)]
+fn resume(
+    job: &TrainJob,
+    r: &Resume,
+) -> Result<(Trainer<sim2d::Env>, RunRecord, Option<(PathBuf, u64)>)> {
+    let dir = &job.dir;
+    let mut record = RunRecord::load(&dir.record())?;
+    let load = |path: &PathBuf| {
+        Checkpoint::load(path).map_err(|e| Error::Missing {
+            path: path.clone(),
+            problem: format!("resuming needs the run's checkpoint: {e}"),
+        })
+    };
+    let good_path = dir.good_checkpoint();
+    let good = good_path.exists().then(|| load(&good_path)).transpose()?;
+    let latest = load(&dir.checkpoint());
+    let ck = match (latest, &good) {
+        (Ok(ck), _) if ck.health().is_ok() => ck,
+        (_, Some(g)) => g.clone(),
+        (Ok(ck), None) => {
+            let e = ck.health().unwrap_err();
+            return Err(Error::BadRunRecord {
+                path: dir.checkpoint(),
+                message: format!("the checkpoint is not healthy ({e}) and there is no good one"),
+            });
+        }
+        (Err(e), None) => return Err(e),
+    };
+    let good = good.map(|g| (good_path, g.state.step));
+    // The run's settings are those of the checkpoint resumed (fresh runs clear the directory,
+    // so every checkpoint in it is this run's); the world is the record's.
+    let base = &ck.state.config;
+    let mut wanted = r.config.clone().unwrap_or_else(|| base.clone());
+    if let Some(seed) = r.seed {
+        wanted.seed = seed;
+    }
+    wanted.max_steps = r.max_steps.unwrap_or(base.max_steps);
+    let world_hash = content_hash(&job.world)?;
+    let mut differences = Vec::new();
+    if world_hash != record.world_hash {
+        differences.push((
+            "world".to_string(),
+            format!("{} ({})", record.world.display(), record.world_hash),
+            format!("{} ({world_hash})", job.world.display()),
+        ));
+    }
+    differences.extend(config_differences(base, &wanted));
+    let step = ck.state.step;
+    // Changes made after this checkpoint (by a resumed run that stopped before its next
+    // checkpoint) never reached it.
+    record.changes.retain(|c| c.step < step);
+    let ck = if differences.is_empty() {
+        ck
+    } else if r.allow_changes {
+        record.changes.extend(
+            differences
+                .into_iter()
+                .map(|(field, old, new)| SettingChange {
+                    step,
+                    field,
+                    old,
+                    new,
+                }),
+        );
+        record.world = job.world.clone();
+        record.world_hash = world_hash;
+        record.seed = wanted.seed;
+        record.profile = wanted.sim.profile.name().into();
+        ck.with_config(wanted.clone())?
+    } else {
+        return Err(Error::ResumeMismatch {
+            record: dir.record(),
+            differences,
+        });
+    };
+    let cfg = &ck.state.config;
+    let env = paper::env(&job.world, &cfg.sim, cfg.seed)?;
+    let mut t = Trainer::resume(ck, env)?;
+    t.set_max_steps(wanted.max_steps);
+    record.config = t.config().clone();
+    record.save(&dir.record())?;
+    Ok((t, record, good))
+}
+
+/// Runs a prepared run to its end, writing checkpoints and then the policy file into the
+/// job's directory, and runs the final deterministic test.
+pub fn run(prepared: Prepared, observer: &mut dyn Observer) -> Result<RunOutput> {
+    let Prepared {
+        job,
+        mut trainer,
+        lock,
+        record,
+        good,
+    } = prepared;
     let mut obs = Checkpointing {
         inner: observer,
-        path: job.dir.checkpoint(),
-        wrote: false,
+        dir: &job.dir,
+        good,
     };
     let start = Instant::now();
-    let finish = trainer.run(&mut obs).map_err(|source| Error::Training {
+    let finish = trainer.run(&mut obs);
+    let good = obs.good.take().filter(|(p, _)| p.exists());
+    let finish = finish.map_err(|source| Error::Training {
         world: job.world.clone(),
-        checkpoint: (obs.wrote || matches!(job.start, Start::Resume { .. }))
-            .then(|| job.dir.checkpoint()),
+        good_checkpoint: good,
         source: Box::new(source),
     })?;
     let wall_s = start.elapsed().as_secs_f64();
@@ -171,11 +318,12 @@ pub fn run(
     };
     let episodes = trainer.episodes().to_vec();
     let tests = trainer.tests().to_vec();
-    let provenance = Provenance::trained(
+    let mut provenance = Provenance::trained(
         job.world.display().to_string(),
         trainer.step(),
         config.clone(),
     );
+    provenance.changes = record.changes;
     PolicyFile {
         model: trainer.into_model(),
         provenance,
@@ -188,28 +336,28 @@ pub fn run(
         episodes,
         tests,
         final_test,
+        lock: Arc::new(lock),
     })
 }
 
-/// Trains `job` to its end: [`trainer`] then [`run`].
+/// Trains `job` to its end: [`prepare`] then [`run`].
 pub fn train(job: TrainJob, observer: &mut dyn Observer) -> Result<RunOutput> {
-    let t = trainer(&job)?;
-    run(job, t, observer)
+    run(prepare(job)?, observer)
 }
 
 /// Trains every job side by side (one run per rayon thread; each run is single-threaded, so
 /// its files are the same bytes whatever the thread count). `observe` makes each job's
-/// observer once its trainer is built; results come back in job order, each with its observer.
+/// observer once its run is prepared; results come back in job order, each with its observer.
 pub fn train_many<O, F>(jobs: Vec<TrainJob>, observe: F) -> Vec<Result<(RunOutput, O)>>
 where
     O: Observer + Send,
-    F: Fn(&TrainJob, &Trainer<sim2d::Env>) -> O + Sync,
+    F: Fn(&Prepared) -> O + Sync,
 {
     jobs.into_par_iter()
         .map(|job| {
-            let t = trainer(&job)?;
-            let mut o = observe(&job, &t);
-            let out = run(job, t, &mut o)?;
+            let p = prepare(job)?;
+            let mut o = observe(&p);
+            let out = run(p, &mut o)?;
             Ok((out, o))
         })
         .collect()
