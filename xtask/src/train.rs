@@ -193,7 +193,7 @@ pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
     let mut outs = Vec::new();
     for r in lab::train_many(jobs, |p| {
         for f in p.lock().removed() {
-            let _ = bars.println(format!("removed a stale temporary file {}", f.display()));
+            bars.suspend(|| eprintln!("removed a stale temporary file {}", f.display()));
         }
         BarObserver::new(&bars, p)
     }) {

@@ -621,7 +621,7 @@ impl<E: Resumable + Clone> Trainer<E> {
             };
             let order = st.model.model_order();
             let runaway = weight_runaway(&st.model).or_else(|| {
-                (order > self.order_bound && order as u64 > (t + 1) / 2).then_some(
+                (order > self.order_bound && 2 * order as u64 > t + 1).then_some(
                     Divergence::ModelOrder {
                         order,
                         steps: t + 1,

@@ -63,7 +63,7 @@ fn a_model_order_that_keeps_every_sample_is_divergence() {
             reason: Divergence::ModelOrder { order, bound, .. },
         }) => {
             assert_eq!(bound, 300);
-            assert!(order > bound && order as u64 > (step + 1) / 2);
+            assert!(order > bound && 2 * order as u64 > step + 1);
             assert!(step < 1_000, "step {step}");
         }
         other => panic!("expected a runaway model order, got {other:?}"),

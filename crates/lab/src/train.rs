@@ -17,6 +17,8 @@ use crate::ownership::{RunLock, RunRecord, config_differences, content_hash};
 use crate::paper;
 
 /// How a run starts.
+// One value per run: its size does not matter, and an unboxed `Resume` reads better.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Start {
     /// From zero.
