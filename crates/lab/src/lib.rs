@@ -9,8 +9,9 @@
 //!   `compose`, switching or the run-time mixture) and tested in every world ([`Table2`]).
 //! - [`paper`]: the paper's worlds, its Table I and II, and the test [`Protocol`].
 //! - [`report`]: Table I, Table II and per-run metrics as Markdown and CSV text; [`plot`] and
-//!   [`atoms`]: SVG pictures as text. This crate never prints and writes only policy files and
-//!   checkpoints; the caller writes the text where the layout says.
+//!   [`atoms`]: SVG pictures as text. This crate never prints and writes only policy files,
+//!   checkpoints and a run directory's `run.toml` and `run.lock`; the caller writes the text
+//!   where the layout says.
 //! - [`figures`]: the data behind the paper's Fig. 3.
 #![warn(missing_docs)]
 

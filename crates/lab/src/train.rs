@@ -169,6 +169,14 @@ pub fn prepare(job: TrainJob) -> Result<Prepared> {
     let (trainer, record, good) = match &job.start {
         Start::Resume(r) => resume(&job, r)?,
         Start::Fresh | Start::Init(_) => {
+            let (init, start) = match &job.start {
+                Start::Init(m) => (Some((**m).clone()), "init"),
+                _ => (None, "fresh"),
+            };
+            let record = RunRecord::new(&job.world, &job.config, start)?;
+            let env = paper::env(&job.world, &job.config.sim, job.config.seed)?;
+            let t = Trainer::new(job.config.clone(), env, init)?;
+            // Only a run that can start replaces the earlier run's files.
             for f in job.dir.files() {
                 match std::fs::remove_file(&f) {
                     Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
@@ -177,13 +185,6 @@ pub fn prepare(job: TrainJob) -> Result<Prepared> {
                     _ => {}
                 }
             }
-            let (init, start) = match &job.start {
-                Start::Init(m) => (Some((**m).clone()), "init"),
-                _ => (None, "fresh"),
-            };
-            let record = RunRecord::new(&job.world, &job.config, start)?;
-            let env = paper::env(&job.world, &job.config.sim, job.config.seed)?;
-            let t = Trainer::new(job.config.clone(), env, init)?;
             record.save(&job.dir.record())?;
             (t, record, None)
         }

@@ -159,6 +159,21 @@ fn a_fresh_run_replaces_every_file_of_an_earlier_run() {
         assert!(!f.exists(), "{} survived", f.display());
     }
     assert!(dir.record().exists());
+    // A run that cannot start (no such world) leaves the earlier run's files alone.
+    lab::train(
+        job(&round(), &d, config(1_000), Start::Fresh),
+        &mut knaf::Silent,
+    )
+    .unwrap();
+    let missing = d.join("no-such-world.toml");
+    assert!(
+        lab::train(
+            job(&missing, &d, config(1_000), Start::Fresh),
+            &mut knaf::Silent
+        )
+        .is_err()
+    );
+    assert!(dir.policy().exists() && dir.checkpoint().exists());
 }
 
 #[test]
