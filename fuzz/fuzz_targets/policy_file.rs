@@ -1,0 +1,16 @@
+#![no_main]
+//! Policy files through `PolicyFile::load`, as `eval`, `compose` and `--init` read them.
+mod common;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let path = common::scratch("policy.knaf");
+    let bytes = common::file_bytes(data, knaf::POLICY_KIND, knaf::POLICY_VERSION);
+    std::fs::write(&path, bytes).expect("scratch file");
+    if let Ok(p) = knaf::PolicyFile::load(&path) {
+        // Whatever loads must be usable.
+        let s = vec![0.5; p.model.state_dim()];
+        let _ = p.model.value(&s);
+        let _ = p.model.expansion().removal_costs();
+    }
+});
