@@ -4,9 +4,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, count, num};
 use crate::model::{PiUpdate, Rates};
-use crate::schedule::Schedule;
+use crate::schedule::{Domain, Schedule};
 use crate::sim::SimSettings;
 
 /// The hyper-parameters of a KNAF training run.
@@ -19,26 +19,30 @@ use crate::sim::SimSettings;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
-    /// Gaussian bandwidth sigma per state dimension (one value: the same for all). Default 0.75.
+    /// Gaussian bandwidth sigma per state dimension (one value: the same for all), each in
+    /// [`BANDWIDTH_RANGE`]. Default 0.75.
     pub bandwidth: Vec<f64>,
-    /// Discount. Default 0.99.
+    /// Discount, in [0, 1). Default 0.99.
     pub gamma: f64,
-    /// Hilbert-norm regulariser (shrink (1 - lambda) per step). Default 1e-6.
+    /// Hilbert-norm regulariser (shrink (1 - lambda) per step), in [0, 1). Default 1e-6.
     pub lambda: f64,
-    /// L(s) = L_raw(s) + l0 I. Default 0.3; the paper's is 0.01.
+    /// L(s) = L_raw(s) + l0 I, finite and > 0 (at 0, L and so pi never move). Default 0.3; the
+    /// paper's is 0.01.
     pub l0: f64,
     /// How pi is updated at the action bounds: `"anti-windup"` (the default) or `"paper"`
     /// (the paper's update exactly); see [`PiUpdate`].
     pub pi_update: PiUpdate,
-    /// V step size. Default 0.25.
+    /// V step size, finite and >= 0 at every step. Default 0.25.
     pub alpha: Schedule,
-    /// pi step size. Default 0.25.
+    /// pi step size, finite and >= 0 at every step. Default 0.25.
     pub beta: Schedule,
-    /// L step size. Default 0.001.
+    /// L step size, finite and >= 0 at every step. Default 0.001.
     pub zeta: Schedule,
-    /// KOMP budget for [V, pi, L]. Default 3.0.
+    /// KOMP budget for [V, pi, L], finite and > 0 at every step (at 0 every sample is kept and
+    /// the model order grows with the step count). Default 3.0.
     pub eps: Schedule,
-    /// Standard deviation of the Gaussian exploration noise added to pi(s). Default 0.2.
+    /// Standard deviation of the Gaussian exploration noise added to pi(s), finite and >= 0 at
+    /// every step. Default 0.2.
     pub noise: Schedule,
     /// Correlation rho in [0, 1) of the exploration noise from one step to the next: the noise
     /// is the AR(1) process n_t = rho n_(t-1) + sqrt(1 - rho^2) z_t (z_t standard normal, n
@@ -46,24 +50,26 @@ pub struct TrainConfig {
     /// for about 1 / (1 - rho) steps (the Ornstein-Uhlenbeck exploration of NAF and DDPG).
     /// Default 0.9; 0 is white noise, the paper's a = pi(s) + N(0, noise^2) exactly.
     pub noise_correlation: f64,
-    /// Tolerance of the learned density rho (see `Density`). Default 0.7.
+    /// Tolerance of the learned density rho (see `Density`), in (0, 1]. Default 0.7.
     pub density_tolerance: f64,
-    /// Step cap. Default 700,000.
+    /// Step cap (any value; 0 runs no step). Default 700,000.
     pub max_steps: u64,
-    /// Steps between periodic deterministic tests. Default 10,000.
+    /// Steps between periodic deterministic tests, >= 1. Default 10,000.
     pub test_interval: u64,
-    /// Steps of each test (the paper's protocol: 1,000).
+    /// Steps of each test, in [1, [`MAX_TEST_STEPS`]] (the paper's protocol: 1,000).
     pub test_steps: u64,
     /// Stop after this many consecutive perfect tests (reward = test_steps). Default 3; 0 never
     /// stops early.
     pub tests_to_pass: u32,
-    /// Steps between checkpoints. Default 50,000.
+    /// Steps between checkpoints, >= 1. Default 50,000.
     pub checkpoint_interval: u64,
-    /// Window (in steps) of the Bellman-error average. Default 1,000.
+    /// Window (in steps) of the Bellman-error average, in [1, [`MAX_BELLMAN_WINDOW`]]. Default
+    /// 1,000.
     pub bellman_window: u64,
     /// Seed of the run. Default 0.
     pub seed: u64,
-    /// How the simulator is built (the `[sim]` table). Default: the paper's robot task.
+    /// How the simulator is built (the `[sim]` table; domains in [`SimSettings`]). Default: the
+    /// paper's robot task.
     pub sim: SimSettings,
 }
 
@@ -112,6 +118,11 @@ impl TrainConfig {
     }
 
     /// Reads a TOML config file; missing keys take their defaults, unknown keys are errors.
+    ///
+    /// # Errors
+    /// [`Error::Io`] if unreadable; [`Error::ConfigFile`] naming the file for bad TOML, an
+    /// unknown key, or a value outside its domain (then with the field's dotted path, as
+    /// [`TrainConfig::validate`]: `cfg.toml: alpha.floor: must be finite and >= 0, got NaN`).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
@@ -123,7 +134,10 @@ impl TrainConfig {
         })?;
         cfg.validate().map_err(|e| Error::ConfigFile {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: match e {
+                Error::ConfigValue { field, message } => format!("{field}: {message}"),
+                e => e.to_string(),
+            },
         })?;
         Ok(cfg)
     }
@@ -133,58 +147,71 @@ impl TrainConfig {
         toml::to_string(self).expect("a config always serialises")
     }
 
-    /// Checks every value.
+    /// Checks every value against its domain (listed on each field), so a config built in code
+    /// gets the same checks as one loaded from a file. [`TrainConfig::load`] and
+    /// [`crate::Trainer`] call it.
+    ///
+    /// # Errors
+    /// [`Error::ConfigValue`] naming the first field out of its domain by its dotted path
+    /// (`alpha.floor`, `sim.range_noise`, `bandwidth[0]`), with the domain and the value.
     pub fn validate(&self) -> Result<()> {
-        let bad = |what, message: String| Err(Error::Config { what, message });
-        if self.bandwidth.is_empty() || self.bandwidth.iter().any(|s| !(s.is_finite() && *s > 0.0))
-        {
-            return bad(
-                "bandwidth",
-                format!("need finite values > 0, got {:?}", self.bandwidth),
-            );
+        if self.bandwidth.is_empty() {
+            return Err(invalid("bandwidth", "needs at least one value".into()));
         }
-        if !(0.0..1.0).contains(&self.gamma) {
-            return bad("gamma", format!("must be in [0, 1), got {}", self.gamma));
+        for (i, &s) in self.bandwidth.iter().enumerate() {
+            let [lo, hi] = BANDWIDTH_RANGE;
+            if !(lo..=hi).contains(&s) {
+                return Err(invalid(
+                    format!("bandwidth[{i}]"),
+                    format!(
+                        "must be in [{}, {}] (outside it the kernel is 0 or 1 at every pair of \
+                         states), got {}",
+                        num(lo),
+                        num(hi),
+                        num(s)
+                    ),
+                ));
+            }
         }
-        if !(0.0..1.0).contains(&self.lambda) {
-            return bad("lambda", format!("must be in [0, 1), got {}", self.lambda));
+        unit_interval("gamma", self.gamma)?;
+        unit_interval("lambda", self.lambda)?;
+        if !(self.l0.is_finite() && self.l0 > 0.0) {
+            return Err(invalid(
+                "l0",
+                format!("must be finite and > 0, got {}", num(self.l0)),
+            ));
         }
-        if !self.l0.is_finite() {
-            return bad("l0", format!("must be finite, got {}", self.l0));
-        }
-        for (what, s) in [
-            ("alpha", &self.alpha),
-            ("beta", &self.beta),
-            ("zeta", &self.zeta),
-            ("eps", &self.eps),
-            ("noise", &self.noise),
+        for (field, s, domain) in [
+            ("alpha", &self.alpha, Domain::NonNegative),
+            ("beta", &self.beta, Domain::NonNegative),
+            ("zeta", &self.zeta, Domain::NonNegative),
+            ("eps", &self.eps, Domain::Positive),
+            ("noise", &self.noise, Domain::NonNegative),
         ] {
-            s.validate(what)?;
+            s.validate(field, domain)?;
         }
-        if !(0.0..1.0).contains(&self.noise_correlation) {
-            return bad(
-                "noise_correlation",
-                format!("must be in [0, 1), got {}", self.noise_correlation),
-            );
-        }
-        if self.test_steps == 0
-            || self.test_interval == 0
-            || self.bellman_window == 0
-            || self.checkpoint_interval == 0
-        {
-            return bad(
-                "intervals",
-                "test_steps, test_interval, bellman_window and checkpoint_interval must be > 0"
-                    .into(),
-            );
-        }
+        unit_interval("noise_correlation", self.noise_correlation)?;
         if !(self.density_tolerance > 0.0 && self.density_tolerance <= 1.0) {
-            return bad(
+            return Err(invalid(
                 "density_tolerance",
-                format!("must be in (0, 1], got {}", self.density_tolerance),
-            );
+                format!("must be in (0, 1], got {}", num(self.density_tolerance)),
+            ));
         }
-        Ok(())
+        steps("test_interval", self.test_interval, u64::MAX, "")?;
+        steps(
+            "test_steps",
+            self.test_steps,
+            MAX_TEST_STEPS,
+            " (every periodic test runs this many steps)",
+        )?;
+        steps("checkpoint_interval", self.checkpoint_interval, u64::MAX, "")?;
+        steps(
+            "bellman_window",
+            self.bellman_window,
+            MAX_BELLMAN_WINDOW,
+            " (the window is kept in memory, 8 bytes a step)",
+        )?;
+        self.sim.validate()
     }
 
     /// The bandwidths for a state of dimension `p` (a single value is repeated).
@@ -211,6 +238,46 @@ impl TrainConfig {
             eps: self.eps.at(t),
             pi_update: self.pi_update,
         }
+    }
+}
+
+/// The domain of every `bandwidth` entry, `[lo, hi]`.
+pub const BANDWIDTH_RANGE: [f64; 2] = [1e-6, 1e6];
+
+/// The largest `test_steps`: a periodic test runs this many steps at every `test_interval`.
+pub const MAX_TEST_STEPS: u64 = 100_000_000;
+
+/// The largest `bellman_window`: the trainer keeps the window in memory (8 bytes a step, so
+/// at most 8 MB).
+pub const MAX_BELLMAN_WINDOW: u64 = 1_000_000;
+
+fn invalid(field: impl Into<String>, message: String) -> Error {
+    Error::ConfigValue {
+        field: field.into(),
+        message,
+    }
+}
+
+/// Checks `v` is in [0, 1).
+fn unit_interval(field: &str, v: f64) -> Result<()> {
+    if (0.0..1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must be in [0, 1), got {}", num(v))))
+    }
+}
+
+/// Checks a step count is in [1, max]; `why` explains the upper bound.
+fn steps(field: &str, v: u64, max: u64, why: &str) -> Result<()> {
+    if (1..=max).contains(&v) {
+        Ok(())
+    } else if max == u64::MAX {
+        Err(invalid(field, format!("must be >= 1, got {v}")))
+    } else {
+        Err(invalid(
+            field,
+            format!("must be in [1, {}]{why}, got {}", count(max), count(v)),
+        ))
     }
 }
 

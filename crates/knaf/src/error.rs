@@ -14,7 +14,17 @@ pub enum Error {
         /// Why.
         message: String,
     },
-    /// A config file could not be parsed.
+    /// A [`crate::TrainConfig`] value is outside its domain (raised by
+    /// [`crate::TrainConfig::validate`] and [`crate::TrainConfig::load`]).
+    #[error("config: {field}: {message}")]
+    ConfigValue {
+        /// The field's dotted path as in the config file: `eps`, `alpha.floor`,
+        /// `sim.range_noise`, `bandwidth[0]`.
+        field: String,
+        /// The domain and the value found, e.g. `must be finite and > 0, got -1`.
+        message: String,
+    },
+    /// A config file could not be parsed, or a value in it is outside its domain.
     #[error("{path}: {message}")]
     ConfigFile {
         /// The file.
@@ -76,3 +86,24 @@ pub enum Error {
 
 /// The crate's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A number for an error message: plain (`0.9`, `1000`) when that is short, scientific
+/// (`1e-200`, `1e18`) when plain notation would be long, so no message prints hundreds of
+/// digits.
+pub(crate) fn num(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// [`num`] for a count.
+pub(crate) fn count(v: u64) -> String {
+    if v < 10_000_000 {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}

@@ -47,7 +47,7 @@ pub use model::{Knaf, KnafBuilder, PiUpdate, Rates, UpdateInfo, outputs_for};
 pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
 };
-pub use schedule::{Schedule, Shape};
+pub use schedule::{Domain, Schedule, Shape};
 pub use sim::SimSettings;
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, count, num};
 
 /// A value that may change with the training step t.
 ///
@@ -91,50 +91,121 @@ impl Schedule {
         }
     }
 
-    /// Checks the schedule's parameters; `what` names it in the error.
-    pub fn validate(&self, what: &'static str) -> Result<()> {
-        let bad = |message: String| Err(Error::Config { what, message });
-        let finite = |v: f64| v.is_finite();
+    /// Checks the schedule's parameters, and that every value it takes lies in `domain`.
+    /// `field` is the schedule's name in the config (`alpha`); errors name the parameter at
+    /// fault by its dotted path (`alpha.floor`).
+    ///
+    /// Every shape is monotone in t, so its values lie between the endpoint parameters it is
+    /// built from: `initial` and `final` (linear), `initial` and `floor` (exponential; the
+    /// floor is reached once `initial * decay^t` falls below it, or the value underflows), and
+    /// `initial` and the limit 0 (power; for a positive domain the value at t = `u64::MAX` must
+    /// not have underflowed to 0).
+    ///
+    /// # Errors
+    /// [`Error::ConfigValue`] naming the field.
+    pub fn validate(&self, field: &str, domain: Domain) -> Result<()> {
+        let bad = |sub: &str, message: String| {
+            Err(Error::ConfigValue {
+                field: if sub.is_empty() {
+                    field.to_owned()
+                } else {
+                    format!("{field}.{sub}")
+                },
+                message,
+            })
+        };
+        let value = |sub: &str, v: f64| {
+            if domain.contains(v) {
+                Ok(())
+            } else {
+                bad(sub, format!("must be {}, got {}", domain.describe(), num(v)))
+            }
+        };
         match *self {
-            Schedule::Constant(v) if !finite(v) => bad(format!("must be finite, got {v}")),
+            Schedule::Constant(v) => value("", v),
             Schedule::Shaped(Shape::Linear {
                 initial,
                 final_value,
                 start,
                 stop,
             }) => {
-                if !(finite(initial) && finite(final_value)) {
-                    bad("linear: values must be finite".into())
-                } else if stop <= start {
-                    bad(format!(
-                        "linear: stop ({stop}) must be after start ({start})"
-                    ))
-                } else {
-                    Ok(())
+                value("initial", initial)?;
+                value("final", final_value)?;
+                if stop <= start {
+                    return bad(
+                        "stop",
+                        format!("must be after start ({}), got {}", count(start), count(stop)),
+                    );
                 }
+                Ok(())
             }
             Schedule::Shaped(Shape::Exponential {
                 initial,
                 decay,
                 floor,
             }) => {
-                let decay_ok = decay > 0.0 && decay <= 1.0;
-                if !finite(initial) || !finite(floor) || !decay_ok {
-                    bad(format!("exponential: decay must be in (0, 1], got {decay}"))
-                } else {
-                    Ok(())
+                value("initial", initial)?;
+                if !(decay > 0.0 && decay <= 1.0) {
+                    return bad("decay", format!("must be in (0, 1], got {}", num(decay)));
                 }
+                value("floor", floor)
             }
             Schedule::Shaped(Shape::Power { initial, t0, power }) => {
-                let t0_ok = t0 > 0.0 && t0.is_finite();
-                let power_ok = power >= 0.0;
-                if !finite(initial) || !t0_ok || !power_ok {
-                    bad("power: need finite initial, t0 > 0 and power >= 0".into())
-                } else {
-                    Ok(())
+                value("initial", initial)?;
+                if !(t0.is_finite() && t0 > 0.0) {
+                    return bad("t0", format!("must be finite and > 0, got {}", num(t0)));
                 }
+                if !(power.is_finite() && power >= 0.0) {
+                    return bad("power", format!("must be finite and >= 0, got {}", num(power)));
+                }
+                let last = self.at(u64::MAX);
+                if !domain.contains(last) {
+                    return bad(
+                        "",
+                        format!(
+                            "must be {} at every step, but falls to {} (raise t0 or lower power)",
+                            domain.describe(),
+                            num(last)
+                        ),
+                    );
+                }
+                Ok(())
             }
-            Schedule::Constant(_) => Ok(()),
+        }
+    }
+}
+
+/// The values a [`Schedule`] may take (see [`Schedule::validate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Domain {
+    /// Any finite number.
+    Finite,
+    /// Finite and >= 0 (step sizes, noise).
+    NonNegative,
+    /// Finite and > 0 (the KOMP budget).
+    Positive,
+}
+
+impl Domain {
+    /// Whether `v` lies in the domain (NaN never does).
+    #[must_use]
+    pub fn contains(self, v: f64) -> bool {
+        v.is_finite()
+            && match self {
+                Domain::Finite => true,
+                Domain::NonNegative => v >= 0.0,
+                Domain::Positive => v > 0.0,
+            }
+    }
+
+    /// The domain in words, for messages: `finite and > 0`.
+    #[must_use]
+    pub fn describe(self) -> &'static str {
+        match self {
+            Domain::Finite => "finite",
+            Domain::NonNegative => "finite and >= 0",
+            Domain::Positive => "finite and > 0",
         }
     }
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use sim2d::{CrashRule, SensorProfile};
 
-use crate::error::Result;
+use crate::error::{Error, Result, num};
 
 /// The simulator settings of a run. Defaults: the paper's robot task.
 ///
@@ -28,18 +28,18 @@ use crate::error::Result;
 pub struct SimSettings {
     /// Sensor profile. Default [`SensorProfile::Paper`].
     pub profile: SensorProfile,
-    /// Crash rule and distance. Default [`CrashRule::Clearance`] at 0.2 m.
+    /// Crash rule and distance (finite and > 0). Default [`CrashRule::Clearance`] at 0.2 m.
     pub crash: CrashRule,
-    /// Forward speed, m/s. Default 0.15.
+    /// Forward speed, m/s, finite and >= 0. Default 0.15.
     pub speed: f64,
-    /// Largest turn rate, rad/s. Default 0.3.
+    /// Largest turn rate, rad/s, finite and > 0. Default 0.3.
     pub max_turn_rate: f64,
-    /// Step length, s. Default 0.1.
+    /// Step length, s, finite and > 0. Default 0.1.
     pub dt: f64,
-    /// Standard deviation of Gaussian range noise, m. Default 0 (none).
+    /// Standard deviation of Gaussian range noise, m, finite and >= 0. Default 0 (none).
     pub range_noise: f64,
     /// The lidar's longest range, m: farther obstacles and misses read this (a real 2-D lidar
-    /// saturates at a few metres). Default 20.
+    /// saturates at a few metres); finite and > 0. Default 20.
     pub max_range: f64,
     /// Where a reset puts the robot: the world's spawn (default) or a random pose of its
     /// `[spawn_region]` (randomised resets, for training across a world).
@@ -62,8 +62,46 @@ impl Default for SimSettings {
 }
 
 impl SimSettings {
+    /// Checks every value against its domain (listed on each field).
+    ///
+    /// # Errors
+    /// [`Error::ConfigValue`] naming the field by its path in a config file
+    /// (`sim.range_noise`, `sim.crash.distance`).
+    pub fn validate(&self) -> Result<()> {
+        self.params(0).map(drop)
+    }
+
+    fn check_fields(&self) -> Result<()> {
+        let check = |field: &str, v: f64, zero_ok: bool| {
+            let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
+            if ok {
+                Ok(())
+            } else {
+                Err(Error::ConfigValue {
+                    field: format!("sim.{field}"),
+                    message: format!(
+                        "must be finite and {} 0, got {}",
+                        if zero_ok { ">=" } else { ">" },
+                        num(v)
+                    ),
+                })
+            }
+        };
+        check("speed", self.speed, true)?;
+        check("max_turn_rate", self.max_turn_rate, false)?;
+        check("dt", self.dt, false)?;
+        check("range_noise", self.range_noise, true)?;
+        check("max_range", self.max_range, false)?;
+        check("crash.distance", self.crash.distance(), false)
+    }
+
     /// The environment parameters; `seed` seeds resets and range noise.
+    ///
+    /// # Errors
+    /// [`Error::ConfigValue`] for a value out of its domain (see [`SimSettings::validate`]),
+    /// [`Error::Sim`] for what the simulator rejects.
     pub fn params(&self, seed: u64) -> Result<sim2d::EnvParams> {
+        self.check_fields()?;
         let mut b = sim2d::EnvParams::builder()
             .profile(self.profile)
             .crash(self.crash)

@@ -690,13 +690,17 @@ fn the_sim_table_names_sim2d_profiles_and_crash_rules() {
     std::fs::write(&p, "[sim]\ncrash = \"scan\"\ncrash_distance = 0.2\n").unwrap();
     let e = TrainConfig::load(&p).unwrap_err().to_string();
     assert!(e.contains("sim.toml") && e.contains("crash"), "{e}");
-    // A bad distance is an error when the environment is built.
+    // A bad distance is an error when the config is loaded (and when the environment is
+    // built from settings made in code).
     std::fs::write(
         &p,
         "[sim]\ncrash = { rule = \"clearance\", distance = -1.0 }\n",
     )
     .unwrap();
-    let c = TrainConfig::load(&p).unwrap();
+    let e = TrainConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("sim.crash.distance"), "{e}");
+    let mut c = TrainConfig::default();
+    c.sim.crash = sim2d::CrashRule::Clearance { distance: -1.0 };
     assert!(c.sim.params(0).is_err());
 }
 
