@@ -125,6 +125,7 @@ fn bench(
             .title(&title)
             .trajectory(&poses)
             .crashes(&r.crash_indices)
+            .breaks(&r.breaks)
             .write(pictures.join(format!("worst-{}.svg", e.name.replace(['/', '\\'], "-"))))?;
     }
     println!("{md}");

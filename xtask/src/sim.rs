@@ -105,7 +105,7 @@ pub fn parse_crash_rule(s: &str) -> Result<CrashRule, String> {
 /// `cargo xtask render`.
 pub fn render(args: RenderArgs) -> Result<()> {
     let Some(policy) = &args.policy else {
-        return render_with_trajectory(&args, &[], &[]);
+        return render_with_trajectory(&args, &[], &[], &[]);
     };
     let file = knaf::PolicyFile::load(policy)?;
     let sim = file.sim_settings();
@@ -126,15 +126,17 @@ pub fn render(args: RenderArgs) -> Result<()> {
         r.crashes,
         r.steps
     );
-    render_with_trajectory(&args, &poses, &r.crash_indices)
+    render_with_trajectory(&args, &poses, &r.crash_indices, &r.breaks)
 }
 
-/// Renders `args.world` to `args.out`, with a trajectory (poses in order) and the indices of
-/// the poses where it crashed. `render` passes none; `--policy` will pass a test drive.
+/// Renders `args.world` to `args.out`, with a trajectory (poses in order), the indices of
+/// the poses where it crashed and those after which the line breaks (see
+/// `knaf::TestResult::breaks`). `render` passes none; `--policy` passes a test drive.
 pub fn render_with_trajectory(
     args: &RenderArgs,
     trajectory: &[Pose],
     crashes: &[usize],
+    breaks: &[usize],
 ) -> Result<()> {
     let world = World::load(&args.world)?;
     let title = args.title.clone().unwrap_or_else(|| {
@@ -150,7 +152,8 @@ pub fn render_with_trajectory(
         .scale(args.scale)
         .title(title)
         .trajectory(trajectory)
-        .crashes(crashes);
+        .crashes(crashes)
+        .breaks(breaks);
     if let Some(pose) = args.pose {
         picture = picture.lidar(pose, &lidar);
     }

@@ -101,6 +101,7 @@ pub fn write_test_drive(
         .title(title)
         .trajectory(&poses)
         .crashes(&r.crash_indices)
+        .breaks(&r.breaks)
         .write(path)?;
     Ok(())
 }

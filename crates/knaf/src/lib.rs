@@ -38,8 +38,9 @@ mod policy;
 mod schedule;
 mod sim;
 mod train;
+mod trajectory;
 
-pub use config::TrainConfig;
+pub use config::{BANDWIDTH_RANGE, MAX_BELLMAN_WINDOW, MAX_TEST_STEPS, TrainConfig};
 pub use density::Density;
 pub use env::{Environment, Transition};
 pub use error::{Error, Result};
@@ -49,6 +50,7 @@ pub use policy::{
 };
 pub use schedule::{Domain, Schedule, Shape};
 pub use sim::SimSettings;
+pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
     TestRecord, TestResult, Trainer, TrainerState, evaluate,

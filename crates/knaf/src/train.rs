@@ -10,6 +10,7 @@ use crate::config::TrainConfig;
 use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::model::Knaf;
+use crate::trajectory::Recorder;
 
 /// One finished training episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -54,15 +55,24 @@ pub struct TestResult {
     pub crashes: u64,
     /// Steps run.
     pub steps: u64,
-    /// Positions visited, if the environment reports them.
+    /// Positions visited, in order, if the environment reports them: all of them for a drive
+    /// of up to [`TRAJECTORY_POINTS`](crate::TRAJECTORY_POINTS) positions; for a longer one, every `2^k`-th (the
+    /// smallest `k` that fits) plus the marked crashes and the last position, so at most
+    /// about [`TRAJECTORY_POINTS`](crate::TRAJECTORY_POINTS) whatever the number of steps.
     pub trajectory: Vec<(f64, f64)>,
-    /// Indices into `trajectory` where a crash happened.
+    /// Indices into `trajectory` where a crash happened: every crash while there are at most
+    /// [`CRASH_MARKS`](crate::CRASH_MARKS), else every `2^k`-th crash.
     pub crash_indices: Vec<usize>,
+    /// Indices into `trajectory` after which a line through it must break: the drive was
+    /// reset (after a crash, marked or not, or a truncation) before the next kept position.
+    /// Equal to `crash_indices` for a drive with every crash marked and no truncation.
+    pub breaks: Vec<usize>,
 }
 
 /// The test protocol of the paper's authors: `steps` steps with the deterministic policy
 /// pi(s) (no noise), starting from `env.reset(Some(seed))`; on a terminal state count a crash,
-/// reset and go on.
+/// reset and go on. Memory does not grow with `steps`: the trajectory is decimated to at most
+/// about [`TRAJECTORY_POINTS`](crate::TRAJECTORY_POINTS) positions (see [`TestResult::trajectory`]).
 pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
     policy: &C,
     env: &mut E,
@@ -86,28 +96,34 @@ pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
         steps,
         trajectory: Vec::new(),
         crash_indices: Vec::new(),
+        breaks: Vec::new(),
     };
+    let mut drive = Recorder::new();
     if let Some(xy) = env.position() {
-        r.trajectory.push(xy);
+        drive.push(xy);
     }
     for _ in 0..steps {
         policy.act(&obs, &mut a);
         let t = env.step(&a, &mut obs);
         r.reward += t.reward;
         if let Some(xy) = env.position() {
-            r.trajectory.push(xy);
+            drive.push(xy);
         }
         if t.terminated || t.truncated {
             if t.terminated {
                 r.crashes += 1;
-                r.crash_indices.push(r.trajectory.len().saturating_sub(1));
             }
+            drive.cut(t.terminated);
             env.reset(None, &mut obs);
             if let Some(xy) = env.position() {
-                r.trajectory.push(xy);
+                drive.push(xy);
             }
         }
     }
+    let drive = drive.finish();
+    r.trajectory = drive.trajectory;
+    r.crash_indices = drive.crash_indices;
+    r.breaks = drive.breaks;
     Ok(r)
 }
 

@@ -69,6 +69,7 @@ pub struct Picture<'a> {
     title: Option<String>,
     trajectory: &'a [Pose],
     crashes: &'a [usize],
+    breaks: &'a [usize],
     rays: Option<Rays>,
     robot_radius: f64,
     show_spawn: bool,
@@ -84,6 +85,7 @@ impl<'a> Picture<'a> {
             title: None,
             trajectory: &[],
             crashes: &[],
+            breaks: &[],
             rays: None,
             robot_radius: 0.178,
             show_spawn: true,
@@ -128,6 +130,14 @@ impl<'a> Picture<'a> {
     /// line is broken between a crash pose and the next pose (the reset).
     pub fn crashes(mut self, indices: &'a [usize]) -> Self {
         self.crashes = indices;
+        self
+    }
+
+    /// More indices into the trajectory after which the line is broken, without a cross (a
+    /// reset the crashes do not mark: a truncated episode, or a crash left unmarked in a
+    /// decimated drive).
+    pub fn breaks(mut self, indices: &'a [usize]) -> Self {
+        self.breaks = indices;
         self
     }
 
@@ -249,7 +259,7 @@ impl<'a> Picture<'a> {
             let n = traj.len();
             let bands = 128.min(n - 1);
             let mut is_crash = vec![false; n];
-            for &c in self.crashes {
+            for &c in self.crashes.iter().chain(self.breaks) {
                 if c < n {
                     is_crash[c] = true;
                 }
@@ -522,5 +532,28 @@ mod tests {
     #[test]
     fn escape_xml() {
         assert_eq!(escape(r#"a<b>&"c""#), "a&lt;b&gt;&amp;&quot;c&quot;");
+    }
+
+    #[test]
+    fn breaks_cut_the_line_without_a_cross() {
+        let world = World::from_toml_str(
+            "name = \"t\"\n[[circle]]\ncx = 5.0\ncy = 0.0\nr = 0.5\n",
+            "t",
+        )
+        .unwrap();
+        let path: Vec<Pose> = (0..4).map(|i| Pose::new(f64::from(i), 0.0, 0.0)).collect();
+        let moves = |svg: &str| {
+            svg.lines()
+                .filter(|l| l.contains("stroke-width") || l.starts_with("<path d=\"M"))
+                .map(|l| l.matches('M').count())
+                .sum::<usize>()
+        };
+        let crosses = |svg: &str| svg.matches("#d62728").count();
+        let plain = Picture::new(&world).trajectory(&path).to_svg();
+        let broken = Picture::new(&world).trajectory(&path).breaks(&[1]).to_svg();
+        let crashed = Picture::new(&world).trajectory(&path).crashes(&[1]).to_svg();
+        assert_eq!(moves(&broken), moves(&plain) + 1);
+        assert_eq!(crosses(&broken), crosses(&plain));
+        assert!(crosses(&crashed) > crosses(&plain));
     }
 }
