@@ -2,6 +2,17 @@
 
 use std::fmt;
 
+/// A number for an error message: plain (`0.9`) when that is short, scientific (`1e300`,
+/// `1e-200`) when plain notation would be long, so no message prints hundreds of digits.
+pub(crate) fn num(v: &f64) -> String {
+    let a = v.abs();
+    if *v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// The crate's `Result`, with [`Error`] as the default error.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
@@ -130,7 +141,7 @@ impl fmt::Display for Item {
 #[non_exhaustive]
 pub enum WorldProblem {
     /// A number is NaN or infinite.
-    #[error("{item}: {field} must be finite, got {value}")]
+    #[error("{item}: {field} must be finite, got {}", num(.value))]
     NonFinite {
         /// Where.
         item: Item,
@@ -140,7 +151,7 @@ pub enum WorldProblem {
         value: f64,
     },
     /// A size (length, thickness, radius) is zero or negative.
-    #[error("{item}: {field} must be > 0, got {value}")]
+    #[error("{item}: {field} must be > 0, got {}", num(.value))]
     NonPositive {
         /// Where.
         item: Item,
@@ -148,6 +159,43 @@ pub enum WorldProblem {
         field: &'static str,
         /// The value read or computed.
         value: f64,
+    },
+    /// A coordinate, size or angle is beyond what the simulator represents faithfully:
+    /// parry2d computes in `f32`, so coordinates and sizes are limited to
+    /// [`MAX_COORDINATE`](crate::MAX_COORDINATE) metres (where `f32` still resolves 1 mm)
+    /// and angles to [`MAX_ANGLE`](crate::MAX_ANGLE) radians.
+    #[error(
+        "{item}: {field} must be within -{} and {} {unit} (the simulator computes in f32), got {}",
+        num(.limit), num(.limit), num(.value)
+    )]
+    OutOfRange {
+        /// Where.
+        item: Item,
+        /// The field name as in the file.
+        field: &'static str,
+        /// The value read.
+        value: f64,
+        /// The largest magnitude allowed.
+        limit: f64,
+        /// `m` or `rad`.
+        unit: &'static str,
+    },
+    /// A polygon has more points than [`MAX_POLYGON_POINTS`](crate::MAX_POLYGON_POINTS), or is
+    /// not convex and has more than
+    /// [`MAX_NONCONVEX_POLYGON_POINTS`](crate::MAX_NONCONVEX_POLYGON_POINTS).
+    #[error(
+        "{item}: a {}polygon may have at most {max} points, got {count}",
+        if *.convex { "" } else { "non-convex " }
+    )]
+    TooManyPoints {
+        /// Where.
+        item: Item,
+        /// Points (in the file; for a non-convex polygon, after cleaning).
+        count: usize,
+        /// The limit.
+        max: usize,
+        /// Whether the limit is the one for any polygon (`true`) or for non-convex ones.
+        convex: bool,
     },
     /// The world has no obstacle at all.
     #[error("the world has no obstacle (add a [[box]], [[segment]], [[circle]] or [[polygon]])")]
@@ -178,7 +226,8 @@ pub enum WorldProblem {
     },
     /// The spawn pose is inside an obstacle or closer to one than the crash distance.
     #[error(
-        "spawn pose ({x}, {y}) is {clearance:.4} m from {nearest}, which is less than the crash distance {crash_distance} m"
+        "spawn pose ({}, {}) is {clearance:.4} m from {nearest}, which is less than the crash distance {} m",
+        num(.x), num(.y), num(.crash_distance)
     )]
     SpawnTooClose {
         /// Spawn x.
@@ -196,7 +245,10 @@ pub enum WorldProblem {
     #[error("spawn_region: give exactly one of `rect` or `disc`")]
     SpawnRegionShape,
     /// A range in `[spawn_region]` is empty (`xmin >= xmax`, `yaw_range` reversed).
-    #[error("spawn_region: {field} is empty: min {min} is not below max {max}")]
+    #[error(
+        "spawn_region: {field} is empty: min {} is not below max {}",
+        num(.min), num(.max)
+    )]
     EmptyRange {
         /// `x`, `y` or `yaw_range`.
         field: &'static str,
@@ -207,7 +259,8 @@ pub enum WorldProblem {
     },
     /// Rejection sampling found no pose in the spawn region that passes the crash check.
     #[error(
-        "spawn_region: no pose clear of obstacles by {crash_distance} m found in {tries} random tries"
+        "spawn_region: no pose clear of obstacles by {} m found in {tries} random tries",
+        num(.crash_distance)
     )]
     SpawnRegionBlocked {
         /// The crash distance.
@@ -228,7 +281,7 @@ pub enum WorldProblem {
 #[non_exhaustive]
 pub enum ParamProblem {
     /// A number that must be finite is not.
-    #[error("{name} must be finite, got {value}")]
+    #[error("{name} must be finite, got {}", num(.value))]
     NonFinite {
         /// The parameter.
         name: &'static str,
@@ -236,7 +289,7 @@ pub enum ParamProblem {
         value: f64,
     },
     /// A number that must be positive is not.
-    #[error("{name} must be > 0, got {value}")]
+    #[error("{name} must be > 0, got {}", num(.value))]
     NonPositive {
         /// The parameter.
         name: &'static str,
@@ -244,7 +297,7 @@ pub enum ParamProblem {
         value: f64,
     },
     /// A number that must be zero or positive is negative.
-    #[error("{name} must be >= 0, got {value}")]
+    #[error("{name} must be >= 0, got {}", num(.value))]
     Negative {
         /// The parameter.
         name: &'static str,
@@ -281,7 +334,7 @@ pub enum ParamProblem {
     #[error("interpolated scans need >= 2 rays with strictly increasing angles and >= 2 ranges")]
     Interpolation,
     /// A number is outside its allowed range.
-    #[error("{name} must be in [{min}, {max}], got {value}")]
+    #[error("{name} must be in [{}, {}], got {}", num(.min), num(.max), num(.value))]
     OutOfRange {
         /// The parameter.
         name: &'static str,

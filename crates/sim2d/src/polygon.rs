@@ -61,21 +61,12 @@ pub(crate) fn normalise(points: &[[f64; 2]], item: &Item) -> Result<Vec<[f64; 2]
     }
     // Simple: no two non-adjacent edges touch (checked before dropping collinear corners, so
     // the edge numbers match the file).
-    let n = pts.len();
-    for i in 0..n {
-        for j in i + 1..n {
-            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
-            if adjacent {
-                continue;
-            }
-            if segments_touch(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]) {
-                return Err(WorldProblem::SelfIntersecting {
-                    item: item.clone(),
-                    first: i + 1,
-                    second: j + 1,
-                });
-            }
-        }
+    if let Some((first, second)) = crossing_edges(&pts) {
+        return Err(WorldProblem::SelfIntersecting {
+            item: item.clone(),
+            first: first + 1,
+            second: second + 1,
+        });
     }
     let area = signed_area(&pts);
     // Relative test: the area against the squared extent.
@@ -91,21 +82,104 @@ pub(crate) fn normalise(points: &[[f64; 2]], item: &Item) -> Result<Vec<[f64; 2]
         pts.reverse();
     }
     // Drop collinear corners (a spike back along an edge would have failed the simple test).
-    let mut k = 0;
-    while k < pts.len() && pts.len() > 3 {
-        let n = pts.len();
-        let (a, b, c) = (pts[(k + n - 1) % n], pts[k], pts[(k + 1) % n]);
-        if cross(a, b, c).abs() <= 1e-12 * extent * extent {
-            pts.remove(k);
+    Ok(drop_collinear(&pts, 1e-12 * extent * extent))
+}
+
+/// Drops the corners `b` whose turn `cross(a, b, c)` is within `tol` of 0, in one forward pass:
+/// `a` is the last corner kept (the outline's last point for the first corner), `c` the next
+/// corner not yet examined (the first kept one for the last corner), and at least 3 corners
+/// stay. (The same result as removing such corners one at a time from the front, in linear
+/// rather than quadratic time.)
+fn drop_collinear(pts: &[[f64; 2]], tol: f64) -> Vec<[f64; 2]> {
+    let n = pts.len();
+    let mut out: Vec<[f64; 2]> = Vec::with_capacity(n);
+    for (i, &b) in pts.iter().enumerate() {
+        let remaining = out.len() + (n - i);
+        let a = out.last().copied().unwrap_or(pts[n - 1]);
+        let c = if i + 1 < n {
+            pts[i + 1]
         } else {
-            k += 1;
+            out.first().copied().unwrap_or(pts[0])
+        };
+        if remaining > 3 && cross(a, b, c).abs() <= tol {
+            continue;
+        }
+        out.push(b);
+    }
+    out
+}
+
+/// A pair `(i, j)`, `i < j`, of non-adjacent edges of the closed outline `pts` that touch
+/// (edge `k` joins point `k` to point `k + 1`), or `None` if the outline is simple.
+///
+/// Sort and sweep: the edges in order of their smallest x; an edge stays active while its x
+/// range reaches the sweep position, and each new edge is tested exactly against the active
+/// edges whose y range overlaps its own. Two edges whose x ranges overlap are always tested
+/// (the earlier one is still active when the later one arrives), so this finds a touching pair
+/// whenever [`crossing_edges_brute_force`] does. The cost is `O(n log n)` plus the pairs with
+/// overlapping bounding boxes, few for the outline of a real obstacle.
+fn crossing_edges(pts: &[[f64; 2]]) -> Option<(usize, usize)> {
+    crossing_edges_counted(pts).0
+}
+
+/// [`crossing_edges`] and the number of exact segment tests it made.
+fn crossing_edges_counted(pts: &[[f64; 2]]) -> (Option<(usize, usize)>, usize) {
+    let n = pts.len();
+    let mut tests = 0;
+    let ends = |k: usize| (pts[k], pts[(k + 1) % n]);
+    let x_range = |k: usize| {
+        let (a, b) = ends(k);
+        (a[0].min(b[0]), a[0].max(b[0]))
+    };
+    let y_range = |k: usize| {
+        let (a, b) = ends(k);
+        (a[1].min(b[1]), a[1].max(b[1]))
+    };
+    let adjacent = |i: usize, j: usize| {
+        let (i, j) = (i.min(j), i.max(j));
+        j == i + 1 || (i == 0 && j == n - 1)
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| x_range(a).0.total_cmp(&x_range(b).0).then(a.cmp(&b)));
+    let mut active: Vec<usize> = Vec::new();
+    for &e in &order {
+        let x = x_range(e).0;
+        active.retain(|&a| x_range(a).1 >= x);
+        let (lo, hi) = y_range(e);
+        let (p, q) = ends(e);
+        for &a in &active {
+            let (alo, ahi) = y_range(a);
+            if alo > hi || ahi < lo || adjacent(a, e) {
+                continue;
+            }
+            let (r, t) = ends(a);
+            tests += 1;
+            if segments_touch(r, t, p, q) {
+                return (Some((a.min(e), a.max(e))), tests);
+            }
+        }
+        active.push(e);
+    }
+    (None, tests)
+}
+
+/// The reference for [`crossing_edges`]: every pair of non-adjacent edges, in order.
+#[cfg(test)]
+fn crossing_edges_brute_force(pts: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = pts.len();
+    for i in 0..n {
+        for j in i + 1..n {
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            if !adjacent && segments_touch(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]) {
+                return Some((i, j));
+            }
         }
     }
-    Ok(pts)
+    None
 }
 
 /// `true` when every corner of a counter-clockwise outline turns left.
-fn is_convex(pts: &[[f64; 2]]) -> bool {
+pub(crate) fn is_convex(pts: &[[f64; 2]]) -> bool {
     let n = pts.len();
     (0..n).all(|i| cross(pts[i], pts[(i + 1) % n], pts[(i + 2) % n]) > 0.0)
 }
@@ -202,5 +276,107 @@ mod tests {
             normalise(&bow, &Item::Spawn),
             Err(WorldProblem::SelfIntersecting { .. })
         ));
+    }
+
+    /// The collinear-corner pass as it was written first (removing corners one at a time).
+    fn drop_collinear_one_by_one(pts: &[[f64; 2]], tol: f64) -> Vec<[f64; 2]> {
+        let mut pts = pts.to_vec();
+        let mut k = 0;
+        while k < pts.len() && pts.len() > 3 {
+            let n = pts.len();
+            let (a, b, c) = (pts[(k + n - 1) % n], pts[k], pts[(k + 1) % n]);
+            if cross(a, b, c).abs() <= tol {
+                pts.remove(k);
+            } else {
+                k += 1;
+            }
+        }
+        pts
+    }
+
+    fn circle(n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                [t.cos(), t.sin()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_large_outline_is_checked_in_near_linear_time() {
+        // The brute-force check makes n (n - 3) / 2 = 5e9 segment tests here.
+        for n in [1_000, 100_000] {
+            let (found, tests) = crossing_edges_counted(&circle(n));
+            assert_eq!(found, None);
+            assert!(tests <= 4 * n, "n = {n}: {tests} tests");
+        }
+        // A comb: long parallel teeth, every tooth's x range overlapping only its neighbours'.
+        let teeth = 20_000;
+        let mut comb = Vec::new();
+        for t in 0..teeth {
+            let x = t as f64;
+            comb.extend([[x, 0.0], [x, 10.0], [x + 0.5, 10.0], [x + 0.5, 0.0]]);
+        }
+        comb.extend([[teeth as f64, 0.0], [teeth as f64, -1.0], [0.0, -1.0]]);
+        let (found, tests) = crossing_edges_counted(&comb);
+        assert_eq!(found, None);
+        assert!(tests <= 4 * comb.len(), "comb: {tests} tests");
+        let pts = normalise(&comb, &Item::Spawn).unwrap();
+        // Only the corner at (0, 0), between two vertical edges, is collinear.
+        assert_eq!(pts.len(), comb.len() - 1);
+    }
+
+    proptest::proptest! {
+        /// On random outlines (small integer coordinates, so touching corners, overlapping
+        /// collinear edges and crossings are all common), the sweep agrees with the brute
+        /// force on whether the outline is simple, and any pair it reports touches.
+        #[test]
+        fn sweep_agrees_with_brute_force(
+            pts in proptest::collection::vec((-4i32..5, -4i32..5), 3..24),
+        ) {
+            let pts: Vec<[f64; 2]> =
+                pts.iter().map(|&(x, y)| [f64::from(x), f64::from(y)]).collect();
+            let n = pts.len();
+            let fast = crossing_edges(&pts);
+            proptest::prop_assert_eq!(fast.is_some(), crossing_edges_brute_force(&pts).is_some());
+            if let Some((i, j)) = fast {
+                proptest::prop_assert!(i < j && j != i + 1 && !(i == 0 && j == n - 1));
+                proptest::prop_assert!(segments_touch(
+                    pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]
+                ));
+            }
+        }
+
+        /// Star-shaped outlines (simple by construction) pass both checks.
+        #[test]
+        fn star_shaped_outlines_are_simple(
+            radii in proptest::collection::vec(0.1f64..10.0, 3..200),
+        ) {
+            let n = radii.len();
+            let pts: Vec<[f64; 2]> = radii
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let t = std::f64::consts::TAU * i as f64 / n as f64;
+                    [r * t.cos(), r * t.sin()]
+                })
+                .collect();
+            proptest::prop_assert_eq!(crossing_edges(&pts), None);
+            proptest::prop_assert_eq!(crossing_edges_brute_force(&pts), None);
+        }
+
+        /// The linear collinear-corner pass gives what removing corners one by one gave.
+        #[test]
+        fn collinear_pass_is_unchanged(
+            pts in proptest::collection::vec((-3i32..4, -3i32..4), 3..30),
+        ) {
+            let pts: Vec<[f64; 2]> =
+                pts.iter().map(|&(x, y)| [f64::from(x), f64::from(y)]).collect();
+            proptest::prop_assert_eq!(
+                drop_collinear(&pts, 1e-12),
+                drop_collinear_one_by_one(&pts, 1e-12)
+            );
+        }
     }
 }

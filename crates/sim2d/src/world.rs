@@ -20,6 +20,25 @@ use crate::pose::Pose;
 /// to an obstacle surface (0.178 m body radius plus about 2 cm, the upstream env's rule).
 pub const DEFAULT_CRASH_DISTANCE: f64 = 0.2;
 
+/// The largest magnitude of a coordinate or size in a world file, metres. parry2d computes in
+/// `f32`, whose spacing at 10 km is 1 mm (at 1,000 km it is 6 cm, a third of the crash
+/// distance), so farther geometry would not be simulated faithfully.
+pub const MAX_COORDINATE: f64 = 1e4;
+
+/// The largest magnitude of an angle in a world file (`yaw`, `yaw_range`), radians: about 16
+/// turns. Box headings are rotated in `f32`, whose spacing at 100 is 8e-6 rad.
+pub const MAX_ANGLE: f64 = 100.0;
+
+/// The most points a `[[polygon]]` may have. The simplicity check sorts the edges and sweeps
+/// them (`O(n log n)` for the outlines of real obstacles), so a convex outline this long loads
+/// in well under a second.
+pub const MAX_POLYGON_POINTS: usize = 100_000;
+
+/// The most points a non-convex `[[polygon]]` may have (after dropping repeated and collinear
+/// corners): cutting it into convex pieces (ear clipping) costs `O(n^2)` to `O(n^3)`, about
+/// 0.2 s at this size.
+pub const MAX_NONCONVEX_POLYGON_POINTS: usize = 2_000;
+
 /// How many random poses [`World`] validation and random resets try before giving up.
 pub const SPAWN_REGION_TRIES: usize = 10_000;
 
@@ -82,7 +101,11 @@ pub struct SpawnRegionSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disc: Option<DiscSpec>,
     /// `[min, max]` heading in radians; `[-pi, pi]` when absent.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "strict::option_pair"
+    )]
     pub yaw_range: Option<[f64; 2]>,
 }
 
@@ -176,8 +199,57 @@ pub struct PolygonSpec {
     /// Optional label used in error messages.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
-    /// Corners `[[x, y], ...]`, at least 3.
+    /// Corners `[[x, y], ...]`, at least 3 and at most [`MAX_POLYGON_POINTS`]; a point with
+    /// other than 2 coordinates is a parse error.
+    #[serde(deserialize_with = "strict::pairs")]
     pub points: Vec<[f64; 2]>,
+}
+
+/// Strict readers for `[x, y]` pairs: serde's own `[f64; 2]` reader takes the first two
+/// numbers of a longer array and silently drops the rest.
+mod strict {
+    use serde::de::{Deserialize, Deserializer, Error, SeqAccess, Visitor};
+    use std::fmt;
+
+    struct Pair([f64; 2]);
+
+    impl<'de> Deserialize<'de> for Pair {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            struct V;
+            impl<'de> Visitor<'de> for V {
+                type Value = Pair;
+                fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                    f.write_str("a pair [x, y] of two numbers")
+                }
+                fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Pair, A::Error> {
+                    let mut v = [0.0; 2];
+                    let mut n = 0;
+                    while let Some(x) = seq.next_element::<f64>()? {
+                        if n < 2 {
+                            v[n] = x;
+                        }
+                        n += 1;
+                    }
+                    if n == 2 {
+                        Ok(Pair(v))
+                    } else {
+                        Err(A::Error::custom(format!(
+                            "expected a pair [x, y] of two numbers, got {n} numbers"
+                        )))
+                    }
+                }
+            }
+            d.deserialize_seq(V)
+        }
+    }
+
+    pub fn pairs<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
+        Ok(Vec::<Pair>::deserialize(d)?.into_iter().map(|p| p.0).collect())
+    }
+
+    pub fn option_pair<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+        Ok(Option::<Pair>::deserialize(d)?.map(|p| p.0))
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -595,10 +667,44 @@ fn finite(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProb
     }
 }
 
+fn within(
+    item: &Item,
+    field: &'static str,
+    value: f64,
+    (limit, unit): (f64, &'static str),
+) -> Result<f64, WorldProblem> {
+    finite(item, field, value)?;
+    if value.abs() <= limit {
+        Ok(value)
+    } else {
+        Err(WorldProblem::OutOfRange {
+            item: item.clone(),
+            field,
+            value,
+            limit,
+            unit,
+        })
+    }
+}
+
+const METRES: (f64, &str) = (MAX_COORDINATE, "m");
+const RADIANS: (f64, &str) = (MAX_ANGLE, "rad");
+
+/// A coordinate: finite and within [`MAX_COORDINATE`].
+fn coordinate(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProblem> {
+    within(item, field, value, METRES)
+}
+
+/// An angle: finite and within [`MAX_ANGLE`].
+fn angle(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProblem> {
+    within(item, field, value, RADIANS)
+}
+
+/// A size: finite, > 0 and at most [`MAX_COORDINATE`].
 fn positive(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProblem> {
     finite(item, field, value)?;
     if value > 0.0 {
-        Ok(value)
+        within(item, field, value, METRES)
     } else {
         Err(WorldProblem::NonPositive {
             item: item.clone(),
@@ -621,9 +727,9 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     let spawn = match spec.spawn {
         None => Pose::default(),
         Some(p) => Pose::new(
-            finite(&Item::Spawn, "x", p.x)?,
-            finite(&Item::Spawn, "y", p.y)?,
-            finite(&Item::Spawn, "yaw", p.yaw)?,
+            coordinate(&Item::Spawn, "x", p.x)?,
+            coordinate(&Item::Spawn, "y", p.y)?,
+            angle(&Item::Spawn, "yaw", p.yaw)?,
         ),
     };
     let spawn_region = spec.spawn_region.map(spawn_region).transpose()?;
@@ -640,9 +746,9 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     for (i, b) in spec.boxes.iter().enumerate() {
         let oid = id(ObstacleKind::Box, i, &b.name);
         let item = Item::Obstacle(oid.clone());
-        let cx = finite(&item, "cx", b.cx)?;
-        let cy = finite(&item, "cy", b.cy)?;
-        let yaw = finite(&item, "yaw", b.yaw)?;
+        let cx = coordinate(&item, "cx", b.cx)?;
+        let cy = coordinate(&item, "cy", b.cy)?;
+        let yaw = angle(&item, "yaw", b.yaw)?;
         let length = positive(&item, "length", b.length)?;
         let thickness = positive(&item, "thickness", b.thickness)?;
         push_rect(
@@ -656,10 +762,10 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     for (i, s) in spec.segments.iter().enumerate() {
         let oid = id(ObstacleKind::Segment, i, &s.name);
         let item = Item::Obstacle(oid.clone());
-        let x0 = finite(&item, "x0", s.x0)?;
-        let y0 = finite(&item, "y0", s.y0)?;
-        let x1 = finite(&item, "x1", s.x1)?;
-        let y1 = finite(&item, "y1", s.y1)?;
+        let x0 = coordinate(&item, "x0", s.x0)?;
+        let y0 = coordinate(&item, "y0", s.y0)?;
+        let x1 = coordinate(&item, "x1", s.x1)?;
+        let y1 = coordinate(&item, "y1", s.y1)?;
         let thickness = positive(&item, "thickness", s.thickness)?;
         let length = positive(&item, "length", (x1 - x0).hypot(y1 - y0))?;
         let yaw = (y1 - y0).atan2(x1 - x0);
@@ -674,8 +780,8 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     for (i, c) in spec.circles.iter().enumerate() {
         let oid = id(ObstacleKind::Circle, i, &c.name);
         let item = Item::Obstacle(oid.clone());
-        let cx = finite(&item, "cx", c.cx)?;
-        let cy = finite(&item, "cy", c.cy)?;
+        let cx = coordinate(&item, "cx", c.cx)?;
+        let cy = coordinate(&item, "cy", c.cy)?;
         let r = positive(&item, "r", c.r)?;
         part_owner.push(obstacles.len() as u32);
         parts.push(Part::Ball(
@@ -693,23 +799,53 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     for (i, p) in spec.polygons.iter().enumerate() {
         let oid = id(ObstacleKind::Polygon, i, &p.name);
         let item = Item::Obstacle(oid.clone());
+        if p.points.len() > MAX_POLYGON_POINTS {
+            return Err(WorldProblem::TooManyPoints {
+                item,
+                count: p.points.len(),
+                max: MAX_POLYGON_POINTS,
+                convex: true,
+            });
+        }
         for pt in &p.points {
-            finite(&item, "points", pt[0])?;
-            finite(&item, "points", pt[1])?;
+            coordinate(&item, "points", pt[0])?;
+            coordinate(&item, "points", pt[1])?;
         }
         let outline = crate::polygon::normalise(&p.points, &item)?;
+        if outline.len() > MAX_NONCONVEX_POLYGON_POINTS && !crate::polygon::is_convex(&outline) {
+            return Err(WorldProblem::TooManyPoints {
+                item,
+                count: outline.len(),
+                max: MAX_NONCONVEX_POLYGON_POINTS,
+                convex: false,
+            });
+        }
         let pieces = crate::polygon::convex_pieces(&outline);
-        for piece in pieces {
-            let pts: Vec<Vector> = piece
+        let to_f32 = |piece: &[[f64; 2]]| -> Vec<Vector> {
+            piece
                 .iter()
                 .map(|q| Vector::new(q[0] as f32, q[1] as f32))
-                .collect();
-            let Some(poly) = ConvexPolygon::from_convex_polyline(pts) else {
+                .collect()
+        };
+        let before = parts.len();
+        for piece in &pieces {
+            let Some(poly) = ConvexPolygon::from_convex_polyline(to_f32(piece)) else {
                 // A sliver too thin for f32: it adds nothing to the solid.
                 continue;
             };
             part_owner.push(obstacles.len() as u32);
             parts.push(Part::Convex(poly));
+        }
+        if parts.len() == before {
+            // parry merges corners whose edges turn by less than about 1.5 degrees, so a finely
+            // drawn convex outline (a circle of a few hundred points) would vanish whole: keep
+            // its corners as they are (already cleaned of collinear ones in f64).
+            for piece in &pieces {
+                if let Some(poly) = ConvexPolygon::from_convex_polyline_unmodified(to_f32(piece)) {
+                    part_owner.push(obstacles.len() as u32);
+                    parts.push(Part::Convex(poly));
+                }
+            }
         }
         obstacles.push(Obstacle {
             id: oid,
@@ -767,10 +903,10 @@ fn spawn_region(spec: SpawnRegionSpec) -> Result<SpawnRegion, WorldProblem> {
     let item = Item::SpawnRegion;
     let area = match (spec.rect, spec.disc) {
         (Some(r), None) => {
-            let xmin = finite(&item, "rect.xmin", r.xmin)?;
-            let ymin = finite(&item, "rect.ymin", r.ymin)?;
-            let xmax = finite(&item, "rect.xmax", r.xmax)?;
-            let ymax = finite(&item, "rect.ymax", r.ymax)?;
+            let xmin = coordinate(&item, "rect.xmin", r.xmin)?;
+            let ymin = coordinate(&item, "rect.ymin", r.ymin)?;
+            let xmax = coordinate(&item, "rect.xmax", r.xmax)?;
+            let ymax = coordinate(&item, "rect.ymax", r.ymax)?;
             if xmin >= xmax {
                 return Err(WorldProblem::EmptyRange {
                     field: "x",
@@ -793,8 +929,8 @@ fn spawn_region(spec: SpawnRegionSpec) -> Result<SpawnRegion, WorldProblem> {
             }
         }
         (None, Some(d)) => SpawnArea::Disc {
-            cx: finite(&item, "disc.cx", d.cx)?,
-            cy: finite(&item, "disc.cy", d.cy)?,
+            cx: coordinate(&item, "disc.cx", d.cx)?,
+            cy: coordinate(&item, "disc.cy", d.cy)?,
             r: positive(&item, "disc.r", d.r)?,
         },
         _ => return Err(WorldProblem::SpawnRegionShape),
@@ -802,8 +938,8 @@ fn spawn_region(spec: SpawnRegionSpec) -> Result<SpawnRegion, WorldProblem> {
     let yaw_range = match spec.yaw_range {
         None => [-PI, PI],
         Some([lo, hi]) => {
-            finite(&item, "yaw_range", lo)?;
-            finite(&item, "yaw_range", hi)?;
+            angle(&item, "yaw_range", lo)?;
+            angle(&item, "yaw_range", hi)?;
             if lo > hi {
                 return Err(WorldProblem::EmptyRange {
                     field: "yaw_range",
