@@ -48,17 +48,32 @@ pub struct CombineArgs {
     #[arg(long, value_enum)]
     pub resolution: Option<ResolutionArg>,
     /// Seed of the visiting order (`--method sequential` and `single-pass` only).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = crate::domain::any_u64, allow_hyphen_values = true)]
     pub seed: u64,
-    /// KOMP budget of the final compression.
-    #[arg(long, default_value_t = ComposeOptions::default().eps)]
+    /// KOMP budget of the final compression (a finite number >= 0).
+    #[arg(
+        long,
+        default_value_t = ComposeOptions::default().eps,
+        value_parser = crate::domain::non_negative_f64,
+        allow_hyphen_values = true
+    )]
     pub eps: f64,
     /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
-    /// `ComposeOptions::ridge`).
-    #[arg(long, default_value_t = ComposeOptions::default().ridge)]
+    /// `ComposeOptions::ridge`; a finite number >= 0).
+    #[arg(
+        long,
+        default_value_t = ComposeOptions::default().ridge,
+        value_parser = crate::domain::non_negative_f64,
+        allow_hyphen_values = true
+    )]
     pub ridge: f64,
-    /// Temperature T of the blend's shares rho exp(V / T) (`inf`: by density alone).
-    #[arg(long, default_value_t = Shares::default().temperature)]
+    /// Temperature T > 0 of the blend's shares rho exp(V / T) (`inf`: by density alone).
+    #[arg(
+        long,
+        default_value_t = Shares::default().temperature,
+        value_parser = crate::domain::positive_or_inf_f64,
+        allow_hyphen_values = true
+    )]
     pub temperature: f64,
 }
 
@@ -137,8 +152,8 @@ pub struct CrossvalArgs {
     /// Directory holding <world>/policy.knaf (or <world>/seed<k>/policy.knaf with --seeds).
     #[arg(long, default_value = "runs")]
     pub runs: PathBuf,
-    /// Independently trained policy sets to average over.
-    #[arg(long, default_value_t = 1)]
+    /// Independently trained policy sets to average over (>= 1).
+    #[arg(long, default_value_t = 1, value_parser = crate::domain::at_least_one, allow_hyphen_values = true)]
     pub seeds: u64,
     #[command(flatten)]
     pub combine: CombineArgs,

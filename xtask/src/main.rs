@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod compose;
+mod domain;
 mod figures;
 mod r#gen;
 mod heldout;
@@ -90,11 +91,11 @@ fn main() -> Result<()> {
 /// Arguments of `cargo xtask reproduce`.
 #[derive(Debug, clap::Args)]
 struct ReproduceArgs {
-    /// Independently trained policy sets.
-    #[arg(long, default_value_t = 1)]
+    /// Independently trained policy sets (>= 1).
+    #[arg(long, default_value_t = 1, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     seeds: u64,
-    /// Step cap of each training run (default: the config's, 700K).
-    #[arg(long)]
+    /// Step cap of each training run, >= 1 (default: the config's, 700K).
+    #[arg(long, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     max_steps: Option<u64>,
     /// Output directory.
     #[arg(long, default_value = "runs")]
@@ -126,4 +127,47 @@ fn ci() -> Result<()> {
         .status()?;
     anyhow::ensure!(status.success(), ".ci/run failed ({status})");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::{Cli, Command};
+
+    fn parse(args: &str) -> Result<Cli, String> {
+        Cli::try_parse_from(std::iter::once("xtask").chain(args.split_whitespace()))
+            .map_err(|e| e.to_string())
+    }
+
+    /// Regression: `render --scale 0 / nan / inf` were silently replaced by 80, `--scale -80`
+    /// was taken for a flag, and `figures --seeds 0` wrote an empty figure.
+    #[test]
+    fn numeric_flags_out_of_their_domain_are_refused_as_such() {
+        let render = "render --world w.toml --out o.svg";
+        for scale in ["0", "nan", "inf", "-80"] {
+            let e = parse(&format!("{render} --scale {scale}")).unwrap_err();
+            assert!(e.contains("--scale") && e.contains("must be a finite number > 0"), "{e}");
+        }
+        for flags in [
+            "figures --seeds 0",
+            "figures --steps 0",
+            "render --world w.toml --out o.svg --policy p.knaf --steps 0",
+            "reproduce --seeds 0",
+            "reproduce --max-steps 0",
+            "crossval --seeds 0",
+            "crossval --eps -1",
+            "crossval --ridge nan",
+            "crossval --temperature 0",
+            "gen-world --family zigzag --seed -1 --out w.toml",
+        ] {
+            let e = parse(flags).unwrap_err();
+            assert!(e.contains("must be"), "{flags}: {e}");
+        }
+        match parse(&format!("{render} --scale 40")).map(|c| c.command) {
+            Ok(Command::Render(a)) => assert_eq!(a.scale, 40.0),
+            r => panic!("{r:?}"),
+        }
+        assert!(parse("crossval --temperature inf --eps 0").is_ok());
+    }
 }

@@ -22,8 +22,8 @@ pub struct RenderArgs {
     /// Sensor profile for the rays: paper or gym-gazebo.
     #[arg(long, default_value = "paper", value_parser = parse_profile)]
     pub profile: SensorProfile,
-    /// Pixels per metre.
-    #[arg(long, default_value_t = 80.0)]
+    /// Pixels per metre (a finite number > 0).
+    #[arg(long, default_value_t = 80.0, value_parser = crate::domain::positive_f64, allow_hyphen_values = true)]
     pub scale: f64,
     /// A title line (default: the world's name and source file).
     #[arg(long)]
@@ -32,8 +32,8 @@ pub struct RenderArgs {
     /// and continue after a crash) on the world.
     #[arg(long)]
     pub policy: Option<PathBuf>,
-    /// Test steps for `--policy`.
-    #[arg(long, default_value_t = 1000)]
+    /// Test steps for `--policy` (>= 1).
+    #[arg(long, default_value_t = 1000, value_parser = crate::domain::at_least_one, allow_hyphen_values = true)]
     pub steps: u64,
 }
 
