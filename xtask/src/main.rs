@@ -147,7 +147,10 @@ mod tests {
         let render = "render --world w.toml --out o.svg";
         for scale in ["0", "nan", "inf", "-80"] {
             let e = parse(&format!("{render} --scale {scale}")).unwrap_err();
-            assert!(e.contains("--scale") && e.contains("must be a finite number > 0"), "{e}");
+            assert!(
+                e.contains("--scale") && e.contains("must be a finite number > 0"),
+                "{e}"
+            );
         }
         for flags in [
             "figures --seeds 0",

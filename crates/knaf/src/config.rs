@@ -204,7 +204,12 @@ impl TrainConfig {
             MAX_TEST_STEPS,
             " (every periodic test runs this many steps)",
         )?;
-        steps("checkpoint_interval", self.checkpoint_interval, u64::MAX, "")?;
+        steps(
+            "checkpoint_interval",
+            self.checkpoint_interval,
+            u64::MAX,
+            "",
+        )?;
         steps(
             "bellman_window",
             self.bellman_window,

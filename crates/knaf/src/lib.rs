@@ -50,8 +50,8 @@ pub use policy::{
 };
 pub use schedule::{Domain, Schedule, Shape};
 pub use sim::SimSettings;
-pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, Observer, Progress, Resumable, Silent,
     TestRecord, TestResult, Trainer, TrainerState, evaluate,
 };
+pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};

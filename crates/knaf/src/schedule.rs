@@ -118,7 +118,10 @@ impl Schedule {
             if domain.contains(v) {
                 Ok(())
             } else {
-                bad(sub, format!("must be {}, got {}", domain.describe(), num(v)))
+                bad(
+                    sub,
+                    format!("must be {}, got {}", domain.describe(), num(v)),
+                )
             }
         };
         match *self {
@@ -134,7 +137,11 @@ impl Schedule {
                 if stop <= start {
                     return bad(
                         "stop",
-                        format!("must be after start ({}), got {}", count(start), count(stop)),
+                        format!(
+                            "must be after start ({}), got {}",
+                            count(start),
+                            count(stop)
+                        ),
                     );
                 }
                 Ok(())
@@ -156,7 +163,10 @@ impl Schedule {
                     return bad("t0", format!("must be finite and > 0, got {}", num(t0)));
                 }
                 if !(power.is_finite() && power >= 0.0) {
-                    return bad("power", format!("must be finite and >= 0, got {}", num(power)));
+                    return bad(
+                        "power",
+                        format!("must be finite and >= 0, got {}", num(power)),
+                    );
                 }
                 let last = self.at(u64::MAX);
                 if !domain.contains(last) {

@@ -191,11 +191,7 @@ mod tests {
     fn short_drives_are_kept_whole() {
         let (r, cuts) = record(1000, 37, (TRAJECTORY_POINTS, CRASH_MARKS));
         assert_eq!(r.trajectory.len(), 1000);
-        let crashes: Vec<usize> = cuts
-            .iter()
-            .filter(|c| c.1)
-            .map(|c| c.0 as usize)
-            .collect();
+        let crashes: Vec<usize> = cuts.iter().filter(|c| c.1).map(|c| c.0 as usize).collect();
         let all: Vec<usize> = cuts.iter().map(|c| c.0 as usize).collect();
         assert_eq!(r.crash_indices, crashes);
         assert_eq!(r.breaks, all);

@@ -82,7 +82,11 @@ fn a_long_drive_is_bounded_whatever_its_length() {
     let r = evaluate(&Still, &mut walk(50), steps, 0).unwrap();
     assert_eq!(r.steps, steps);
     assert_eq!(r.crashes, steps / 50);
-    assert!(r.trajectory.len() <= TRAJECTORY_POINTS + 1, "{}", r.trajectory.len());
+    assert!(
+        r.trajectory.len() <= TRAJECTORY_POINTS + 1,
+        "{}",
+        r.trajectory.len()
+    );
     assert!(r.crash_indices.len() <= CRASH_MARKS);
     assert!(r.crash_indices.len() > CRASH_MARKS / 2);
     // The whole drive is covered: first and last positions kept, in order.
@@ -95,5 +99,8 @@ fn a_long_drive_is_bounded_whatever_its_length() {
         assert_eq!(joins, r.breaks.contains(&i), "segment {i}");
     }
     // The reward does not depend on what is kept.
-    assert_eq!(r.reward, (steps - steps / 50) as f64 - 200.0 * (steps / 50) as f64);
+    assert_eq!(
+        r.reward,
+        (steps - steps / 50) as f64 - 200.0 * (steps / 50) as f64
+    );
 }

@@ -10,7 +10,10 @@ fn load_error(body: &str) -> String {
     let path = dir.path().join("bad-config.toml");
     std::fs::write(&path, body).unwrap();
     let e = TrainConfig::load(&path).expect_err(body).to_string();
-    assert!(e.starts_with(&path.display().to_string()), "{body}: no file in {e:?}");
+    assert!(
+        e.starts_with(&path.display().to_string()),
+        "{body}: no file in {e:?}"
+    );
     e
 }
 

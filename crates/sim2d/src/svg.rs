@@ -551,7 +551,10 @@ mod tests {
         let crosses = |svg: &str| svg.matches("#d62728").count();
         let plain = Picture::new(&world).trajectory(&path).to_svg();
         let broken = Picture::new(&world).trajectory(&path).breaks(&[1]).to_svg();
-        let crashed = Picture::new(&world).trajectory(&path).crashes(&[1]).to_svg();
+        let crashed = Picture::new(&world)
+            .trajectory(&path)
+            .crashes(&[1])
+            .to_svg();
         assert_eq!(moves(&broken), moves(&plain) + 1);
         assert_eq!(crosses(&broken), crosses(&plain));
         assert!(crosses(&crashed) > crosses(&plain));

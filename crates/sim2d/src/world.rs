@@ -244,7 +244,10 @@ mod strict {
     }
 
     pub fn pairs<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
-        Ok(Vec::<Pair>::deserialize(d)?.into_iter().map(|p| p.0).collect())
+        Ok(Vec::<Pair>::deserialize(d)?
+            .into_iter()
+            .map(|p| p.0)
+            .collect())
     }
 
     pub fn option_pair<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {

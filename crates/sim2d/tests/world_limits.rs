@@ -43,11 +43,26 @@ fn numbers_beyond_what_f32_resolves_are_rejected_by_field() {
         ("[[circle]]\ncx = 1e300\ncy = 0.0\nr = 1.0\n", "cx"),
         ("[[circle]]\ncx = 3.0\ncy = 0.0\nr = 1e39\n", "r"),
         (&format!("[spawn]\nx = 1e300\ny = 0.0\n{WALL}"), "x"),
-        (&format!("[spawn]\nx = 0.0\ny = 0.0\nyaw = 1e300\n{WALL}"), "yaw"),
-        ("[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.15\nyaw = 1e20\n", "yaw"),
-        ("[[box]]\ncx = 2.0\ncy = 0.0\nlength = 1e5\nthickness = 0.15\n", "length"),
-        ("[[segment]]\nx0 = 2.0\ny0 = 0.0\nx1 = 2.0\ny1 = 2e4\nthickness = 0.15\n", "y1"),
-        ("[[polygon]]\npoints = [[1.0, 1.0], [2e4, 1.0], [1.0, 2.0]]\n", "points"),
+        (
+            &format!("[spawn]\nx = 0.0\ny = 0.0\nyaw = 1e300\n{WALL}"),
+            "yaw",
+        ),
+        (
+            "[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.15\nyaw = 1e20\n",
+            "yaw",
+        ),
+        (
+            "[[box]]\ncx = 2.0\ncy = 0.0\nlength = 1e5\nthickness = 0.15\n",
+            "length",
+        ),
+        (
+            "[[segment]]\nx0 = 2.0\ny0 = 0.0\nx1 = 2.0\ny1 = 2e4\nthickness = 0.15\n",
+            "y1",
+        ),
+        (
+            "[[polygon]]\npoints = [[1.0, 1.0], [2e4, 1.0], [1.0, 2.0]]\n",
+            "points",
+        ),
         (
             &format!("{WALL}[spawn_region]\ndisc = {{ cx = 0.0, cy = 0.0, r = 1e38 }}\n"),
             "disc.r",
@@ -78,7 +93,10 @@ fn numbers_beyond_what_f32_resolves_are_rejected_by_field() {
 #[test]
 fn small_numbers_are_printed_short() {
     let e = load("[[circle]]\ncx = 3.0\ncy = 0.0\nr = -1e-200\n").unwrap_err();
-    assert_eq!(e.to_string(), "worlds/x.toml: circle 1: r must be > 0, got -1e-200");
+    assert_eq!(
+        e.to_string(),
+        "worlds/x.toml: circle 1: r must be > 0, got -1e-200"
+    );
 }
 
 #[test]
@@ -97,7 +115,10 @@ fn polygons_have_a_point_limit_and_large_ones_load() {
     assert_eq!(w.obstacles().len(), 1);
     // And it is solid: parry alone would merge its nearly straight corners away.
     assert!(w.contains(5.0, 0.0) && w.contains(5.9, 0.0) && !w.contains(6.1, 0.0));
-    match load(&ring(MAX_POLYGON_POINTS + 1)).unwrap_err().world_problem() {
+    match load(&ring(MAX_POLYGON_POINTS + 1))
+        .unwrap_err()
+        .world_problem()
+    {
         Some(WorldProblem::TooManyPoints {
             item: Item::Obstacle(_),
             count,
@@ -120,8 +141,15 @@ fn polygons_have_a_point_limit_and_large_ones_load() {
     load(&cog(200)).unwrap();
     let e = load(&cog(MAX_NONCONVEX_POLYGON_POINTS + 2)).unwrap_err();
     assert!(
-        matches!(e.world_problem(), Some(WorldProblem::TooManyPoints { convex: false, .. })),
+        matches!(
+            e.world_problem(),
+            Some(WorldProblem::TooManyPoints { convex: false, .. })
+        ),
         "{e}"
     );
-    assert!(e.to_string().contains("non-convex polygon may have at most 2000 points"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("non-convex polygon may have at most 2000 points"),
+        "{e}"
+    );
 }
