@@ -92,7 +92,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 /// digits.
 pub(crate) fn num(v: f64) -> String {
     let a = v.abs();
-    if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&a) {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&a) {
         format!("{v}")
     } else {
         format!("{v:e}")
@@ -101,7 +101,7 @@ pub(crate) fn num(v: f64) -> String {
 
 /// [`num`] for a count.
 pub(crate) fn count(v: u64) -> String {
-    if v < 10_000_000 {
+    if v < 1_000_000 {
         v.to_string()
     } else {
         format!("{v:e}")

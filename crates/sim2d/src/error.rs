@@ -6,7 +6,7 @@ use std::fmt;
 /// `1e-200`) when plain notation would be long, so no message prints hundreds of digits.
 pub(crate) fn num(v: &f64) -> String {
     let a = v.abs();
-    if *v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&a) {
+    if *v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&a) {
         format!("{v}")
     } else {
         format!("{v:e}")
