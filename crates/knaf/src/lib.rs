@@ -38,8 +38,9 @@ mod policy;
 mod schedule;
 mod sim;
 mod train;
+mod trajectory;
 
-pub use config::TrainConfig;
+pub use config::{BANDWIDTH_RANGE, MAX_BELLMAN_WINDOW, MAX_TEST_STEPS, TrainConfig};
 pub use density::Density;
 pub use env::{Environment, Transition};
 pub use error::{Divergence, Error, Result};
@@ -48,9 +49,10 @@ pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,
     SettingChange, load_model,
 };
-pub use schedule::{Schedule, Shape};
+pub use schedule::{Domain, Schedule, Shape};
 pub use sim::SimSettings;
 pub use train::{
     Checkpoint, Controller, EpisodeRecord, Finish, ORDER_BOUND, Observer, PI_WEIGHT_BOUND,
     Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState, evaluate,
 };
+pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
