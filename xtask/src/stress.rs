@@ -118,6 +118,7 @@ impl Runner {
         let stderr = std::fs::File::create(&stderr_path)?;
         let child = Command::new(&self.exe)
             .args(args)
+            .env("RUST_BACKTRACE", "0")
             .stdout(Stdio::null())
             .stderr(stderr)
             .spawn()
@@ -260,10 +261,20 @@ pub fn stress(args: StressArgs) -> Result<()> {
 /// Two runs into one directory, resume in another world, kill -9 then resume.
 fn run_dir_cases(r: &mut Runner, out: &Path, maze: &str) -> Result<()> {
     let dir = out.join("shared-run");
-    let long = strings(&["train", "--world", maze, "--max-steps", "5000000", "--out"])
-        .into_iter()
-        .chain([path(&dir)])
-        .collect::<Vec<_>>();
+    // A run that does not stop at its first perfect tests, checkpointing often.
+    let config = out.join("long-run.toml");
+    std::fs::write(&config, "tests_to_pass = 0\ncheckpoint_interval = 5000\n")?;
+    let long = strings(&[
+        "train",
+        "--world",
+        maze,
+        "--max-steps",
+        "5000000",
+        "--config",
+    ])
+    .into_iter()
+    .chain([path(&config), "--out".into(), path(&dir)])
+    .collect::<Vec<_>>();
     let (first, first_err) = r.spawn(&long)?;
     // Wait until the first run holds the directory (its first checkpoint or lock file).
     let start = Instant::now();
@@ -273,7 +284,7 @@ fn run_dir_cases(r: &mut Runner, out: &Path, maze: &str) -> Result<()> {
     r.case(
         "a second train into a directory in use",
         &long,
-        Expect::Error(vec!["lock".into(), path(&dir)]),
+        Expect::Error(vec!["in use by another run".into(), path(&dir)]),
         Duration::from_secs(60),
     )?;
     // Let the first run write a checkpoint, then kill -9 it.
@@ -421,7 +432,7 @@ fn config_cases(r: &mut Runner, out: &Path, maze: &str, limit: Duration) -> Resu
 
 /// Worlds the simulator cannot represent faithfully.
 fn world_cases(r: &mut Runner, out: &Path, limit: Duration) -> Result<()> {
-    let room = "[[segment]]\nx0 = -3.0\ny0 = -3.0\nx1 = 3.0\ny1 = -3.0\nthickness = 0.15\n";
+    let room = "name = \"stress\"\n[[segment]]\nname = \"wall\"\nx0 = -3.0\ny0 = -3.0\nx1 = 3.0\ny1 = -3.0\nthickness = 0.15\n";
     let cases: &[(&str, String, &str)] = &[
         (
             "a polygon point with 3 coordinates",
@@ -431,12 +442,12 @@ fn world_cases(r: &mut Runner, out: &Path, limit: Duration) -> Result<()> {
         ),
         (
             "a circle at cx = 1e300",
-            format!("{room}[[circle]]\ncx = 1e300\ncy = 0.0\nr = 0.3\n"),
+            format!("{room}[[circle]]\nname = \"c\"\ncx = 1e300\ncy = 0.0\nr = 0.3\n"),
             "cx",
         ),
         (
             "a circle of r = 1e39",
-            format!("{room}[[circle]]\ncx = 0.0\ncy = 0.0\nr = 1e39\n"),
+            format!("{room}[[circle]]\nname = \"c\"\ncx = 0.0\ncy = 0.0\nr = 1e39\n"),
             "r",
         ),
         (
@@ -474,7 +485,10 @@ fn world_cases(r: &mut Runner, out: &Path, limit: Duration) -> Result<()> {
     let file = out.join("huge-polygon.toml");
     std::fs::write(
         &file,
-        format!("[[polygon]]\npoints = [{}]\n", pts.join(", ")),
+        format!(
+            "name = \"huge\"\n[[polygon]]\nname = \"p\"\npoints = [{}]\n",
+            pts.join(", ")
+        ),
     )?;
     let f = r.run(
         &strings(&["render", "--world"])

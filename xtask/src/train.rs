@@ -10,7 +10,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use knaf::{Checkpoint, EpisodeRecord, Observer, PolicyFile, Progress, TrainConfig};
 use lab::{RunDir, RunLayout, RunOutput, Start, TrainJob};
 
-use crate::repo_root;
+use crate::{domain, repo_root};
 
 /// Arguments of `cargo xtask train`.
 #[derive(Debug, Args)]
@@ -23,10 +23,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Seed (overrides the config's).
-    #[arg(long)]
+    #[arg(long, value_parser = domain::any_u64, allow_hyphen_values = true)]
     pub seed: Option<u64>,
     /// Step cap (overrides the config's).
-    #[arg(long)]
+    #[arg(long, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub max_steps: Option<u64>,
     /// Output directory.
     #[arg(long, default_value = "runs/train")]
@@ -51,10 +51,10 @@ pub struct TrainArgs {
 #[derive(Debug, Args)]
 pub struct TrainAllArgs {
     /// Independent seeds per world.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub seeds: u64,
     /// Step cap (default: the config's, 700K).
-    #[arg(long)]
+    #[arg(long, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub max_steps: Option<u64>,
     /// Output directory.
     #[arg(long, default_value = "runs")]
@@ -71,10 +71,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub world: PathBuf,
     /// Test steps.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub steps: u64,
     /// Seed of the test.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = domain::any_u64, allow_hyphen_values = true)]
     pub seed: u64,
     /// Print one JSON object.
     #[arg(long)]
