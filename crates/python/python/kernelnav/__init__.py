@@ -1,0 +1,42 @@
+"""kernelnav: the composable-kernels workspace from Python.
+
+- Gymnasium environments for the paper's four worlds (``kernelnav/Round-v0``,
+  ``kernelnav/Maze-v0``, ``kernelnav/Circuit2-v0``, ``kernelnav/Circuit1-v0``) and any world
+  file (``kernelnav/World-v0`` with ``world=PATH``), registered on import, plus a vector
+  environment that steps many copies in parallel in Rust (``gymnasium.make_vec``).
+- :class:`SparseExpansion`: online sparse kernel regression (Gaussian kernel, KOMP pruning).
+- :class:`Policy`, :func:`train`, :func:`compose`: KNAF policies and their files, the same
+  files as the ``cargo xtask`` CLI.
+
+Every computation runs in the Rust crates (sim2d, rkhs, knaf, compose, lab); this package is a
+thin binding.
+"""
+
+from kernelnav._native import (
+    Policy,
+    SparseExpansion,
+    World,
+    __version__,
+    compose,
+    paper_world_toml,
+    paper_worlds,
+    train,
+)
+from kernelnav.envs import PAPER_ENV_IDS, KernelNavEnv, KernelNavVectorEnv, register_envs
+
+register_envs()
+
+__all__ = [
+    "KernelNavEnv",
+    "KernelNavVectorEnv",
+    "PAPER_ENV_IDS",
+    "Policy",
+    "SparseExpansion",
+    "World",
+    "__version__",
+    "compose",
+    "paper_world_toml",
+    "paper_worlds",
+    "register_envs",
+    "train",
+]

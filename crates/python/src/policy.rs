@@ -1,0 +1,402 @@
+//! KNAF policies: `Policy` (a `knaf::PolicyFile`: the model and its provenance, the same files
+//! as `cargo xtask train` writes), `train` (through `lab::train`, exactly what the CLI runs, so
+//! the same seed and config give the same bytes) and `compose`.
+
+use std::path::{Path, PathBuf};
+
+use knaf::{Observer, PolicyFile, Progress, Provenance};
+use numpy::{AllowTypeChange, PyArray1, PyArrayLike1, PyArrayLike2, PyArrayMethods, PyArray2};
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::error::{IntoPy, value_error};
+use crate::settings::{sim_settings, train_config};
+
+/// A KNAF policy with its provenance.
+#[pyclass(module = "kernelnav._native", frozen)]
+#[derive(Debug, Clone)]
+pub struct Policy {
+    file: PolicyFile,
+    /// The file it was loaded from or saved to last, for composite provenance.
+    label: String,
+    summary: Option<lab::RunSummary>,
+}
+
+impl Policy {
+    fn check_state(&self, got: usize) -> PyResult<()> {
+        let p = self.file.model.state_dim();
+        if got != p {
+            return Err(value_error(format!(
+                "observation has {got} values, the policy's state dimension is {p}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn finite_rows(v: &[f64]) -> PyResult<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(value_error(format!("observation value {i} is not finite"))),
+        None => Ok(()),
+    }
+}
+
+#[pymethods]
+impl Policy {
+    /// Loads a policy file (written by `cargo xtask train`, `compose` or `Policy.save`).
+    #[staticmethod]
+    fn load(path: PathBuf) -> PyResult<Self> {
+        Ok(Self {
+            file: PolicyFile::load(&path).py()?,
+            label: path.display().to_string(),
+            summary: None,
+        })
+    }
+
+    /// Writes the policy file (atomically).
+    fn save(&self, path: PathBuf) -> PyResult<()> {
+        self.file.save(&path).py()
+    }
+
+    /// The deterministic action pi(s), clipped to the action bounds: `obs` (p,) gives (q,),
+    /// a batch (n, p) gives (n, q).
+    fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let m = &self.file.model;
+        let (p, q) = (m.state_dim(), m.action_dim());
+        if let Ok(one) = obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>() {
+            let s = one.as_array().to_vec();
+            self.check_state(s.len())?;
+            finite_rows(&s)?;
+            let mut a = vec![0.0; q];
+            m.policy_into(&s, &mut a);
+            return Ok(PyArray1::from_vec(py, a).into_any());
+        }
+        let batch: PyArrayLike2<'py, f64, AllowTypeChange> = obs
+            .extract()
+            .map_err(|_| value_error("obs: expected an array of shape (p,) or (n, p)"))?;
+        let (n, got) = batch.as_array().dim();
+        self.check_state(got)?;
+        let s: Vec<f64> = batch.as_array().iter().copied().collect();
+        finite_rows(&s)?;
+        let mut a = vec![0.0; n * q];
+        py.detach(|| {
+            for (si, ai) in s.chunks_exact(p).zip(a.chunks_exact_mut(q)) {
+                m.policy_into(si, ai);
+            }
+        });
+        Ok(PyArray1::from_vec(py, a).reshape([n, q])?.into_any())
+    }
+
+    /// The value V(s) of one observation (p,) (a float) or a batch (n, p) (an array (n,)).
+    fn value<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let m = &self.file.model;
+        if let Ok(one) = obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>() {
+            let s = one.as_array().to_vec();
+            self.check_state(s.len())?;
+            finite_rows(&s)?;
+            return Ok(m.value(&s).into_pyobject(py)?.into_any());
+        }
+        let batch: PyArrayLike2<'py, f64, AllowTypeChange> = obs
+            .extract()
+            .map_err(|_| value_error("obs: expected an array of shape (p,) or (n, p)"))?;
+        self.check_state(batch.as_array().dim().1)?;
+        let s: Vec<f64> = batch.as_array().iter().copied().collect();
+        finite_rows(&s)?;
+        let v: Vec<f64> = s.chunks_exact(m.state_dim()).map(|si| m.value(si)).collect();
+        Ok(PyArray1::from_vec(py, v).into_any())
+    }
+
+    /// The model order (atoms of the [V, pi, L] expansion).
+    #[getter]
+    fn model_order(&self) -> usize {
+        self.file.model.model_order()
+    }
+
+    /// The state (observation) dimension p.
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.file.model.state_dim()
+    }
+
+    /// The action dimension q.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.file.model.action_dim()
+    }
+
+    /// Lower and upper action bounds (lists).
+    #[getter]
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let (l, h) = self.file.model.action_bounds();
+        (l.to_vec(), h.to_vec())
+    }
+
+    /// The dictionary (model_order, p).
+    fn atoms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let f = self.file.model.expansion();
+        let v: Vec<f64> = (0..f.len()).flat_map(|n| f.atom(n).to_vec()).collect();
+        Ok(PyArray1::from_vec(py, v).reshape([f.len(), f.dim()])?)
+    }
+
+    /// Where the policy came from: source, seed, steps, crate_version, sim (TOML text) and
+    /// config (TOML text, or None for a composite).
+    #[getter]
+    fn provenance<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = &self.file.provenance;
+        let d = PyDict::new(py);
+        d.set_item("source", &p.source)?;
+        d.set_item("seed", p.seed)?;
+        d.set_item("steps", p.steps)?;
+        d.set_item("crate_version", &p.crate_version)?;
+        d.set_item("sim", toml::to_string(&p.sim).unwrap_or_default())?;
+        d.set_item("config", p.config.as_ref().map(knaf::TrainConfig::to_toml))?;
+        Ok(d)
+    }
+
+    /// For a policy returned by `train`: steps, finish ("solved" or "step-cap"), model order,
+    /// loss, the final test's reward and wall time; else None.
+    #[getter]
+    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(s) = &self.summary else {
+            return Ok(None);
+        };
+        let d = PyDict::new(py);
+        d.set_item("world", &s.world)?;
+        d.set_item("seed", s.seed)?;
+        d.set_item("steps", s.steps)?;
+        d.set_item(
+            "finish",
+            match s.finish {
+                knaf::Finish::Solved => "solved",
+                knaf::Finish::StepCap => "step-cap",
+            },
+        )?;
+        d.set_item("model_order", s.model_order)?;
+        d.set_item("loss", s.loss)?;
+        d.set_item("test_reward", s.test_reward)?;
+        d.set_item("wall_s", s.wall_s)?;
+        Ok(Some(d))
+    }
+
+    /// The authors' test protocol in a world file (as `cargo xtask eval`): `steps` steps of
+    /// the deterministic policy from a reset with `seed`, resetting after each crash, under the
+    /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
+    /// {"reward", "crashes", "steps"}.
+    #[pyo3(signature = (world, steps = 1000, seed = 0, sim = None))]
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        world: PathBuf,
+        steps: u64,
+        seed: u64,
+        sim: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let settings = match sim {
+            Some(d) => sim_settings(Some(d))?,
+            None => self.file.sim_settings().clone(),
+        };
+        let protocol = lab::Protocol { steps, seed };
+        let model = &self.file.model;
+        let r = py
+            .detach(|| lab::crossval::test_in(model, &world, &settings, protocol))
+            .py()?;
+        let d = PyDict::new(py);
+        d.set_item("reward", r.reward)?;
+        d.set_item("crashes", r.crashes)?;
+        d.set_item("steps", r.steps)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Policy(source={:?}, model_order={}, state_dim={}, action_dim={})",
+            self.file.provenance.source,
+            self.file.model.model_order(),
+            self.file.model.state_dim(),
+            self.file.model.action_dim()
+        )
+    }
+}
+
+/// Forwards progress to a Python callable (with the GIL taken for the call only) and stops
+/// the run when it returns `False`, raises, or Ctrl-C is pressed.
+struct PyObserver {
+    callback: Option<Py<PyAny>>,
+    error: Option<PyErr>,
+}
+
+impl Observer for PyObserver {
+    fn progress(&mut self, p: &Progress) -> bool {
+        Python::attach(|py| {
+            if let Err(e) = py.check_signals() {
+                self.error = Some(e);
+                return false;
+            }
+            let Some(cb) = &self.callback else {
+                return true;
+            };
+            let call = || -> PyResult<bool> {
+                let d = PyDict::new(py);
+                d.set_item("step", p.step)?;
+                d.set_item("max_steps", p.max_steps)?;
+                d.set_item("episodes", p.episodes)?;
+                d.set_item("last_reward", p.last_reward)?;
+                d.set_item("bellman_error", p.bellman_error)?;
+                d.set_item("model_order", p.model_order)?;
+                d.set_item("last_test", p.last_test)?;
+                let r = cb.call1(py, (d,))?;
+                // Only an explicit False stops (None, the usual return, goes on).
+                Ok(!r.bind(py).is(&*pyo3::types::PyBool::new(py, false)))
+            };
+            match call() {
+                Ok(go_on) => go_on,
+                Err(e) => {
+                    self.error = Some(e);
+                    false
+                }
+            }
+        })
+    }
+}
+
+/// Trains a KNAF policy in the world file `world`, exactly as `cargo xtask train --world
+/// WORLD [--config C] [--seed S] [--max-steps M] --out OUT` does (the same library call), and
+/// returns it. `config`: None (the default config), a TOML path or a dict with its keys;
+/// `seed` and `max_steps` override the config's. `out`: the run directory for policy.knaf and
+/// checkpoints (a temporary one when None). `init`: start from this policy instead of zero.
+/// `progress(dict)` is called every few thousand steps with step, max_steps, episodes,
+/// last_reward, bellman_error, model_order and last_test; returning False stops the run
+/// (RuntimeError). The GIL is released while training.
+#[pyfunction]
+#[pyo3(signature = (world, config = None, *, seed = None, max_steps = None, out = None, init = None, progress = None))]
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    py: Python<'_>,
+    world: PathBuf,
+    config: Option<&Bound<'_, PyAny>>,
+    seed: Option<u64>,
+    max_steps: Option<u64>,
+    out: Option<PathBuf>,
+    init: Option<&Policy>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Policy> {
+    let mut config = train_config(config)?;
+    if let Some(s) = seed {
+        config.seed = s;
+    }
+    if let Some(m) = max_steps {
+        config.max_steps = m;
+    }
+    let tmp;
+    let dir: &Path = match &out {
+        Some(d) => d,
+        None => {
+            tmp = tempfile::tempdir().py()?;
+            tmp.path()
+        }
+    };
+    let name = world
+        .file_stem()
+        .map_or("world".into(), |s| s.to_string_lossy().into_owned());
+    let job = lab::TrainJob {
+        world,
+        name,
+        config,
+        dir: lab::RunDir::new(dir),
+        start: match init {
+            Some(p) => lab::Start::Init(Box::new(p.file.model.clone())),
+            None => lab::Start::Fresh,
+        },
+    };
+    let policy_path = job.dir.policy();
+    let mut observer = PyObserver {
+        callback: progress,
+        error: None,
+    };
+    let result = py.detach(|| lab::train(job, &mut observer));
+    if let Some(e) = observer.error.take() {
+        return Err(e);
+    }
+    let run = match result {
+        Ok(r) => r,
+        Err(lab::Error::Training { source, .. })
+            if matches!(*source, knaf::Error::Stopped { .. }) =>
+        {
+            return Err(PyRuntimeError::new_err(source.to_string()));
+        }
+        Err(e) => return Err(crate::error::to_py(e)),
+    };
+    let file = PolicyFile::load(&policy_path).py()?;
+    Ok(Policy {
+        file,
+        label: if out.is_some() {
+            policy_path.display().to_string()
+        } else {
+            run.job.world.display().to_string()
+        },
+        summary: Some(run.summary),
+    })
+}
+
+/// Composes policies into one (Algorithm 2 and its refinements, as `cargo xtask compose`).
+/// `method`: "blend" (default), "sequential", "single-pass" or "least-squares"; `eps`: the
+/// KOMP budget of the final compression (compose's default when None); `ridge`: the
+/// interpolant's ridge; `seed`: the visiting order of the sequential methods.
+#[pyfunction]
+#[pyo3(signature = (policies, method = "blend", *, eps = None, ridge = None, seed = 0))]
+pub fn compose(
+    py: Python<'_>,
+    policies: Vec<PyRef<'_, Policy>>,
+    method: &str,
+    eps: Option<f64>,
+    ridge: Option<f64>,
+    seed: u64,
+) -> PyResult<Policy> {
+    use ::compose::{ComposeOptions, Method, Resolution};
+    if policies.is_empty() {
+        return Err(value_error("compose needs at least one policy"));
+    }
+    let sequential = |refine| Method::Sequential {
+        resolution: Resolution::Dictionary,
+        seed,
+        refine,
+    };
+    let m = match method {
+        "blend" => Method::default(),
+        "sequential" => sequential(true),
+        "single-pass" => sequential(false),
+        "least-squares" => Method::LeastSquares,
+        other => {
+            return Err(value_error(format!(
+                "unknown compose method {other:?}; expected blend, sequential, single-pass or least-squares"
+            )));
+        }
+    };
+    let mut opts = ComposeOptions::default().method(m);
+    if let Some(e) = eps {
+        opts = opts.eps(e);
+    }
+    if let Some(r) = ridge {
+        opts = opts.ridge(r);
+    }
+    let models: Vec<&knaf::Knaf> = policies.iter().map(|p| &p.file.model).collect();
+    let composite = py.detach(|| ::compose::compose(&models, &opts)).py()?;
+    let source = policies
+        .iter()
+        .map(|p| p.label.as_str())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let provenance = Provenance {
+        source: source.clone(),
+        ..lab::crossval::composite_provenance("", std::slice::from_ref(&policies[0].file), &opts)
+    };
+    Ok(Policy {
+        file: PolicyFile {
+            model: composite,
+            provenance,
+        },
+        label: format!("composite of {source}"),
+        summary: None,
+    })
+}

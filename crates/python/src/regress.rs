@@ -1,0 +1,300 @@
+//! `SparseExpansion`: online sparse kernel regression for numpy arrays, rkhs's
+//! `SparseExpansion` with a Gaussian kernel pruned by KOMP after every sample.
+//!
+//! Each sample takes one step of functional stochastic gradient descent on the squared loss
+//! (POLK, the rkhs crate's own example): f <- f + step (y - f(x)) k(x, .), then KOMP removes
+//! atoms while the squared RKHS change stays within `eps`.
+
+use std::path::PathBuf;
+
+use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
+use pyo3::prelude::*;
+use rkhs::{Gaussian, KompParams};
+
+use crate::error::{IntoPy, value_error};
+
+/// An online sparse kernel regressor (Gaussian kernel, KOMP pruning).
+#[pyclass(module = "kernelnav._native", name = "SparseExpansion")]
+#[derive(Debug, Clone)]
+pub struct Regressor {
+    f: rkhs::SparseExpansion<Gaussian>,
+    step_size: f64,
+    eps: f64,
+    scratch: Vec<f64>,
+}
+
+fn check_rate(step_size: f64, eps: f64) -> PyResult<()> {
+    if !(step_size.is_finite() && step_size > 0.0) {
+        return Err(value_error(format!(
+            "step_size must be finite and > 0, got {step_size}"
+        )));
+    }
+    if !(eps.is_finite() && eps >= 0.0) {
+        return Err(value_error(format!("eps must be finite and >= 0, got {eps}")));
+    }
+    Ok(())
+}
+
+fn finite(what: &str, v: &[f64]) -> PyResult<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(value_error(format!("{what}: value {i} is not finite"))),
+        None => Ok(()),
+    }
+}
+
+impl Regressor {
+    fn check_x(&self, x: &[f64]) -> PyResult<()> {
+        if x.len() != self.f.dim() {
+            return Err(value_error(format!(
+                "x has {} values, the kernel has dimension {}",
+                x.len(),
+                self.f.dim()
+            )));
+        }
+        finite("x", x)
+    }
+
+    fn update(&mut self, x: &[f64], y: &[f64]) -> usize {
+        let m = self.f.outputs();
+        self.scratch.resize(m, 0.0);
+        self.f.eval_into(x, &mut self.scratch);
+        for (w, yi) in self.scratch.iter_mut().zip(y) {
+            *w = self.step_size * (yi - *w);
+        }
+        let w = std::mem::take(&mut self.scratch);
+        self.f.append_and_prune(x, &w, self.eps);
+        self.scratch = w;
+        self.f.last_removed().len()
+    }
+}
+
+#[pymethods]
+impl Regressor {
+    /// A model with no atoms. `bandwidth`: one per input dimension, or one number for all
+    /// `dim` dimensions (then `dim` is needed); `outputs`: values per sample; `step_size`: the
+    /// gradient step; `eps`: the KOMP budget per sample (squared RKHS norm); `jitter`: added to
+    /// the Gram diagonal (rkhs's default 1e-9).
+    #[new]
+    #[pyo3(signature = (bandwidth, dim = None, outputs = 1, step_size = 0.5, eps = 1e-4, jitter = None))]
+    fn new(
+        bandwidth: &Bound<'_, PyAny>,
+        dim: Option<usize>,
+        outputs: usize,
+        step_size: f64,
+        eps: f64,
+        jitter: Option<f64>,
+    ) -> PyResult<Self> {
+        check_rate(step_size, eps)?;
+        let kernel = if let Ok(b) = bandwidth.extract::<f64>() {
+            let d = dim.ok_or_else(|| {
+                value_error("one bandwidth for all dimensions needs dim= (the input dimension)")
+            })?;
+            Gaussian::isotropic(d, b).py()?
+        } else {
+            let b: Vec<f64> = bandwidth.extract().map_err(|_| {
+                value_error("bandwidth: expected a number or a sequence of numbers")
+            })?;
+            if let Some(d) = dim
+                && d != b.len()
+            {
+                return Err(value_error(format!(
+                    "{} bandwidths for dim={d}",
+                    b.len()
+                )));
+            }
+            Gaussian::new(b).py()?
+        };
+        let mut params = KompParams::default();
+        if let Some(j) = jitter {
+            params = params.jitter(j);
+        }
+        Ok(Self {
+            f: rkhs::SparseExpansion::new(kernel, outputs, params).py()?,
+            step_size,
+            eps,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// One sample: `x` (dim,), `y` (outputs,) or a number. Returns how many atoms the prune
+    /// removed.
+    fn partial_fit(&mut self, x: PyArrayLike1<'_, f64, AllowTypeChange>, y: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let x = x.as_array().to_vec();
+        self.check_x(&x)?;
+        let y: Vec<f64> = match y.extract::<f64>() {
+            Ok(v) => vec![v],
+            Err(_) => y
+                .extract::<PyArrayLike1<'_, f64, AllowTypeChange>>()?
+                .as_array()
+                .to_vec(),
+        };
+        if y.len() != self.f.outputs() {
+            return Err(value_error(format!(
+                "y has {} values, the model has {} outputs",
+                y.len(),
+                self.f.outputs()
+            )));
+        }
+        finite("y", &y)?;
+        Ok(self.update(&x, &y))
+    }
+
+    /// Every row of `x` (n, dim) with its target `y` (n,) or (n, outputs), in order, with the
+    /// GIL released. Returns the model order.
+    fn fit(&mut self, py: Python<'_>, x: PyArrayLike2<'_, f64, AllowTypeChange>, y: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let xa = x.as_array();
+        let (n, d) = xa.dim();
+        if d != self.f.dim() {
+            return Err(value_error(format!(
+                "x has {d} columns, the kernel has dimension {}",
+                self.f.dim()
+            )));
+        }
+        let m = self.f.outputs();
+        let ys: Vec<f64> = if let Ok(y1) = y.extract::<PyArrayLike1<'_, f64, AllowTypeChange>>() {
+            if m != 1 {
+                return Err(value_error(format!(
+                    "y is 1-D but the model has {m} outputs; pass y of shape (n, {m})"
+                )));
+            }
+            y1.as_array().to_vec()
+        } else {
+            let y2: PyArrayLike2<'_, f64, AllowTypeChange> = y.extract()?;
+            if y2.as_array().dim().1 != m {
+                return Err(value_error(format!(
+                    "y has {} columns, the model has {m} outputs",
+                    y2.as_array().dim().1
+                )));
+            }
+            y2.as_array().iter().copied().collect()
+        };
+        if ys.len() != n * m {
+            return Err(value_error(format!("x has {n} rows, y has {}", ys.len() / m.max(1))));
+        }
+        let xs: Vec<f64> = xa.iter().copied().collect();
+        finite("x", &xs)?;
+        finite("y", &ys)?;
+        py.detach(|| {
+            for (xi, yi) in xs.chunks_exact(d).zip(ys.chunks_exact(m)) {
+                self.update(xi, yi);
+            }
+        });
+        Ok(self.f.len())
+    }
+
+    /// f at every row of `x` (n, dim): (n,) for one output, else (n, outputs).
+    fn predict<'py>(&self, py: Python<'py>, x: PyArrayLike2<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyAny>> {
+        let xa = x.as_array();
+        let (n, d) = xa.dim();
+        if d != self.f.dim() {
+            return Err(value_error(format!(
+                "x has {d} columns, the kernel has dimension {}",
+                self.f.dim()
+            )));
+        }
+        let m = self.f.outputs();
+        let xs: Vec<f64> = xa.iter().copied().collect();
+        let mut out = vec![0.0; n * m];
+        py.detach(|| {
+            for (xi, o) in xs.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
+                self.f.eval_into(xi, o);
+            }
+        });
+        let arr = PyArray1::from_vec(py, out);
+        Ok(if m == 1 {
+            arr.into_any()
+        } else {
+            arr.reshape([n, m])?.into_any()
+        })
+    }
+
+    /// The number of atoms (the model order).
+    #[getter]
+    fn model_order(&self) -> usize {
+        self.f.len()
+    }
+
+    fn __len__(&self) -> usize {
+        self.f.len()
+    }
+
+    /// The input dimension.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.f.dim()
+    }
+
+    /// Values per sample.
+    #[getter]
+    fn outputs(&self) -> usize {
+        self.f.outputs()
+    }
+
+    /// The kernel's bandwidths.
+    #[getter]
+    fn bandwidths(&self) -> Vec<f64> {
+        self.f.kernel().bandwidths().to_vec()
+    }
+
+    /// The gradient step.
+    #[getter]
+    fn step_size(&self) -> f64 {
+        self.step_size
+    }
+
+    /// The KOMP budget per sample.
+    #[getter]
+    fn eps(&self) -> f64 {
+        self.eps
+    }
+
+    /// The dictionary, (model_order, dim).
+    fn atoms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let v: Vec<f64> = (0..self.f.len()).flat_map(|n| self.f.atom(n).to_vec()).collect();
+        Ok(PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.dim()])?)
+    }
+
+    /// The weights, (model_order, outputs).
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let v: Vec<f64> = (0..self.f.len()).flat_map(|n| self.f.weight(n).to_vec()).collect();
+        Ok(PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.outputs()])?)
+    }
+
+    /// The squared RKHS norm of f.
+    fn norm_sq(&self) -> f64 {
+        self.f.norm_sq()
+    }
+
+    /// Saves the expansion (kernel, atoms, weights) in rkhs's versioned expansion file format.
+    fn save(&self, path: PathBuf) -> PyResult<()> {
+        self.f.expansion().save(&path).py()
+    }
+
+    /// Loads an expansion saved by `save` (or by rkhs's `Expansion::save`), with the given
+    /// learning parameters for further fitting.
+    #[staticmethod]
+    #[pyo3(signature = (path, step_size = 0.5, eps = 1e-4, jitter = None))]
+    fn load(path: PathBuf, step_size: f64, eps: f64, jitter: Option<f64>) -> PyResult<Self> {
+        check_rate(step_size, eps)?;
+        let e = rkhs::Expansion::<Gaussian>::load(&path).py()?;
+        let mut params = KompParams::default();
+        if let Some(j) = jitter {
+            params = params.jitter(j);
+        }
+        Ok(Self {
+            f: rkhs::SparseExpansion::from_expansion(e, params).py()?,
+            step_size,
+            eps,
+            scratch: Vec::new(),
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "SparseExpansion(dim={}, outputs={}, model_order={})",
+            self.f.dim(),
+            self.f.outputs(),
+            self.f.len()
+        )
+    }
+}
