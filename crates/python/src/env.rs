@@ -226,8 +226,8 @@ impl VecSim {
                 *out = Outcome::default();
             } else {
                 let o = env.step_into(*a, obs);
-                let truncated =
-                    o.truncated || (!o.terminated && limit.is_some_and(|m| env.episode_steps() >= m));
+                // As Gymnasium's TimeLimit: truncated at the limit even when also terminated.
+                let truncated = o.truncated || limit.is_some_and(|m| env.episode_steps() >= m);
                 *out = Outcome {
                     reward: o.reward,
                     terminated: o.terminated,
@@ -264,8 +264,9 @@ impl VecSim {
 
 #[pymethods]
 impl VecSim {
-    /// `num_envs` copies of the environment of [`Sim`]; copy `i` has generator seed
-    /// `seed + i`. `max_episode_steps` truncates episodes (Gymnasium's `TimeLimit`).
+    /// `num_envs` copies of the environment of [`Sim`], built alike (like `num_envs`
+    /// separate `Sim`s with the same arguments; reset seeds make them differ).
+    /// `max_episode_steps` truncates episodes (Gymnasium's `TimeLimit`).
     #[new]
     #[pyo3(signature = (world, num_envs, settings = None, seed = 0, max_episode_steps = None))]
     fn new(
@@ -283,11 +284,7 @@ impl VecSim {
         }
         let first = build_env(world, settings, seed)?;
         let p = first.observation_dim();
-        let mut envs = Vec::with_capacity(num_envs);
-        for i in 1..num_envs {
-            envs.push(build_env(world, settings, seed.wrapping_add(i as u64))?);
-        }
-        envs.insert(0, first);
+        let envs = vec![first; num_envs];
         Ok(Self {
             obs: vec![0.0; num_envs * p],
             outcomes: vec![Outcome::default(); num_envs],

@@ -1,0 +1,192 @@
+"""Type stubs of the native core ``kernelnav._native`` (the Rust extension)."""
+
+import os
+from typing import Any, Callable, Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+_Path = Union[str, os.PathLike[str]]
+_Floats = Union[float, Sequence[float], npt.NDArray[np.floating[Any]]]
+
+__version__: str
+
+def paper_worlds() -> list[str]:
+    """The names of the paper's four worlds: round, maze, circuit2, circuit1."""
+
+def paper_world_toml(name: str) -> str:
+    """The TOML text of one of the paper's worlds (embedded in the package)."""
+
+class World:
+    """A validated world: walls, cylinders, polygons and a spawn pose."""
+
+    @staticmethod
+    def load(path: _Path) -> World:
+        """Reads and validates a world file. FileNotFoundError / ValueError naming the file."""
+    @staticmethod
+    def from_toml(text: str, origin: str = "<string>") -> World:
+        """Parses world TOML text; ``origin`` names it in error messages."""
+    @staticmethod
+    def paper(name: str) -> World:
+        """One of the paper's worlds ("round", "maze", "circuit2", "circuit1")."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def origin(self) -> str: ...
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the obstacles, metres."""
+    @property
+    def spawn(self) -> tuple[float, float, float]:
+        """The spawn pose (x, y, yaw)."""
+    def clearance(self, x: float, y: float) -> float:
+        """Distance from (x, y) to the nearest obstacle surface, metres."""
+    def to_svg(self) -> str:
+        """An SVG drawing of the world."""
+
+class Sim:
+    """One environment (the core of kernelnav.KernelNavEnv)."""
+
+    def __init__(self, world: World, settings: Optional[dict[str, Any]] = None, seed: int = 0) -> None:
+        """``settings``: the keys of a config file's ``[sim]`` table (None values: defaults)."""
+    def observation_bounds(self) -> tuple[list[float], list[float]]: ...
+    def action_bounds(self) -> tuple[list[float], list[float]]: ...
+    @property
+    def dt(self) -> float: ...
+    def reset(self, seed: Optional[int] = None) -> npt.NDArray[np.float64]:
+        """Starts an episode; ``seed`` reseeds the reset and noise generators."""
+    def step(self, action: _Floats) -> tuple[npt.NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """One step: (observation, reward, terminated, truncated, info)."""
+    @property
+    def pose(self) -> tuple[float, float, float]: ...
+    @property
+    def episode_steps(self) -> int: ...
+    @property
+    def world(self) -> World: ...
+    def render_svg(self, px_per_m: float = 60.0) -> str: ...
+    def render_rgb(self, px_per_m: float = 60.0) -> npt.NDArray[np.uint8]:
+        """An H x W x 3 uint8 image of the world, the robot and its beams."""
+
+class VecSim:
+    """``num_envs`` environments stepped in parallel without the GIL, next-step autoreset."""
+
+    def __init__(
+        self,
+        world: World,
+        num_envs: int,
+        settings: Optional[dict[str, Any]] = None,
+        seed: int = 0,
+        max_episode_steps: Optional[int] = None,
+    ) -> None: ...
+    @property
+    def num_envs(self) -> int: ...
+    def observation_bounds(self) -> tuple[list[float], list[float]]: ...
+    def action_bounds(self) -> tuple[list[float], list[float]]: ...
+    def reset(
+        self, seeds: Optional[Sequence[int]] = None, mask: Optional[Sequence[bool]] = None
+    ) -> npt.NDArray[np.float64]:
+        """Resets the copies where ``mask`` is true (all when None); returns (num_envs, p)."""
+    def step(
+        self, actions: _Floats
+    ) -> tuple[
+        npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_]
+    ]:
+        """(observations, rewards, terminated, truncated) of one step of every copy."""
+    def render_svg(self, i: int = 0, px_per_m: float = 60.0) -> str: ...
+    def render_rgb(self, i: int = 0, px_per_m: float = 60.0) -> npt.NDArray[np.uint8]: ...
+    def poses(self) -> npt.NDArray[np.float64]:
+        """(num_envs, 3): x, y, yaw of every copy."""
+
+class SparseExpansion:
+    """Online sparse kernel regression: a Gaussian-kernel expansion f(x) = sum_n w_n k(d_n, x),
+    one functional gradient step per sample, f <- f + step_size (y - f(x)) k(x, .), then KOMP
+    pruning within the budget ``eps`` (squared RKHS norm)."""
+
+    def __init__(
+        self,
+        bandwidth: Union[float, Sequence[float]],
+        dim: Optional[int] = None,
+        outputs: int = 1,
+        step_size: float = 0.5,
+        eps: float = 1e-4,
+        jitter: Optional[float] = None,
+    ) -> None: ...
+    def partial_fit(self, x: _Floats, y: _Floats) -> int:
+        """One sample x (dim,), y (outputs,) or a number; returns the atoms pruned."""
+    def fit(self, x: npt.ArrayLike, y: npt.ArrayLike) -> int:
+        """Every row of x (n, dim) with y (n,) or (n, outputs), in order; returns the model order."""
+    def predict(self, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """f at every row of x (n, dim): (n,) for one output, else (n, outputs)."""
+    @property
+    def model_order(self) -> int: ...
+    def __len__(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def outputs(self) -> int: ...
+    @property
+    def bandwidths(self) -> list[float]: ...
+    @property
+    def step_size(self) -> float: ...
+    @property
+    def eps(self) -> float: ...
+    def atoms(self) -> npt.NDArray[np.float64]: ...
+    def weights(self) -> npt.NDArray[np.float64]: ...
+    def norm_sq(self) -> float: ...
+    def save(self, path: _Path) -> None:
+        """Saves kernel, atoms and weights in rkhs's versioned expansion file format."""
+    @staticmethod
+    def load(path: _Path, step_size: float = 0.5, eps: float = 1e-4, jitter: Optional[float] = None) -> SparseExpansion: ...
+
+class Policy:
+    """A KNAF policy and its provenance (the policy files of the ``cargo xtask`` CLI)."""
+
+    @staticmethod
+    def load(path: _Path) -> Policy: ...
+    def save(self, path: _Path) -> None: ...
+    def act(self, obs: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """pi(s), clipped: (p,) -> (q,), (n, p) -> (n, q)."""
+    def value(self, obs: npt.ArrayLike) -> Union[float, npt.NDArray[np.float64]]:
+        """V(s): (p,) -> float, (n, p) -> (n,)."""
+    @property
+    def model_order(self) -> int: ...
+    @property
+    def state_dim(self) -> int: ...
+    @property
+    def action_dim(self) -> int: ...
+    @property
+    def action_bounds(self) -> tuple[list[float], list[float]]: ...
+    def atoms(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def provenance(self) -> dict[str, Any]:
+        """source, seed, steps, crate_version, sim (TOML text), config (TOML text or None)."""
+    @property
+    def summary(self) -> Optional[dict[str, Any]]:
+        """For a policy returned by train: world, seed, steps, finish, model_order, loss,
+        test_reward, wall_s."""
+    def evaluate(
+        self, world: _Path, steps: int = 1000, seed: int = 0, sim: Optional[dict[str, Any]] = None
+    ) -> dict[str, Any]:
+        """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps."""
+
+def train(
+    world: _Path,
+    config: Union[None, _Path, dict[str, Any]] = None,
+    *,
+    seed: Optional[int] = None,
+    max_steps: Optional[int] = None,
+    out: Optional[_Path] = None,
+    init: Optional[Policy] = None,
+    progress: Optional[Callable[[dict[str, Any]], Optional[bool]]] = None,
+) -> Policy:
+    """Trains a KNAF policy exactly as ``cargo xtask train`` does (the same bytes)."""
+
+def compose(
+    policies: Sequence[Policy],
+    method: str = "blend",
+    *,
+    eps: Optional[float] = None,
+    ridge: Optional[float] = None,
+    seed: int = 0,
+) -> Policy:
+    """Composes policies: "blend", "sequential", "single-pass" or "least-squares"."""

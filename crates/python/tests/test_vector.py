@@ -1,0 +1,103 @@
+"""The vector env: the same transitions as Gymnasium's SyncVectorEnv (next-step autoreset),
+and Gymnasium's vector utilities accept it."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import kernelnav
+from kernelnav import KernelNavEnv, KernelNavVectorEnv
+
+
+def sync(n, world, limit=None, **kw):
+    def make():
+        env = KernelNavEnv(world, **kw)
+        return gym.wrappers.TimeLimit(env, limit) if limit else env
+    return SyncVectorEnv([make for _ in range(n)], autoreset_mode=AutoresetMode.NEXT_STEP)
+
+
+@pytest.mark.parametrize("limit", [None, 40])
+def test_matches_sync_vector_env_step_for_step(room, limit):
+    n = 6
+    kw = dict(reset_mode="spawn-region", range_noise=0.01)
+    ours = KernelNavVectorEnv(n, room, max_episode_steps=limit, **kw)
+    ref = sync(n, room, limit, **kw)
+    o1, _ = ours.reset(seed=11)
+    o2, _ = ref.reset(seed=11)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(400):
+        a = rng.uniform(-0.3, 0.3, size=(n, 1))
+        r1 = ours.step(a)
+        r2 = ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x, y)
+        ends += int(np.sum(r1[2] | r1[3]))
+    assert ends > 0, "the run must include autoresets"
+
+
+def test_make_vec_uses_the_rust_vector_env():
+    envs = gym.make_vec("kernelnav/Maze-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(envs.unwrapped, KernelNavVectorEnv)
+    assert envs.unwrapped.max_episode_steps == 1000
+    assert envs.observation_space.shape == (4, 5) and envs.action_space.shape == (4, 1)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = envs.reset(seed=0)
+    assert envs.observation_space.contains(obs) and info == {}
+    obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
+    assert rew.dtype == np.float64 and term.dtype == np.bool_ and trunc.dtype == np.bool_
+    assert envs.observation_space.contains(obs)
+
+
+def test_gymnasium_vector_wrappers_accept_it():
+    envs = KernelNavVectorEnv(8, "round")
+    envs = gym.wrappers.vector.RecordEpisodeStatistics(envs)
+    envs = gym.wrappers.vector.NormalizeObservation(envs)
+    envs = gym.wrappers.vector.ClipAction(envs)
+    envs.reset(seed=1)
+    envs.action_space.seed(1)
+    finished = 0
+    for _ in range(2000):
+        _, _, term, trunc, info = envs.step(envs.action_space.sample() * 10)
+        if "episode" in info:
+            finished += int(info["_episode"].sum())
+    assert finished > 0
+    one = gym.vector.utils.iterate(envs.action_space, envs.action_space.sample())
+    assert len(list(one)) == 8
+
+
+def test_reset_mask_resets_only_the_masked_envs():
+    envs = KernelNavVectorEnv(3, "maze")
+    first, _ = envs.reset(seed=0)
+    for _ in range(20):
+        moved, *_ = envs.step(np.zeros((3, 1)))
+    obs, _ = envs.reset(options={"reset_mask": np.array([True, False, False])})
+    np.testing.assert_array_equal(obs[0], first[0])
+    np.testing.assert_array_equal(obs[1:], moved[1:])
+
+
+def test_seeds_per_env_and_render():
+    envs = KernelNavVectorEnv(2, "maze", render_mode="rgb_array")
+    envs.reset(seed=[5, 6])
+    frames = envs.render()
+    assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].shape[2] == 3
+    assert envs.poses().shape == (2, 3)
+
+
+def test_vector_bad_inputs_raise():
+    with pytest.raises(ValueError, match="num_envs"):
+        KernelNavVectorEnv(0, "maze")
+    envs = KernelNavVectorEnv(4, "maze")
+    with pytest.raises(RuntimeError, match="reset"):
+        envs.step(np.zeros((4, 1)))
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="expected 4 envs"):
+        envs.step(np.zeros((3, 1)))
+    a = np.zeros((4, 1))
+    a[2] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        envs.step(a)
+    with pytest.raises(ValueError, match="3 seeds for 4 envs"):
+        envs.reset(seed=[1, 2, 3])
