@@ -14,7 +14,11 @@ use crate::render::rasterise;
 use crate::settings::sim_settings;
 use crate::world::PyWorld;
 
-fn build_env(world: &PyWorld, settings: Option<&Bound<'_, PyDict>>, seed: u64) -> PyResult<sim2d::Env> {
+fn build_env(
+    world: &PyWorld,
+    settings: Option<&Bound<'_, PyDict>>,
+    seed: u64,
+) -> PyResult<sim2d::Env> {
     let s = sim_settings(settings)?;
     let params = s.params(seed).py()?;
     sim2d::Env::new(world.world.clone(), params).py()
@@ -64,10 +68,9 @@ fn read_actions(a: &Bound<'_, PyAny>, n: usize, q: usize, out: &mut Vec<f64>) ->
 
 fn rgb_array<'py>(py: Python<'py>, svg: &str) -> PyResult<Bound<'py, PyArray3<u8>>> {
     let img = rasterise(svg)?;
-    Ok(img
-        .data
+    img.data
         .into_pyarray(py)
-        .reshape([img.height, img.width, 3])?)
+        .reshape([img.height, img.width, 3])
 }
 
 fn picture_svg(env: &sim2d::Env, px_per_m: f64) -> String {
@@ -182,7 +185,11 @@ impl Sim {
 
     /// The same picture as an `H x W x 3` uint8 image.
     #[pyo3(signature = (px_per_m = 60.0))]
-    fn render_rgb<'py>(&self, py: Python<'py>, px_per_m: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        px_per_m: f64,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         rgb_array(py, &picture_svg(&self.env, px_per_m))
     }
 }
@@ -210,6 +217,12 @@ pub struct VecSim {
     started: bool,
 }
 
+/// One copy's state, output slots and action, as the step loop zips them.
+type Slot<'a> = (
+    (&'a mut sim2d::Env, &'a mut [f64]),
+    ((&'a mut Outcome, &'a mut bool), &'a f64),
+);
+
 /// Below this many copies a step runs on the calling thread (rayon costs more than it saves).
 const PARALLEL_FROM: usize = 8;
 
@@ -217,10 +230,7 @@ impl VecSim {
     fn run(&mut self) {
         let p = self.p;
         let limit = self.max_episode_steps;
-        let one = |((env, obs), ((out, reset), a)): (
-            (&mut sim2d::Env, &mut [f64]),
-            ((&mut Outcome, &mut bool), &f64),
-        )| {
+        let one = |((env, obs), ((out, reset), a)): Slot<'_>| {
             if *reset {
                 env.reset_into(None, obs);
                 *out = Outcome::default();
@@ -240,7 +250,12 @@ impl VecSim {
             self.envs
                 .iter_mut()
                 .zip(self.obs.chunks_mut(p))
-                .zip(self.outcomes.iter_mut().zip(self.autoreset.iter_mut()).zip(&self.actions))
+                .zip(
+                    self.outcomes
+                        .iter_mut()
+                        .zip(self.autoreset.iter_mut())
+                        .zip(&self.actions),
+                )
                 .for_each(one);
         } else {
             self.envs
@@ -258,7 +273,7 @@ impl VecSim {
     }
 
     fn obs_array<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(PyArray1::from_slice(py, &self.obs).reshape([self.envs.len(), self.p])?)
+        PyArray1::from_slice(py, &self.obs).reshape([self.envs.len(), self.p])
     }
 }
 
@@ -334,7 +349,10 @@ impl VecSim {
         if let Some(m) = &mask
             && m.len() != n
         {
-            return Err(value_error(format!("reset mask has {} values for {n} envs", m.len())));
+            return Err(value_error(format!(
+                "reset mask has {} values for {n} envs",
+                m.len()
+            )));
         }
         if !self.started && mask.as_ref().is_some_and(|m| !m.iter().all(|&b| b)) {
             return Err(PyRuntimeError::new_err(
@@ -417,6 +435,6 @@ impl VecSim {
                 [p.x, p.y, p.yaw]
             })
             .collect();
-        Ok(v.into_pyarray(py).reshape([self.envs.len(), 3])?)
+        v.into_pyarray(py).reshape([self.envs.len(), 3])
     }
 }

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use knaf::{Observer, PolicyFile, Progress, Provenance};
-use numpy::{AllowTypeChange, PyArray1, PyArrayLike1, PyArrayLike2, PyArrayMethods, PyArray2};
+use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -103,7 +103,10 @@ impl Policy {
         self.check_state(batch.as_array().dim().1)?;
         let s: Vec<f64> = batch.as_array().iter().copied().collect();
         finite_rows(&s)?;
-        let v: Vec<f64> = s.chunks_exact(m.state_dim()).map(|si| m.value(si)).collect();
+        let v: Vec<f64> = s
+            .chunks_exact(m.state_dim())
+            .map(|si| m.value(si))
+            .collect();
         Ok(PyArray1::from_vec(py, v).into_any())
     }
 
@@ -136,7 +139,7 @@ impl Policy {
     fn atoms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.file.model.expansion();
         let v: Vec<f64> = (0..f.len()).flat_map(|n| f.atom(n).to_vec()).collect();
-        Ok(PyArray1::from_vec(py, v).reshape([f.len(), f.dim()])?)
+        PyArray1::from_vec(py, v).reshape([f.len(), f.dim()])
     }
 
     /// Where the policy came from: source, seed, steps, crate_version, sim (TOML text) and

@@ -30,7 +30,9 @@ fn check_rate(step_size: f64, eps: f64) -> PyResult<()> {
         )));
     }
     if !(eps.is_finite() && eps >= 0.0) {
-        return Err(value_error(format!("eps must be finite and >= 0, got {eps}")));
+        return Err(value_error(format!(
+            "eps must be finite and >= 0, got {eps}"
+        )));
     }
     Ok(())
 }
@@ -97,10 +99,7 @@ impl Regressor {
             if let Some(d) = dim
                 && d != b.len()
             {
-                return Err(value_error(format!(
-                    "{} bandwidths for dim={d}",
-                    b.len()
-                )));
+                return Err(value_error(format!("{} bandwidths for dim={d}", b.len())));
             }
             Gaussian::new(b).py()?
         };
@@ -118,7 +117,11 @@ impl Regressor {
 
     /// One sample: `x` (dim,), `y` (outputs,) or a number. Returns how many atoms the prune
     /// removed.
-    fn partial_fit(&mut self, x: PyArrayLike1<'_, f64, AllowTypeChange>, y: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn partial_fit(
+        &mut self,
+        x: PyArrayLike1<'_, f64, AllowTypeChange>,
+        y: &Bound<'_, PyAny>,
+    ) -> PyResult<usize> {
         let x = x.as_array().to_vec();
         self.check_x(&x)?;
         let y: Vec<f64> = match y.extract::<f64>() {
@@ -141,7 +144,12 @@ impl Regressor {
 
     /// Every row of `x` (n, dim) with its target `y` (n,) or (n, outputs), in order, with the
     /// GIL released. Returns the model order.
-    fn fit(&mut self, py: Python<'_>, x: PyArrayLike2<'_, f64, AllowTypeChange>, y: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn fit(
+        &mut self,
+        py: Python<'_>,
+        x: PyArrayLike2<'_, f64, AllowTypeChange>,
+        y: &Bound<'_, PyAny>,
+    ) -> PyResult<usize> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
         if d != self.f.dim() {
@@ -169,7 +177,10 @@ impl Regressor {
             y2.as_array().iter().copied().collect()
         };
         if ys.len() != n * m {
-            return Err(value_error(format!("x has {n} rows, y has {}", ys.len() / m.max(1))));
+            return Err(value_error(format!(
+                "x has {n} rows, y has {}",
+                ys.len() / m.max(1)
+            )));
         }
         let xs: Vec<f64> = xa.iter().copied().collect();
         finite("x", &xs)?;
@@ -183,7 +194,11 @@ impl Regressor {
     }
 
     /// f at every row of `x` (n, dim): (n,) for one output, else (n, outputs).
-    fn predict<'py>(&self, py: Python<'py>, x: PyArrayLike2<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyAny>> {
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyArrayLike2<'py, f64, AllowTypeChange>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
         if d != self.f.dim() {
@@ -250,14 +265,18 @@ impl Regressor {
 
     /// The dictionary, (model_order, dim).
     fn atoms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let v: Vec<f64> = (0..self.f.len()).flat_map(|n| self.f.atom(n).to_vec()).collect();
-        Ok(PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.dim()])?)
+        let v: Vec<f64> = (0..self.f.len())
+            .flat_map(|n| self.f.atom(n).to_vec())
+            .collect();
+        PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.dim()])
     }
 
     /// The weights, (model_order, outputs).
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let v: Vec<f64> = (0..self.f.len()).flat_map(|n| self.f.weight(n).to_vec()).collect();
-        Ok(PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.outputs()])?)
+        let v: Vec<f64> = (0..self.f.len())
+            .flat_map(|n| self.f.weight(n).to_vec())
+            .collect();
+        PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.outputs()])
     }
 
     /// The squared RKHS norm of f.

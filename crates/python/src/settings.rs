@@ -80,8 +80,8 @@ pub fn train_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<TrainConfig> 
     };
     if let Ok(d) = c.cast::<PyDict>() {
         let text = dict_to_toml_text(d, "config")?;
-        let cfg: TrainConfig = toml::from_str(&text)
-            .map_err(|e| value_error(format!("config: {}", e.message())))?;
+        let cfg: TrainConfig =
+            toml::from_str(&text).map_err(|e| value_error(format!("config: {}", e.message())))?;
         cfg.validate().py()?;
         return Ok(cfg);
     }

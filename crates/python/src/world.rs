@@ -106,6 +106,10 @@ impl PyWorld {
     }
 
     fn __repr__(&self) -> String {
-        format!("World({:?}, origin={:?})", self.world.name(), self.world.origin())
+        format!(
+            "World({:?}, origin={:?})",
+            self.world.name(),
+            self.world.origin()
+        )
     }
 }
