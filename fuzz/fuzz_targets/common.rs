@@ -1,5 +1,6 @@
 //! Shared by the targets: a scratch file per process, and files whose payload is the input
 //! (with a valid header and checksum, so the fuzzer reaches the payload decoder).
+#![allow(dead_code)] // each target uses part of it
 
 use std::path::PathBuf;
 
