@@ -451,6 +451,11 @@ fn world_cases(r: &mut Runner, out: &Path, limit: Duration) -> Result<()> {
             "r",
         ),
         (
+            "a circle of r = 1e-50",
+            format!("{room}[[circle]]\nname = \"c\"\ncx = 0.0\ncy = 0.0\nr = 1e-50\n"),
+            "r",
+        ),
+        (
             "a spawn at x = 1e300",
             format!("{room}[spawn]\nx = 1e300\ny = 0.0\nyaw = 0.0\n"),
             "x",

@@ -150,6 +150,19 @@ pub enum WorldProblem {
         /// The value read.
         value: f64,
     },
+    /// A size (length, thickness, radius) is positive but below [`crate::MIN_SIZE`], which the
+    /// simulator's f32 geometry does not represent faithfully.
+    #[error("{item}: {field} must be at least {} m (smaller sizes vanish in the simulator's f32 geometry), got {}", num(.min), num(.value))]
+    TooSmall {
+        /// Where.
+        item: Item,
+        /// The field name.
+        field: &'static str,
+        /// The value read or computed.
+        value: f64,
+        /// The smallest size accepted.
+        min: f64,
+    },
     /// A size (length, thickness, radius) is zero or negative.
     #[error("{item}: {field} must be > 0, got {}", num(.value))]
     NonPositive {

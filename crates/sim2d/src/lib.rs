@@ -139,7 +139,7 @@ pub use pose::{Pose, sinc, wrap_angle};
 pub use svg::{Picture, contact_sheet};
 pub use world::{
     BoxSpec, CircleSpec, DEFAULT_CRASH_DISTANCE, DiscSpec, MAX_ANGLE, MAX_COORDINATE,
-    MAX_NONCONVEX_POLYGON_POINTS, MAX_POLYGON_POINTS, Obstacle, Outline, PolygonSpec, PoseSpec,
-    RectSpec, SPAWN_REGION_TRIES, SegmentSpec, SpawnArea, SpawnRegion, SpawnRegionSpec, World,
-    WorldSpec,
+    MAX_NONCONVEX_POLYGON_POINTS, MAX_POLYGON_POINTS, MIN_SIZE, Obstacle, Outline, PolygonSpec,
+    PoseSpec, RectSpec, SPAWN_REGION_TRIES, SegmentSpec, SpawnArea, SpawnRegion, SpawnRegionSpec,
+    World, WorldSpec,
 };

@@ -25,6 +25,9 @@ pub const DEFAULT_CRASH_DISTANCE: f64 = 0.2;
 /// distance), so farther geometry would not be simulated faithfully.
 pub const MAX_COORDINATE: f64 = 1e4;
 
+/// The smallest obstacle size (length, thickness, radius) a world may give, in metres: 0.1 mm.
+pub const MIN_SIZE: f64 = 1e-4;
+
 /// The largest magnitude of an angle in a world file (`yaw`, `yaw_range`), radians: about 16
 /// turns. Box headings are rotated in `f32`, whose spacing at 100 is 8e-6 rad.
 pub const MAX_ANGLE: f64 = 100.0;
@@ -703,11 +706,18 @@ fn angle(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProbl
     within(item, field, value, RADIANS)
 }
 
-/// A size: finite, > 0 and at most [`MAX_COORDINATE`].
+/// A size: finite, at least [`MIN_SIZE`] and at most [`MAX_COORDINATE`].
 fn positive(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldProblem> {
     finite(item, field, value)?;
-    if value > 0.0 {
+    if value >= MIN_SIZE {
         within(item, field, value, METRES)
+    } else if value > 0.0 {
+        Err(WorldProblem::TooSmall {
+            item: item.clone(),
+            field,
+            value,
+            min: MIN_SIZE,
+        })
     } else {
         Err(WorldProblem::NonPositive {
             item: item.clone(),

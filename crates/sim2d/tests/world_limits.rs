@@ -153,3 +153,36 @@ fn polygons_have_a_point_limit_and_large_ones_load() {
         "{e}"
     );
 }
+
+#[test]
+fn sizes_below_what_f32_resolves_are_rejected_by_field() {
+    for (body, field) in [
+        ("[[circle]]\ncx = 2.0\ncy = 0.0\nr = 1e-50\n", "r"),
+        (
+            "[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 1e-9\n",
+            "thickness",
+        ),
+        (
+            "[[segment]]\nx0 = 2.0\ny0 = 0.0\nx1 = 2.0\ny1 = 1e-7\nthickness = 0.15\n",
+            "length",
+        ),
+    ] {
+        let e = load(body).unwrap_err();
+        match &e {
+            Error::InvalidWorld { problem, .. } => match problem {
+                WorldProblem::TooSmall { field: f, min, .. } => {
+                    assert_eq!((*f, *min), (field, sim2d::MIN_SIZE), "{e}")
+                }
+                other => panic!("{body}: {other:?}"),
+            },
+            other => panic!("{body}: {other:?}"),
+        }
+        assert!(e.to_string().contains("worlds/x.toml"), "{e}");
+    }
+    // The smallest size is accepted.
+    load(&format!(
+        "[[circle]]\ncx = 2.0\ncy = 0.0\nr = {}\n",
+        sim2d::MIN_SIZE
+    ))
+    .unwrap();
+}
