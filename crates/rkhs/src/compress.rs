@@ -191,7 +191,11 @@ fn prune_factored<K: Kernel>(
             let mut batch: Vec<usize> = (0..n)
                 .filter(|&j| alive[j] && slot[j] == usize::MAX && j != best)
                 .collect();
-            batch.sort_by(|&a, &b| cost(&f, &diag, a).total_cmp(&cost(&f, &diag, b)).then(a.cmp(&b)));
+            batch.sort_by(|&a, &b| {
+                cost(&f, &diag, a)
+                    .total_cmp(&cost(&f, &diag, b))
+                    .then(a.cmp(&b))
+            });
             batch.truncate(COLUMN_BATCH - 1);
             batch.insert(0, best);
             let x = Mat::from_fn(n, batch.len(), |i, t| minv[(i, batch[t])]);

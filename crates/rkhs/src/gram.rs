@@ -3,7 +3,9 @@
 //!
 //! Storage: an N x N symmetric matrix of which only the lower triangle (j <= i) is kept, rows
 //! contiguous with a stride equal to the capacity. Every operation reads or writes only that
-//! triangle, so a step touches N^2 / 2 numbers.
+//! triangle, so a step touches N^2 / 2 numbers. The diagonal is also kept in a contiguous copy:
+//! the removal costs read all of it on every step, and in the triangle each diagonal entry is
+//! on a cache line (and, past 512 atoms, a page) of its own.
 
 use crate::simd::multiversion;
 
@@ -12,6 +14,8 @@ pub(crate) struct GramInverse {
     n: usize,
     stride: usize,
     data: Vec<f64>,
+    /// diag[i] == data[i * stride + i], always (same bits).
+    diag: Vec<f64>,
 }
 
 impl GramInverse {
@@ -22,6 +26,7 @@ impl GramInverse {
             n: 0,
             stride: 0,
             data: Vec::new(),
+            diag: Vec::new(),
         };
         g.grow_to(n.max(4));
         g.n = n;
@@ -31,6 +36,7 @@ impl GramInverse {
                 g.data[i * g.stride + j] = 0.5 * (v[(i, j)] + v[(j, i)]);
             }
         }
+        g.diag = (0..n).map(|i| g.data[i * g.stride + i]).collect();
         g
     }
 
@@ -47,7 +53,7 @@ impl GramInverse {
 
     #[inline]
     pub(crate) fn diag(&self, i: usize) -> f64 {
-        self.data[i * self.stride + i]
+        self.diag[i]
     }
 
     fn grow_to(&mut self, cap: usize) {
@@ -90,13 +96,68 @@ impl GramInverse {
             self.grow_to((n + 1).max(4));
         }
         let stride = self.stride;
-        rank_one_lower(&mut self.data, stride, n, u, 1.0 / s);
+        rank_one_lower(&mut self.data, stride, n, u, 1.0 / s, &mut self.diag);
         let row = &mut self.data[n * stride..n * stride + n + 1];
         for (r, &uj) in row.iter_mut().zip(u) {
             *r = -uj / s;
         }
         row[n] = 1.0 / s;
+        self.diag.push(1.0 / s);
         self.n = n + 1;
+    }
+
+    /// The diagonal of V after [`GramInverse::append`]`(u, s)`, old atoms only (the new one's
+    /// is 1 / s), with the same bits as `append` would store, into `out` (length N). O(N).
+    pub(crate) fn appended_diag_into(&self, u: &[f64], s: f64, out: &mut [f64]) {
+        appended_diag(&self.diag[..self.n], u, 1.0 / s, out);
+    }
+
+    /// [`GramInverse::append`]`(u, s)` followed by [`GramInverse::swap_remove`]`(j)` of an old
+    /// atom j < N, in one pass over the triangle instead of two, with the same bits: the
+    /// rank-one update by u and the downdate by column j of the appended matrix are applied to
+    /// each entry in turn, in the order the two passes apply them. The appended atom ends in
+    /// slot j and the order stays N.
+    ///
+    /// Writes column j of the appended matrix (length N + 1, the appended atom last) into `v`,
+    /// with `v[j]` set to 0, and returns its pivot V'_jj: what the caller needs to re-project
+    /// the weights (w_i -= (v_i / pivot) w_j).
+    pub(crate) fn append_swap_remove(&mut self, u: &[f64], s: f64, j: usize, v: &mut [f64]) -> f64 {
+        let n = self.n;
+        debug_assert_eq!(u.len(), n);
+        debug_assert!(j < n && v.len() > n);
+        let stride = self.stride;
+        let c1 = 1.0 / s;
+        let p = appended_column(&self.data, stride, n, u, c1, s, j, &mut v[..=n]);
+        v[j] = 0.0;
+        let c2 = -1.0 / p;
+        rank_two_lower(
+            &mut self.data,
+            stride,
+            n,
+            u,
+            c1,
+            &v[..n],
+            c2,
+            &mut self.diag,
+        );
+        // The appended atom's row after the downdate (entry c of row n: -u_c / s, then the
+        // downdate; its diagonal 1 / s, then the downdate), moved into slot j as
+        // `swap_remove` moves it.
+        let bn = v[n] * c2;
+        let moved = |c: usize| {
+            let e = -u[c] / s;
+            if bn == 0.0 { e } else { bn.mul_add(v[c], e) }
+        };
+        for c in 0..j {
+            self.data[j * stride + c] = moved(c);
+        }
+        for r in j + 1..n {
+            self.data[r * stride + j] = moved(r);
+        }
+        let d = if bn == 0.0 { c1 } else { bn.mul_add(v[n], c1) };
+        self.data[j * stride + j] = d;
+        self.diag[j] = d;
+        p
     }
 
     /// Removes atom j (V' = V_{-j,-j} - v v^T / V_jj with v = V_{-j,j}), then moves the last
@@ -109,7 +170,7 @@ impl GramInverse {
         let p = v[j];
         v[j] = 0.0;
         let stride = self.stride;
-        rank_one_lower(&mut self.data, stride, n, v, -1.0 / p);
+        rank_one_lower(&mut self.data, stride, n, v, -1.0 / p, &mut self.diag);
         // Move the last atom's row and column into slot j.
         let last = n - 1;
         if j != last {
@@ -123,7 +184,9 @@ impl GramInverse {
                 self.data[r * s + j] = self.data[last * s + r];
             }
             self.data[j * s + j] = self.data[last * s + last];
+            self.diag[j] = self.diag[last];
         }
+        self.diag.truncate(last);
         self.n = last;
     }
 }
@@ -278,8 +341,9 @@ fn prefix4_avx2(a: [&[f64]; 4], k: &[f64], u: &mut [f64], ki: [f64; 4]) -> [[f64
 }
 
 multiversion! {
-    /// A += c v v^T on the lower triangle of the leading n x n block.
-    fn rank_one_lower(data: &mut [f64], stride: usize, n: usize, v: &[f64], c: f64) {
+    /// A += c v v^T on the lower triangle of the leading n x n block; `diag[..n]` follows A's
+    /// diagonal.
+    fn rank_one_lower(data: &mut [f64], stride: usize, n: usize, v: &[f64], c: f64, diag: &mut [f64]) {
         for i in 0..n {
             let vi = v[i] * c;
             if vi == 0.0 {
@@ -288,6 +352,166 @@ multiversion! {
             let row = &mut data[i * stride..i * stride + i + 1];
             for (r, &vj) in row.iter_mut().zip(&v[..=i]) {
                 *r = vi.mul_add(vj, *r);
+            }
+            diag[i] = row[i];
+        }
+    }
+}
+
+multiversion! {
+    /// A += c1 u u^T, then A += c2 v v^T, on the lower triangle of the leading n x n block, in
+    /// one pass: each entry gets the first update, rounded, then the second, exactly as two
+    /// calls of `rank_one_lower` would give it (a row whose factor u_i c1 or v_i c2 is 0 skips
+    /// that update, as there). `diag[..n]` follows A's diagonal.
+    #[allow(clippy::too_many_arguments)]
+    fn rank_two_lower(
+        data: &mut [f64],
+        stride: usize,
+        n: usize,
+        u: &[f64],
+        c1: f64,
+        v: &[f64],
+        c2: f64,
+        diag: &mut [f64],
+    ) {
+        for i in 0..n {
+            let a = u[i] * c1;
+            let b = v[i] * c2;
+            let row = &mut data[i * stride..i * stride + i + 1];
+            match (a == 0.0, b == 0.0) {
+                (true, true) => continue,
+                (false, false) => {
+                    for ((r, &uj), &vj) in row.iter_mut().zip(&u[..=i]).zip(&v[..=i]) {
+                        *r = b.mul_add(vj, a.mul_add(uj, *r));
+                    }
+                }
+                (false, true) => {
+                    for (r, &uj) in row.iter_mut().zip(&u[..=i]) {
+                        *r = a.mul_add(uj, *r);
+                    }
+                }
+                (true, false) => {
+                    for (r, &vj) in row.iter_mut().zip(&v[..=i]) {
+                        *r = b.mul_add(vj, *r);
+                    }
+                }
+            }
+            diag[i] = row[i];
+        }
+    }
+}
+
+multiversion! {
+    /// out[i] = the diagonal entry i after A += c u u^T (`rank_one_lower`'s bits).
+    fn appended_diag(diag: &[f64], u: &[f64], c: f64, out: &mut [f64]) {
+        for ((o, &d), &ui) in out.iter_mut().zip(diag).zip(u) {
+            let a = ui * c;
+            *o = if a == 0.0 { d } else { a.mul_add(ui, d) };
+        }
+    }
+}
+
+multiversion! {
+    /// Column j of the matrix `GramInverse::append(u, s)` would leave (c = 1 / s), into `out`
+    /// (length n + 1, row n the appended atom's entry -u_j / s), with the bits `append` would
+    /// store; returns its diagonal entry.
+    #[allow(clippy::too_many_arguments)]
+    fn appended_column(
+        data: &[f64],
+        stride: usize,
+        n: usize,
+        u: &[f64],
+        c: f64,
+        s: f64,
+        j: usize,
+        out: &mut [f64],
+    ) -> f64 {
+        // Row j holds (j, 0..=j); its factor is u_j c.
+        let aj = u[j] * c;
+        for (col, o) in out[..=j].iter_mut().enumerate() {
+            let e = data[j * stride + col];
+            *o = if aj == 0.0 { e } else { aj.mul_add(u[col], e) };
+        }
+        // Rows r > j hold (r, j); their factor is u_r c.
+        for (r, o) in out.iter_mut().enumerate().take(n).skip(j + 1) {
+            let e = data[r * stride + j];
+            let ar = u[r] * c;
+            *o = if ar == 0.0 { e } else { ar.mul_add(u[j], e) };
+        }
+        out[n] = -u[j] / s;
+        out[j]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::GramInverse;
+
+    fn bits(g: &GramInverse) -> Vec<u64> {
+        let v = g.to_dense();
+        let mut out = Vec::new();
+        for i in 0..v.nrows() {
+            out.extend((0..v.ncols()).map(|j| v[(i, j)].to_bits()));
+            assert_eq!(
+                g.diag(i).to_bits(),
+                v[(i, i)].to_bits(),
+                "diagonal copy at {i}"
+            );
+        }
+        out
+    }
+
+    /// The one-pass append-and-remove against `append` then `swap_remove`, bit for bit, at
+    /// every slot j, with zeros in u and in the removed column (the rows both skip).
+    #[test]
+    fn append_swap_remove_matches_the_two_passes() {
+        for n in [1, 2, 3, 5, 8, 17] {
+            let mut r = ChaCha8Rng::seed_from_u64(n as u64);
+            let a = faer::Mat::from_fn(n, n, |i, j| {
+                if (i + j) % 5 == 3 {
+                    0.0
+                } else {
+                    r.random_range(-1.0..1.0)
+                }
+            });
+            for zeros in [false, true] {
+                let u: Vec<f64> = (0..n)
+                    .map(|i| {
+                        if zeros && i % 3 == 1 {
+                            0.0
+                        } else {
+                            r.random_range(-1.0..1.0)
+                        }
+                    })
+                    .collect();
+                for j in 0..n {
+                    let mut two = GramInverse::from_dense(a.as_ref());
+                    two.append(&u, 0.37);
+                    let mut scratch = vec![0.0; n + 1];
+                    let mut col = vec![0.0; n + 1];
+                    two.column(j, &mut col);
+                    two.swap_remove(j, &mut scratch);
+                    let mut one = GramInverse::from_dense(a.as_ref());
+                    let mut v = vec![0.0; n + 1];
+                    let p = one.append_swap_remove(&u, 0.37, j, &mut v);
+                    assert_eq!(p.to_bits(), col[j].to_bits(), "pivot n={n} j={j}");
+                    col[j] = 0.0;
+                    assert_eq!(v, col, "column n={n} j={j}");
+                    assert_eq!(bits(&one), bits(&two), "n={n} j={j} zeros={zeros}");
+                    let mut diag = vec![0.0; n];
+                    GramInverse::from_dense(a.as_ref()).appended_diag_into(&u, 0.37, &mut diag);
+                    let appended = {
+                        let mut g = GramInverse::from_dense(a.as_ref());
+                        g.append(&u, 0.37);
+                        g
+                    };
+                    for (i, d) in diag.iter().enumerate() {
+                        assert_eq!(d.to_bits(), appended.diag(i).to_bits());
+                    }
+                }
             }
         }
     }

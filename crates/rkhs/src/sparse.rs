@@ -536,11 +536,86 @@ impl<K: Kernel> SparseExpansion<K> {
             report.removed += 1;
             return report;
         }
+        if let Some(report) = self.append_replacing(x, w, s, eps, new_id) {
+            return report;
+        }
         self.inv.append(&self.u[..n], s);
         self.f.push(x, w);
         self.ids.push(new_id);
         self.after_append(s);
         self.prune_from(0.0, eps, Some(n))
+    }
+
+    /// The kept-atom step whose prune starts by removing an old atom: the append and that
+    /// first removal in one pass over V ([`GramInverse::append_swap_remove`]), then the rest of
+    /// the prune. Returns `None`, having changed nothing, unless the step is one that
+    /// append-then-prune would take the same way with the same bits: the append triggers no
+    /// refresh, and the cheapest atom after it is an old one, within the budget.
+    ///
+    /// Needs `self.u[..N] = V k` and the Schur complement `s` of the new atom `x`.
+    fn append_replacing(
+        &mut self,
+        x: &[f64],
+        w: &[f64],
+        s: f64,
+        eps: f64,
+        new_id: u64,
+    ) -> Option<PruneReport> {
+        #[cfg(test)]
+        if !FUSED.with(std::cell::Cell::get) {
+            return None;
+        }
+        let n = self.f.len();
+        let m = self.f.outputs();
+        // `after_append` would refresh (a tiny Schur complement, or the refresh interval
+        // reached by this change): take the plain path.
+        let refresh_due = self.params.refresh_interval.is_some_and(|every| {
+            self.changes_since_refresh + 1 >= every.saturating_mul((n + 1).max(16))
+        });
+        if n == 0 || s < SMALL_SCHUR || refresh_due {
+            return None;
+        }
+        // The first iteration of `prune_from` after the append: the removal costs with the
+        // appended diagonal, the same bits and the same argmin (first of the smallest).
+        self.scratch.resize(self.scratch.len().max(n + 1), 0.0);
+        let diag = &mut self.scratch[..n];
+        self.inv.appended_diag_into(&self.u[..n], s, diag);
+        let mut best = 0;
+        let mut best_c = f64::INFINITY;
+        for (j, &d) in diag.iter().enumerate() {
+            let c = norm_sq(self.f.weight(j)) / d;
+            if c < best_c {
+                best_c = c;
+                best = j;
+            }
+        }
+        let c_new = norm_sq(w) / (1.0 / s);
+        if c_new < best_c {
+            return None;
+        }
+        let error_sq = 0.0 + best_c;
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        if !(error_sq <= eps) {
+            return None;
+        }
+        // Column `best` of the appended V (the new atom's entry last) into scratch.
+        let p = self
+            .inv
+            .append_swap_remove(&self.u[..n], s, best, &mut self.scratch[..=n]);
+        #[cfg(test)]
+        FUSED_STEPS.with(|c| c.set(c.get() + 1));
+        self.f.push(x, w);
+        self.ids.push(new_id);
+        // `after_append`'s change, which refreshes nothing (checked above).
+        self.changes_since_refresh += 1;
+        reproject(self.f.weights_mut(), m, best, &self.scratch[..=n], p);
+        self.f.swap_remove(best);
+        self.removed.push(self.ids.swap_remove(best));
+        self.note_change();
+        // The new atom was last, so it now sits in slot `best`.
+        let mut report = self.prune_from(error_sq, eps, Some(best));
+        report.removed += 1;
+        Some(report)
     }
 
     /// Prunes with budget `eps`: removes the cheapest atom while the accumulated squared error
@@ -590,27 +665,7 @@ impl<K: Kernel> SparseExpansion<K> {
             let col = &mut self.u[..n];
             self.inv.column(best, col);
             let p = col[best];
-            let wj: [f64; 16];
-            let wj_heap: Vec<f64>;
-            let wj_ref: &[f64] = if m <= 16 {
-                let mut a = [0.0; 16];
-                a[..m].copy_from_slice(self.f.weight(best));
-                wj = a;
-                &wj[..m]
-            } else {
-                wj_heap = self.f.weight(best).to_vec();
-                &wj_heap
-            };
-            let weights = self.f.weights_mut();
-            for (i, wi) in weights.chunks_exact_mut(m).enumerate() {
-                if i == best {
-                    continue;
-                }
-                let c = col[i] / p;
-                for (a, &b) in wi.iter_mut().zip(wj_ref) {
-                    *a -= c * b;
-                }
-            }
+            reproject(self.f.weights_mut(), m, best, col, p);
             self.inv.swap_remove(best, &mut self.scratch);
             self.f.swap_remove(best);
             self.removed.push(self.ids.swap_remove(best));
@@ -624,6 +679,54 @@ impl<K: Kernel> SparseExpansion<K> {
         report.kept_new = tracked.is_some();
         report
     }
+}
+
+/// Re-projects the weights onto the atoms other than `best` before it is removed:
+/// w_i -= (col_i / p) w_best for i != best, where col is column `best` of V and p its pivot.
+fn reproject(weights: &mut [f64], m: usize, best: usize, col: &[f64], p: f64) {
+    let wj: [f64; 16];
+    let wj_heap: Vec<f64>;
+    let wj_ref: &[f64] = if m <= 16 {
+        let mut a = [0.0; 16];
+        a[..m].copy_from_slice(&weights[best * m..(best + 1) * m]);
+        wj = a;
+        &wj[..m]
+    } else {
+        wj_heap = weights[best * m..(best + 1) * m].to_vec();
+        &wj_heap
+    };
+    for (i, wi) in weights.chunks_exact_mut(m).enumerate() {
+        if i == best {
+            continue;
+        }
+        let c = col[i] / p;
+        for (a, &b) in wi.iter_mut().zip(wj_ref) {
+            *a -= c * b;
+        }
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Whether `append_replacing` may fuse (test builds only: off, every kept atom takes
+    /// append-then-prune, the reference the fused path must match bit for bit).
+    static FUSED: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+    /// Steps that took the fused path on this thread (test builds only).
+    static FUSED_STEPS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// Runs `f` with the fused append-and-remove path of `append_and_prune` switched off on this
+/// thread (test builds only).
+#[cfg(test)]
+pub(crate) fn without_fusion<R>(f: impl FnOnce() -> R) -> R {
+    struct Reset(bool);
+    impl Drop for Reset {
+        fn drop(&mut self) {
+            FUSED.with(|c| c.set(self.0));
+        }
+    }
+    let _reset = Reset(FUSED.with(|c| c.replace(false)));
+    f()
 }
 
 #[inline]
@@ -659,5 +762,75 @@ impl<'de, K: Kernel + Deserialize<'de>> Deserialize<'de> for SparseExpansion<K> 
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
         let r = SparseRepr::<K>::deserialize(d)?;
         SparseExpansion::from_expansion(r.expansion, r.params).map_err(serde::de::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// Online sparse regression (the benches' POLK stream): everything a step leaves behind,
+    /// as bits.
+    fn stream(eps: f64, refresh: Option<usize>, sigma: f64, steps: usize) -> Vec<u64> {
+        let kernel = Gaussian::isotropic(5, sigma).unwrap();
+        let params = KompParams::default().refresh_interval(refresh);
+        let mut f = SparseExpansion::new(kernel, 3, params).unwrap();
+        let mut r = ChaCha8Rng::seed_from_u64(11);
+        let mut out = Vec::new();
+        for _ in 0..steps {
+            let x: [f64; 5] = std::array::from_fn(|_| r.random_range(0.0..3.0));
+            let y = [
+                (1.3 * x[0]).sin() + 0.5 * x[1],
+                x[2] * x[3] * 0.1,
+                x[4].cos(),
+            ];
+            let fx = f.eval(&x);
+            let w: [f64; 3] = std::array::from_fn(|j| 0.5 * (y[j] - fx[j]));
+            f.scale_weights(1.0 - 1e-6);
+            let rep = f.append_and_prune(&x, &w, eps);
+            out.extend([
+                rep.removed as u64,
+                rep.error_sq.to_bits(),
+                u64::from(rep.kept_new),
+            ]);
+            out.extend_from_slice(f.last_removed());
+        }
+        let v = f.inverse_gram();
+        out.extend(f.atoms().iter().chain(f.weights()).map(|v| v.to_bits()));
+        out.extend(f.atom_ids());
+        for i in 0..v.nrows() {
+            out.extend((0..v.ncols()).map(|j| v[(i, j)].to_bits()));
+            assert_eq!(
+                f.inv.diag(i).to_bits(),
+                v[(i, i)].to_bits(),
+                "diagonal copy"
+            );
+        }
+        out
+    }
+
+    #[test]
+    fn fused_append_and_remove_gives_the_bits_of_append_then_prune() {
+        for (eps, refresh, sigma) in [
+            (2.5e-2, None, 0.75),
+            (1e-3, Some(4), 0.75),
+            (1e-4, Some(64), 0.75),
+            (3e-3, Some(1), 0.5),
+        ] {
+            FUSED_STEPS.with(|c| c.set(0));
+            let fused = stream(eps, refresh, sigma, 800);
+            let taken = FUSED_STEPS.with(std::cell::Cell::get);
+            let reference = without_fusion(|| stream(eps, refresh, sigma, 800));
+            println!("eps {eps} refresh {refresh:?} sigma {sigma}: {taken} fused steps");
+            assert!(taken > 0, "eps {eps}: the fused path never ran");
+            assert_eq!(FUSED_STEPS.with(std::cell::Cell::get), taken);
+            assert!(
+                fused == reference,
+                "eps {eps} refresh {refresh:?}: bits differ"
+            );
+        }
     }
 }
