@@ -162,11 +162,19 @@ impl GramInverse {
 
     /// Removes atom j (V' = V_{-j,-j} - v v^T / V_jj with v = V_{-j,j}), then moves the last
     /// atom into slot j, matching `Expansion::swap_remove`. `scratch` has length >= N.
+    #[cfg(test)]
     pub(crate) fn swap_remove(&mut self, j: usize, scratch: &mut [f64]) {
         let n = self.n;
-        debug_assert!(j < n);
-        let v = &mut scratch[..n];
-        self.column(j, v);
+        self.column(j, &mut scratch[..n]);
+        self.swap_remove_with_column(j, &mut scratch[..n]);
+    }
+
+    /// [`GramInverse::swap_remove`] given column j of V in `v` (length N, as
+    /// [`GramInverse::column`] writes it; overwritten), saving the strided read of the column
+    /// (one cache line per atom) when the caller has it already.
+    pub(crate) fn swap_remove_with_column(&mut self, j: usize, v: &mut [f64]) {
+        let n = self.n;
+        debug_assert!(j < n && v.len() == n);
         let p = v[j];
         v[j] = 0.0;
         let stride = self.stride;

@@ -666,7 +666,7 @@ impl<K: Kernel> SparseExpansion<K> {
             self.inv.column(best, col);
             let p = col[best];
             reproject(self.f.weights_mut(), m, best, col, p);
-            self.inv.swap_remove(best, &mut self.scratch);
+            self.inv.swap_remove_with_column(best, col);
             self.f.swap_remove(best);
             self.removed.push(self.ids.swap_remove(best));
             tracked = match tracked {
