@@ -1,10 +1,13 @@
 //! Training throughput: the whole KNAF step at model orders 100 to 2000, in Maze with the
 //! paper's sensor (5 beams) and bandwidth 0.75, the figures to compare with the authors' Python.
 //!
-//! A run is grown first with a small KOMP budget (`GROW_EPS`, divided by 4 whenever the order
-//! stalls), until its model order reaches the target; each measurement then continues a clone
-//! of that run for the timed number of steps, with the same budget, so the order keeps growing
-//! slowly while it is measured (the range is printed).
+//! Steady state: a run is grown first with a small KOMP budget (`GROW_EPS`, divided by 4
+//! whenever the order stalls), until its model order reaches the target. The budget that
+//! grew it is still letting it grow, so a holding budget is then calibrated (`hold`): the
+//! budget, among the growing one times 1, 4, 16, ..., under which `CALIBRATION_STEPS` steps of
+//! the recorded stream move the order least. Each measurement continues a clone of the grown
+//! run with the holding budget; the range of orders it went through, and (simulator-free) the
+//! share of steps that kept their atom, are printed.
 //!
 //! - `knaf_step/maze/order=N/beams=5`: `Trainer::run`, the step as training runs it (pi(s) plus
 //!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
@@ -30,6 +33,8 @@ const GROW_EPS: f64 = 1e-4;
 const ORDERS: [usize; 5] = [100, 250, 500, 1000, 2000];
 /// Transitions recorded for the simulator-free bench (replayed cyclically).
 const RECORDED: usize = 4096;
+/// Steps of the recorded stream per candidate budget when calibrating the holding budget.
+const CALIBRATION_STEPS: u64 = 2000;
 
 fn world() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds/maze.toml")
@@ -118,6 +123,58 @@ fn record(model: &Knaf, cfg: &TrainConfig) -> Vec<Recorded> {
     out
 }
 
+/// Replays `steps` steps of `stream` on `model` with budget `eps` (the learning rates of step
+/// `t0` on); returns (steps that kept their atom, minimum order, maximum order).
+fn replay(
+    model: &mut Knaf,
+    stream: &[Recorded],
+    cfg: &TrainConfig,
+    t0: u64,
+    steps: u64,
+    eps: f64,
+) -> (u64, usize, usize) {
+    let mut a = vec![0.0; model.action_dim()];
+    let (mut kept, mut lo, mut hi) = (0, usize::MAX, 0);
+    for i in 0..steps {
+        let tr = &stream[i as usize % stream.len()];
+        model.act_into(&tr.s, &mut a);
+        let mut rates = cfg.rates(t0 + i);
+        rates.eps = eps;
+        let next = (!tr.terminal).then_some(tr.s_next.as_slice());
+        let info = model
+            .update(&tr.s, &tr.a, tr.r, next, &rates)
+            .expect("update runs");
+        kept += u64::from(info.kept);
+        black_box(info.delta);
+        let order = model.model_order();
+        lo = lo.min(order);
+        hi = hi.max(order);
+    }
+    (kept, lo, hi)
+}
+
+/// The budget that holds `model`'s order: among `eps` times 1, 4, 16, 64 and 256, the one under
+/// which `CALIBRATION_STEPS` steps of `stream` change the order least (stopping at the first
+/// that shrinks it: larger budgets shrink it more).
+fn hold(model: &Knaf, stream: &[Recorded], cfg: &TrainConfig, t0: u64, eps: f64) -> f64 {
+    let start = model.model_order() as i64;
+    let mut best = (i64::MAX, eps);
+    for k in 0..5 {
+        let e = eps * 4f64.powi(k);
+        let mut m = model.clone();
+        replay(&mut m, stream, cfg, t0, CALIBRATION_STEPS, e);
+        let drift = m.model_order() as i64 - start;
+        eprintln!("knaf_step: calibration: eps {e:e} moves order {start} by {drift:+}");
+        if drift.abs() < best.0 {
+            best = (drift.abs(), e);
+        }
+        if drift < 0 {
+            break;
+        }
+    }
+    best.1
+}
+
 fn bench_steps(c: &mut Criterion) {
     eprintln!(
         "knaf_step: rkhs build {} (RKHS_FORCE_BUILD={:?})",
@@ -141,18 +198,21 @@ fn bench_steps(c: &mut Criterion) {
         .unwrap_or(usize::MAX);
     for target in ORDERS.into_iter().filter(|&t| t <= last) {
         grow(&mut run, &mut eps, target);
-        let cfg = config(eps);
         if only.as_ref().is_some_and(|o| !o.contains(&target)) {
             continue;
         }
-        let base = run.clone();
-        let order = base.model().model_order();
+        let order = run.model().model_order();
+        let stream = record(run.model(), &config(eps));
+        let eps_hold = hold(run.model(), &stream, &config(eps), run.step(), eps);
+        let cfg = config(eps_hold);
+        let env = cfg.sim.env(&world(), 1).expect("maze loads");
+        let base = Trainer::new(cfg.clone(), env, Some(run.model().clone())).expect("valid config");
         eprintln!(
             "knaf_step: grown to model order {order} after {} steps of the last restart (eps \
-             {eps:e}, bandwidth {BANDWIDTH})",
-            base.step()
+             {eps:e}, bandwidth {BANDWIDTH}); measured with the holding budget {eps_hold:e}",
+            run.step()
         );
-        let mut max_order = order;
+        let (mut lo, mut hi) = (order, order);
         group.bench_function(format!("maze/order={target}/beams=5"), |b| {
             b.iter_custom(|iters| {
                 let mut t = base.clone();
@@ -160,36 +220,29 @@ fn bench_steps(c: &mut Criterion) {
                 let start = Instant::now();
                 t.run(&mut Silent).expect("training runs");
                 let e = start.elapsed();
-                max_order = max_order.max(black_box(t.model().model_order()));
+                let o = black_box(t.model().model_order());
+                (lo, hi) = (lo.min(o), hi.max(o));
                 e
             })
         });
-        eprintln!("knaf_step/maze/order={target}: model order {order}..={max_order} measured");
+        eprintln!("knaf_step/maze/order={target}: model order {lo}..={hi} at the ends of samples");
 
-        let stream = record(base.model(), &cfg);
-        let mut max_order = order;
+        let (mut lo, mut hi, mut kept, mut steps) = (order, order, 0, 0);
         group.bench_function(format!("nosim/order={target}"), |b| {
             b.iter_custom(|iters| {
                 let mut model = base.model().clone();
-                let mut a = vec![0.0; model.action_dim()];
-                let t0 = base.step();
                 let start = Instant::now();
-                for i in 0..iters {
-                    let tr = &stream[i as usize % stream.len()];
-                    model.act_into(&tr.s, &mut a);
-                    let rates = cfg.rates(t0 + i);
-                    let next = (!tr.terminal).then_some(tr.s_next.as_slice());
-                    let info = model
-                        .update(&tr.s, &tr.a, tr.r, next, &rates)
-                        .expect("update runs");
-                    black_box(info.delta);
-                }
+                let (k, l, h) = replay(&mut model, &stream, &cfg, 0, iters, eps_hold);
                 let e = start.elapsed();
-                max_order = max_order.max(model.model_order());
+                (lo, hi, kept, steps) = (lo.min(l), hi.max(h), kept + k, steps + iters);
                 e
             })
         });
-        eprintln!("knaf_step/nosim/order={target}: model order {order}..={max_order} measured");
+        eprintln!(
+            "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
+             steps kept their atom",
+            100.0 * kept as f64 / steps.max(1) as f64
+        );
     }
     group.finish();
 }

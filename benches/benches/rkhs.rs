@@ -4,7 +4,9 @@
 //!
 //! The floors: `floor/fma_peak` (the core's fused multiply-add rate at 256 and 512 bits) and
 //! `floor/triangle_pass/n=N` (one read of the lower triangle of an N x N matrix laid out like the
-//! inverse Gram matrix, the memory floor of every O(N^2) KOMP step).
+//! inverse Gram matrix, the memory floor of every O(N^2) KOMP step) and
+//! `floor/triangle_rw_pass/n=N` (one read-modify-write pass over it, the floor of a step that
+//! updates V).
 //!
 //! `RKHS_FORCE_BUILD=baseline|avx2|avx512` picks the build of rkhs's loops; the bench prints the
 //! one that ran. Run with `cargo bench -p benches --bench rkhs`; the figures and the machine
@@ -187,7 +189,7 @@ fn append_and_prune(c: &mut Criterion) {
             continue;
         }
         let mut polk = Polk::new(eps, 5);
-        for _ in 0..WARMUP_STEPS_PER_ATOM * n {
+        for _ in 0..warmup_steps(n) {
             let (x, w) = polk.next_sample();
             polk.step(&x, &w);
         }
@@ -233,17 +235,23 @@ fn append_and_prune(c: &mut Criterion) {
     group.finish();
 }
 
-/// Budgets that hold the model order near 100, 250, 500, 1000 and 2000 atoms on this
+/// Budgets that hold the model order near 100, 250, 500, 1000, 2000 and 4000 atoms on this
 /// benchmark's stream.
-const POLK_ORDERS: [(usize, f64); 5] = [
+const POLK_ORDERS: [(usize, f64); 6] = [
     (100, 0.2),
     (250, 2.5e-2),
     (500, 5e-3),
     (1000, 9e-4),
     (2000, 1.7e-4),
+    (4000, 3e-5),
 ];
-/// Steps streamed before measuring, per atom of the target order: enough for it to settle.
-const WARMUP_STEPS_PER_ATOM: usize = 20;
+
+/// Steps streamed before measuring: 20 per atom of the target order, enough for it to settle,
+/// but at most 40,000 (at order 4000 a step reads 64 MB, and 40,000 steps already take minutes;
+/// the printed range of orders shows whether it settled).
+fn warmup_steps(n: usize) -> usize {
+    (20 * n).min(40_000)
+}
 
 /// Whether the order `n` is among `RKHS_BENCH_ORDERS` (comma-separated; all when unset).
 fn order_selected(n: usize) -> bool {
@@ -406,12 +414,69 @@ fn sum_lower(data: &[f64], stride: usize, n: usize) -> f64 {
     sum_lower_body(data, stride, n)
 }
 
+/// The memory floor of a step that rewrites the triangle (a rank-one update): one
+/// read-modify-write pass, a_ij += c for a constant c, no dependence between entries.
+/// Throughput in bytes of the triangle, counted once.
+fn triangle_rw_pass(c: &mut Criterion) {
+    let mut group = c.benchmark_group("floor");
+    group.measurement_time(Duration::from_secs(2));
+    for n in [100usize, 250, 500, 1000, 2000, 4000] {
+        let stride = n.next_power_of_two().max(4);
+        let mut r = rng(9);
+        let mut data: Vec<f64> = (0..n * stride).map(|_| r.random_range(-1.0..1.0)).collect();
+        group.throughput(Throughput::Bytes((n * (n + 1) / 2 * 8) as u64));
+        let mut sign = 1.0;
+        group.bench_function(format!("triangle_rw_pass/n={n}"), |b| {
+            b.iter(|| {
+                // Alternate the sign so that the data stays bounded.
+                sign = -sign;
+                add_lower(black_box(&mut data), stride, n, sign * 1e-3);
+            })
+        });
+        black_box(&data);
+    }
+    group.finish();
+}
+
+#[inline(always)]
+fn add_lower_body(data: &mut [f64], stride: usize, n: usize, c: f64) {
+    for i in 0..n {
+        for v in &mut data[i * stride..i * stride + i + 1] {
+            *v += c;
+        }
+    }
+}
+
+fn add_lower(data: &mut [f64], stride: usize, n: usize, c: f64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+        fn w512(data: &mut [f64], stride: usize, n: usize, c: f64) {
+            add_lower_body(data, stride, n, c);
+        }
+        #[target_feature(enable = "avx2,fma")]
+        fn w256(data: &mut [f64], stride: usize, n: usize, c: f64) {
+            add_lower_body(data, stride, n, c);
+        }
+        if has_avx512() {
+            // SAFETY: the CPU supports AVX-512 F and VL, checked just above.
+            return unsafe { w512(data, stride, n, c) };
+        }
+        if rkhs::SimdLevel::Avx2.is_supported() {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            return unsafe { w256(data, stride, n, c) };
+        }
+    }
+    add_lower_body(data, stride, n, c);
+}
+
 criterion_group!(
     benches,
     eval,
     eval_batch,
     append_and_prune,
     fma_peak,
-    triangle_pass
+    triangle_pass,
+    triangle_rw_pass
 );
 criterion_main!(benches);

@@ -11,6 +11,7 @@ mod compose;
 mod figures;
 mod r#gen;
 mod heldout;
+mod perf;
 mod sim;
 mod train;
 
@@ -55,6 +56,9 @@ enum Command {
     GenWorld(r#gen::GenWorldArgs),
     /// Generate every world of a manifest next to it, and its contact sheet.
     GenSuite(r#gen::GenSuiteArgs),
+    /// Draw the KOMP scaling figure (time per step against model order) from criterion's
+    /// estimates.
+    PerfFigure(perf::PerfFigureArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -83,6 +87,7 @@ fn main() -> Result<()> {
         Command::Generalist(args) => heldout::generalist(args),
         Command::GenWorld(args) => r#gen::gen_world(args),
         Command::GenSuite(args) => r#gen::gen_suite(args),
+        Command::PerfFigure(args) => perf::perf_figure(args),
         Command::Ci => ci(),
     }
 }
