@@ -30,6 +30,10 @@ pub struct PerfFigureArgs {
     /// A line under the title (the machine, the load).
     #[arg(long, default_value = "")]
     pub note: String,
+    /// `ID=ORDER`: plot bench ID at the model order it actually ran at (the benches print it;
+    /// a budget holds the order only near its nominal value). Repeatable.
+    #[arg(long = "at", value_name = "ID=ORDER")]
+    pub at: Vec<String>,
 }
 
 /// One bench: its median time per iteration (ns) and its throughput in elements, if any.
@@ -48,6 +52,16 @@ struct Series {
 
 pub fn perf_figure(args: PerfFigureArgs) -> Result<()> {
     let estimates = read_estimates(&args.criterion)?;
+    let mut at = BTreeMap::new();
+    for a in &args.at {
+        let (id, order) = a
+            .rsplit_once('=')
+            .with_context(|| format!("--at {a:?}: expected ID=ORDER"))?;
+        let order: f64 = order
+            .parse()
+            .with_context(|| format!("--at {a:?}: the order is not a number"))?;
+        at.insert(id.to_string(), order);
+    }
     if estimates.is_empty() {
         bail!(
             "no criterion estimates under {} (run the rkhs and knaf benches first)",
@@ -59,7 +73,8 @@ pub fn perf_figure(args: PerfFigureArgs) -> Result<()> {
             .iter()
             .filter_map(|(id, e)| {
                 let rest = id.strip_prefix(prefix)?.strip_suffix(suffix)?;
-                Some((rest.parse::<f64>().ok()?, e.median_ns * 1e-9))
+                let order = at.get(id).copied().or_else(|| rest.parse::<f64>().ok())?;
+                Some((order, e.median_ns * 1e-9))
             })
             .collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
