@@ -7,7 +7,7 @@
 //! budget, among the growing one times 1, 4, 16, ..., under which `CALIBRATION_STEPS` steps of
 //! the recorded stream move the order least. Each measurement continues a clone of the grown
 //! run with the holding budget; the range of orders it went through, and (simulator-free) the
-//! share of steps that kept their atom, are printed.
+//! share of steps that kept their atom and the density's order, are printed.
 //!
 //! - `knaf_step/maze/order=N/beams=5`: `Trainer::run`, the step as training runs it (pi(s) plus
 //!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
@@ -240,8 +240,9 @@ fn bench_steps(c: &mut Criterion) {
         });
         eprintln!(
             "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
-             steps kept their atom",
-            100.0 * kept as f64 / steps.max(1) as f64
+             steps kept their atom; density order {}",
+            100.0 * kept as f64 / steps.max(1) as f64,
+            base.model().density().len()
         );
     }
     group.finish();
