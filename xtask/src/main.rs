@@ -12,6 +12,7 @@ mod domain;
 mod figures;
 mod r#gen;
 mod heldout;
+mod perf;
 mod sim;
 mod stress;
 mod train;
@@ -60,6 +61,9 @@ enum Command {
     /// Replay the reliability cases (concurrent runs, resume mismatches, kill -9, invalid
     /// configs, worlds, files and flags, a huge eval) and print their outcomes and peak memory.
     Stress(stress::StressArgs),
+    /// Draw the KOMP scaling figure (time per step against model order) from criterion's
+    /// estimates.
+    PerfFigure(perf::PerfFigureArgs),
     /// Run exactly what CI runs: tests, formatting, clippy and the layering check.
     Ci,
 }
@@ -89,6 +93,7 @@ fn main() -> Result<()> {
         Command::GenWorld(args) => r#gen::gen_world(args),
         Command::GenSuite(args) => r#gen::gen_suite(args),
         Command::Stress(args) => stress::stress(args),
+        Command::PerfFigure(args) => perf::perf_figure(args),
         Command::Ci => ci(),
     }
 }
