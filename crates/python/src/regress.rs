@@ -37,6 +37,16 @@ fn check_rate(step_size: f64, eps: f64) -> PyResult<()> {
     Ok(())
 }
 
+/// `x` must have one column per kernel dimension.
+fn check_columns(d: usize, dim: usize) -> PyResult<()> {
+    if d != dim {
+        return Err(value_error(format!(
+            "x has {d} columns, the kernel has dimension {dim}"
+        )));
+    }
+    Ok(())
+}
+
 fn finite(what: &str, v: &[f64]) -> PyResult<()> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(i) => Err(value_error(format!("{what}: value {i} is not finite"))),
@@ -152,12 +162,7 @@ impl Regressor {
     ) -> PyResult<usize> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
-        if d != self.f.dim() {
-            return Err(value_error(format!(
-                "x has {d} columns, the kernel has dimension {}",
-                self.f.dim()
-            )));
-        }
+        check_columns(d, self.f.dim())?;
         let m = self.f.outputs();
         let ys: Vec<f64> = if let Ok(y1) = y.extract::<PyArrayLike1<'_, f64, AllowTypeChange>>() {
             if m != 1 {
@@ -201,12 +206,7 @@ impl Regressor {
     ) -> PyResult<Bound<'py, PyAny>> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
-        if d != self.f.dim() {
-            return Err(value_error(format!(
-                "x has {d} columns, the kernel has dimension {}",
-                self.f.dim()
-            )));
-        }
+        check_columns(d, self.f.dim())?;
         let m = self.f.outputs();
         let xs: Vec<f64> = xa.iter().copied().collect();
         let mut out = vec![0.0; n * m];
