@@ -1,6 +1,7 @@
 //! `cargo xtask heldout` and `cargo xtask generalist`: controllers tested in worlds none of
 //! them trained in, and the composite of specialists that is meant to drive them.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -12,7 +13,7 @@ use lab::heldout::{CONDITIONS, Entry, Outcome, SuiteWorld};
 use lab::{Protocol, suite};
 
 use crate::repo_root;
-use crate::train::{run_jobs, worlds_dir};
+use crate::train::worlds_dir;
 
 /// Start poses per world besides the spawn.
 const RANDOM_STARTS: usize = 4;
@@ -80,6 +81,10 @@ pub struct GeneralistArgs {
     /// budget, is most of the command's time).
     #[arg(long)]
     pub no_baseline: bool,
+    /// Random start poses per training world (beside its spawn) of the tests that pick each
+    /// specialist's best checkpoint, and the baseline's; 0 keeps what each run learned last.
+    #[arg(long, default_value_t = 9)]
+    pub select_starts: usize,
 }
 
 /// Tests `entries` on `worlds` under every condition, then writes the tables and the clean
@@ -220,25 +225,62 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
             .collect(),
         config,
         compose: compose::ComposeOptions::default(),
+        select_starts: args.select_starts,
     };
-    // The specialists and the paper's four, side by side.
+    // The specialists and the paper's four, side by side; each specialist keeps its best
+    // checkpoint by tests in its own training world.
     let mut jobs = generalist::specialist_jobs(&plan, &layout);
     let k = jobs.len();
+    let mut selections = HashMap::new();
+    for (job, (_, world)) in jobs.iter().zip(&plan.worlds) {
+        if let Some(s) = plan.specialist_selection(world)? {
+            selections.insert(job.dir.dir().to_path_buf(), s);
+        }
+    }
     jobs.extend(lab::paper_jobs(
         &worlds_dir(),
         |_| Ok(TrainConfig::default()),
         &layout.paper(),
     )?);
-    let outs = run_jobs(jobs)?;
-    let specialist_steps: u64 = outs[..k].iter().map(|o| o.summary.steps).sum();
+    // The baseline trains on its own thread beside them, on the specialists' total step cap.
+    let budget = plan.config.max_steps.saturating_mul(k as u64);
+    let bars = MultiProgress::new();
+    let (outs, dr) = std::thread::scope(|scope| {
+        let dr = (!args.no_baseline).then(|| {
+            scope.spawn(|| {
+                let mut obs = crate::train::bar(&bars, "randomized", budget);
+                generalist::train_randomized(&plan, budget, &layout, &mut obs)
+            })
+        });
+        let outs = crate::train::run_jobs_selecting(&bars, jobs, &selections);
+        let dr = dr.map(|h| h.join().expect("the baseline's training does not panic"));
+        (outs, dr)
+    });
+    let outs = outs?;
     let mut specialists = Vec::new();
-    for o in &outs[..k] {
-        let p = PolicyFile::load(&o.job.dir.policy())?;
+    for (o, selected) in &outs[..k] {
+        let from = match selected {
+            Some(s) => {
+                println!(
+                    "{}: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                    o.job.name,
+                    s.step,
+                    s.score.driven,
+                    s.score.tests,
+                    s.score.mean,
+                    s.model.model_order()
+                );
+                o.job.dir.best()
+            }
+            None => o.job.dir.policy(),
+        };
+        let p = PolicyFile::load(&from)?;
         let path = layout.specialist(&o.job.name);
         std::fs::create_dir_all(path.parent().expect("in a directory"))?;
         p.save(&path)?;
         specialists.push(p);
     }
+    let outs: Vec<lab::RunOutput> = outs.into_iter().map(|(o, _)| o).collect();
     let paper_files: Vec<PolicyFile> = outs[k..]
         .iter()
         .map(|o| PolicyFile::load(&o.job.dir.policy()))
@@ -252,17 +294,26 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
             .sum::<usize>(),
         composite.model_order()
     );
-    let randomized = if args.no_baseline {
-        None
-    } else {
-        let bars = MultiProgress::new();
-        let mut obs = crate::train::bar(&bars, "randomized", specialist_steps);
-        let dr = generalist::train_randomized(&plan, specialist_steps, &layout, &mut obs)?;
-        println!(
-            "domain randomisation: {} steps, model order {}",
-            dr.steps, dr.model_order
-        );
-        Some(PolicyFile::load(&layout.randomized())?)
+    let randomized = match dr {
+        None => None,
+        Some(dr) => {
+            let (dr, selected) = dr?;
+            println!(
+                "domain randomisation: {} steps, model order {}",
+                dr.steps, dr.model_order
+            );
+            if let Some(s) = selected {
+                println!(
+                    "domain randomisation: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                    s.step,
+                    s.score.driven,
+                    s.score.tests,
+                    s.score.mean,
+                    s.model.model_order()
+                );
+            }
+            Some(PolicyFile::load(&layout.randomized())?)
+        }
     };
     let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
     let paper_composite = compose::compose(&paper_models, &compose::ComposeOptions::default())?;

@@ -190,18 +190,46 @@ impl Observer for BarObserver {
 /// Trains `jobs` side by side with a progress bar each, then writes each run's metrics, tests,
 /// curves and final test drive into its directory.
 pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
-    let bars = MultiProgress::new();
+    Ok(
+        run_jobs_selecting(&MultiProgress::new(), jobs, &HashMap::new())?
+            .into_iter()
+            .map(|(o, _)| o)
+            .collect(),
+    )
+}
+
+/// [`run_jobs`], where the run in each directory that `selections` names keeps its best
+/// checkpoint by that selection's tests (in the run's `best.knaf`), which comes back with it.
+/// The progress bars join `bars`.
+pub fn run_jobs_selecting(
+    bars: &MultiProgress,
+    jobs: Vec<TrainJob>,
+    selections: &HashMap<PathBuf, lab::select::Selection>,
+) -> Result<Vec<(RunOutput, Option<lab::select::Selected>)>> {
     let mut outs = Vec::new();
     for r in lab::train_many(jobs, |p| {
         for f in p.lock().removed() {
             bars.suspend(|| eprintln!("removed a stale temporary file {}", f.display()));
         }
-        BarObserver::new(&bars, p)
+        let job = p.job();
+        lab::select::Selecting::new(
+            BarObserver::new(bars, p),
+            selections.get(job.dir.dir()),
+            &job.dir.best(),
+            &job.world.display().to_string(),
+        )
     }) {
         let (out, obs) = r.map_err(with_hint)?;
+        let (obs, selected) = obs.into_parts();
         let s = &out.summary;
+        let best = selected.as_ref().map_or(String::new(), |b| {
+            format!(
+                ", best at {} ({} of {} driven)",
+                b.step, b.score.driven, b.score.tests
+            )
+        });
         obs.bar.finish_with_message(format!(
-            "{:?} at {} steps, order {}, test {:.0}, {:.1} s",
+            "{:?} at {} steps, order {}, test {:.0}, {:.1} s{best}",
             s.finish, s.steps, s.model_order, s.test_reward, s.wall_s
         ));
         let dir = &out.job.dir;
@@ -220,7 +248,7 @@ pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
             out.final_test.crashes
         );
         write_test_drive(&out.job.world, &out.final_test, &title, &dir.trajectory())?;
-        outs.push(out);
+        outs.push((out, selected));
     }
     Ok(outs)
 }

@@ -224,6 +224,23 @@ pub trait Observer {
     }
 }
 
+/// A borrowed observer observes as the observer it borrows, so that a wrapper (which owns its
+/// inner observer) can wrap one the caller keeps.
+impl<O: Observer + ?Sized> Observer for &mut O {
+    fn progress(&mut self, p: &Progress) -> bool {
+        (**self).progress(p)
+    }
+    fn episode(&mut self, e: &EpisodeRecord) {
+        (**self).episode(e);
+    }
+    fn test(&mut self, t: &TestRecord) {
+        (**self).test(t);
+    }
+    fn checkpoint(&mut self, c: &Checkpoint) -> Result<()> {
+        (**self).checkpoint(c)
+    }
+}
+
 /// An observer that does nothing.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Silent;

@@ -13,6 +13,7 @@ use crate::layout::{RunDir, RunLayout};
 use crate::multiworld::MultiWorld;
 use crate::ownership::RunLock;
 use crate::paper;
+use crate::select::{Selected, Selecting, Selection};
 use crate::train::{RunSummary, Start, TrainJob};
 
 /// Where a generalist experiment's files live, under one root (`runs/generalist/` by default).
@@ -73,6 +74,39 @@ pub struct Plan {
     pub config: TrainConfig,
     /// How the specialists are merged.
     pub compose: ComposeOptions,
+    /// Random start poses per world (beside its spawn) of the tests that select each run's
+    /// best checkpoint ([`crate::select`]); 0 keeps what each run learned last.
+    pub select_starts: usize,
+}
+
+/// Seed of the selection tests' start poses (drawn from each training world's viability
+/// kernel; never a held-out world's).
+pub const SELECTION_SEED: u64 = 0x5e1e_c7ed;
+
+impl Plan {
+    /// The selection of the specialist of world `world`: tests from its spawn and
+    /// [`Plan::select_starts`] random poses of that world, or `None` if the plan does not select.
+    pub fn specialist_selection(&self, world: &Path) -> Result<Option<Selection>> {
+        self.selection(std::slice::from_ref(&world.to_path_buf()))
+    }
+
+    /// The selection of the domain-randomised baseline: the same tests in every world.
+    pub fn randomized_selection(&self) -> Result<Option<Selection>> {
+        let worlds: Vec<PathBuf> = self.worlds.iter().map(|(_, w)| w.clone()).collect();
+        self.selection(&worlds)
+    }
+
+    fn selection(&self, worlds: &[PathBuf]) -> Result<Option<Selection>> {
+        if self.select_starts == 0 {
+            return Ok(None);
+        }
+        Ok(Some(Selection::new(
+            worlds,
+            self.select_starts,
+            SELECTION_SEED,
+            &self.config.sim,
+        )?))
+    }
 }
 
 /// The specialists' training jobs.
@@ -112,16 +146,21 @@ pub fn compose_specialists(
 
 /// Trains one policy on all the plan's worlds for `steps` steps (a world drawn per episode,
 /// never stopping early: the same budget as the specialists together), writes it and returns
-/// its summary.
+/// its summary and, if the plan selects, the selected checkpoint (scored by the same tests as
+/// the specialists, in every world, at checkpoints as many times further apart as there are
+/// worlds, so that selection costs it what it costs the specialists per training step). The
+/// policy file is the selected checkpoint's, or the last model's.
 pub fn train_randomized(
     plan: &Plan,
     steps: u64,
     layout: &GeneralistLayout,
     observer: &mut dyn Observer,
-) -> Result<RunSummary> {
+) -> Result<(RunSummary, Option<Selected>)> {
+    let worlds = plan.worlds.len().max(1) as u64;
     let config = TrainConfig {
         max_steps: steps,
         tests_to_pass: 0,
+        checkpoint_interval: plan.config.checkpoint_interval.saturating_mul(worlds),
         ..plan.config.clone()
     };
     let envs = plan
@@ -130,11 +169,17 @@ pub fn train_randomized(
         .map(|(_, w)| paper::env(w, &config.sim, config.seed))
         .collect::<Result<Vec<_>>>()?;
     let env = MultiWorld::new(envs, config.seed)?;
+    let run = layout.randomized_run();
     // The run's directory is this process's for the run's life.
-    let _lock = RunLock::acquire(&layout.randomized_run())?;
+    let _lock = RunLock::acquire(&run)?;
+    let selection = plan.randomized_selection()?;
+    let _ = std::fs::remove_file(run.best());
+    let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
+    let source = format!("domain randomisation over {}", names.join(" + "));
+    let mut selecting = Selecting::new(observer, selection.as_ref(), &run.best(), &source);
     let mut t = Trainer::new(config.clone(), env, None)?;
     let start = Instant::now();
-    let finish = t.run(observer)?;
+    let finish = t.run(&mut selecting)?;
     let wall_s = start.elapsed().as_secs_f64();
     let test = t.test_now()?;
     let summary = RunSummary {
@@ -147,15 +192,19 @@ pub fn train_randomized(
         wall_s,
         finish,
     };
-    let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
-    PolicyFile {
-        model: t.into_model(),
-        provenance: Provenance::trained(
-            format!("domain randomisation over {}", names.join(" + ")),
-            summary.steps,
-            config,
-        ),
+    let (_, selected) = selecting.into_parts();
+    match &selected {
+        Some(_) => std::fs::copy(run.best(), layout.randomized())
+            .map(|_| ())
+            .map_err(|e| crate::Error::Io {
+                path: layout.randomized(),
+                source: e,
+            })?,
+        None => PolicyFile {
+            model: t.into_model(),
+            provenance: Provenance::trained(source, summary.steps, config),
+        }
+        .save(&layout.randomized())?,
     }
-    .save(&layout.randomized())?;
-    Ok(summary)
+    Ok((summary, selected))
 }

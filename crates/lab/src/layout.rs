@@ -32,6 +32,11 @@ impl RunDir {
     pub fn good_checkpoint(&self) -> PathBuf {
         self.dir.join("checkpoint.good.knaf")
     }
+    /// The best checkpoint's policy, when the run selects one
+    /// ([`Selecting`](crate::select::Selecting)).
+    pub fn best(&self) -> PathBuf {
+        self.dir.join("best.knaf")
+    }
     /// What the run is ([`crate::RunRecord`]).
     pub fn record(&self) -> PathBuf {
         self.dir.join("run.toml")
@@ -57,12 +62,13 @@ impl RunDir {
         self.dir.join("trajectory.svg")
     }
     /// Every file a run writes, the lock aside: what a new run in the directory replaces.
-    pub fn files(&self) -> [PathBuf; 8] {
+    pub fn files(&self) -> [PathBuf; 9] {
         [
             self.record(),
             self.checkpoint(),
             self.good_checkpoint(),
             self.policy(),
+            self.best(),
             self.metrics(),
             self.tests(),
             self.curves(),

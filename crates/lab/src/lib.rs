@@ -13,6 +13,8 @@
 //!   checkpoints and a run directory's `run.toml` and `run.lock`; the caller writes the text
 //!   where the layout says.
 //! - [`figures`]: the data behind the paper's Fig. 3.
+//! - [`select`](mod@select): a run keeps its best checkpoint, scored by tests from several
+//!   starts of its own training world.
 #![warn(missing_docs)]
 
 pub mod atoms;
@@ -27,6 +29,7 @@ mod ownership;
 pub mod paper;
 pub mod plot;
 pub mod report;
+pub mod select;
 pub mod suite;
 pub mod train;
 
