@@ -7,14 +7,11 @@ use std::path::{Path, PathBuf};
 use knaf::{PolicyFile, Schedule, Shape, TrainConfig};
 use lab::{Resume, RunDir, Start, TrainJob};
 
-fn round() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml")
-}
+mod common;
+use common::round;
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lab-div-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::scratch("div", name)
 }
 
 /// beta = 0.25 until step 2,000, then a ramp to 1e6 by step 2,100: diverges after the
@@ -37,13 +34,7 @@ fn diverging() -> TrainConfig {
 }
 
 fn job(dir: &Path, config: TrainConfig, start: Start) -> TrainJob {
-    TrainJob {
-        world: round(),
-        name: "round".into(),
-        config,
-        dir: RunDir::new(dir),
-        start,
-    }
+    common::job(&round(), dir, config, start)
 }
 
 #[test]

@@ -5,37 +5,13 @@
 use std::path::{Path, PathBuf};
 
 use knaf::{PolicyFile, TrainConfig};
-use lab::{Resume, RunDir, RunLock, RunRecord, Start, TrainJob};
+use lab::{Resume, RunDir, RunLock, RunRecord, Start};
 
-fn round() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml")
-}
+mod common;
+use common::{config, job, round};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lab-own-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn config(steps: u64) -> TrainConfig {
-    TrainConfig {
-        max_steps: steps,
-        test_interval: 1_000,
-        checkpoint_interval: 1_000,
-        tests_to_pass: 0,
-        seed: 5,
-        ..TrainConfig::default()
-    }
-}
-
-fn job(world: &Path, dir: &Path, config: TrainConfig, start: Start) -> TrainJob {
-    TrainJob {
-        world: world.to_path_buf(),
-        name: "round".into(),
-        config,
-        dir: RunDir::new(dir),
-        start,
-    }
+    common::scratch("own", name)
 }
 
 fn resume(r: Resume) -> Start {

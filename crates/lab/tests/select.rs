@@ -7,35 +7,15 @@ use knaf::{PolicyFile, SimSettings, TrainConfig};
 use lab::select::{Score, Selecting, Selection};
 use lab::{Resume, RunDir, Start, TrainJob};
 
-fn round() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml")
-}
+mod common;
+use common::{config, round};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lab-select-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn config(max_steps: u64) -> TrainConfig {
-    TrainConfig {
-        max_steps,
-        test_interval: 1_000,
-        checkpoint_interval: 1_000,
-        tests_to_pass: 0,
-        seed: 5,
-        ..TrainConfig::default()
-    }
+    common::scratch("select", name)
 }
 
 fn job(dir: &Path, config: TrainConfig, start: Start) -> TrainJob {
-    TrainJob {
-        world: round(),
-        name: "round".into(),
-        config,
-        dir: RunDir::new(dir),
-        start,
-    }
+    common::job(&round(), dir, config, start)
 }
 
 fn selection() -> Selection {
