@@ -11,10 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use knaf::{
-    Checkpoint, Controller, EpisodeRecord, Knaf, Observer, PolicyFile, Progress, Provenance,
-    SimSettings, TestRecord,
-};
+use knaf::{Checkpoint, Controller, Knaf, Observer, PolicyFile, Provenance, SimSettings};
 use rayon::prelude::*;
 use sim2d::{Pose, World};
 
@@ -181,15 +178,7 @@ impl<'a, O: Observer> Selecting<'a, O> {
 }
 
 impl<O: Observer> Observer for Selecting<'_, O> {
-    fn progress(&mut self, p: &Progress) -> bool {
-        self.inner.progress(p)
-    }
-    fn episode(&mut self, e: &EpisodeRecord) {
-        self.inner.episode(e);
-    }
-    fn test(&mut self, t: &TestRecord) {
-        self.inner.test(t);
-    }
+    crate::train::forward_to_inner!();
     fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
         self.inner.checkpoint(c)?;
         let Some(selection) = self.selection else {

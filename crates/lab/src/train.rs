@@ -6,8 +6,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use knaf::{
-    Checkpoint, EpisodeRecord, Finish, Knaf, Observer, PolicyFile, Progress, Provenance,
-    SettingChange, TestRecord, TestResult, TrainConfig, Trainer,
+    Checkpoint, EpisodeRecord, Finish, Knaf, Observer, PolicyFile, Provenance, SettingChange,
+    TestRecord, TestResult, TrainConfig, Trainer,
 };
 use rayon::prelude::*;
 
@@ -140,16 +140,24 @@ struct Checkpointing<'a> {
     good: Option<(PathBuf, u64)>,
 }
 
+/// The [`Observer`] methods of a wrapper that only forwards them to its field `inner`.
+macro_rules! forward_to_inner {
+    () => {
+        fn progress(&mut self, p: &knaf::Progress) -> bool {
+            self.inner.progress(p)
+        }
+        fn episode(&mut self, e: &knaf::EpisodeRecord) {
+            self.inner.episode(e);
+        }
+        fn test(&mut self, t: &knaf::TestRecord) {
+            self.inner.test(t);
+        }
+    };
+}
+pub(crate) use forward_to_inner;
+
 impl Observer for Checkpointing<'_> {
-    fn progress(&mut self, p: &Progress) -> bool {
-        self.inner.progress(p)
-    }
-    fn episode(&mut self, e: &EpisodeRecord) {
-        self.inner.episode(e);
-    }
-    fn test(&mut self, t: &TestRecord) {
-        self.inner.test(t);
-    }
+    forward_to_inner!();
     fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
         c.save(&self.dir.checkpoint())?;
         if c.health().is_ok() {
