@@ -201,9 +201,35 @@ struct Outcome {
     truncated: bool,
 }
 
-/// `n` copies of one environment, stepped in parallel with Gymnasium's next-step autoreset:
-/// the step after an episode ends resets that copy (reward 0, not terminated, not
-/// truncated) instead of applying its action. The core of `kernelnav.KernelNavVectorEnv`.
+/// How a [`VecSim`] resets a copy whose episode ended, as Gymnasium's `AutoresetMode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Autoreset {
+    /// The step after an episode ends resets that copy (reward 0, not terminated, not
+    /// truncated) instead of applying its action. Gymnasium's default.
+    NextStep,
+    /// The step that ends an episode resets the copy at once: it returns the first
+    /// observation of the next episode, and the last one of the ended episode is kept for
+    /// `final_observations`.
+    SameStep,
+    /// Never: a copy whose episode ended must be reset (with a mask) before it steps again.
+    Disabled,
+}
+
+impl Autoreset {
+    fn parse(name: &str) -> PyResult<Self> {
+        match name {
+            "next-step" => Ok(Autoreset::NextStep),
+            "same-step" => Ok(Autoreset::SameStep),
+            "disabled" => Ok(Autoreset::Disabled),
+            _ => Err(value_error(format!(
+                "autoreset {name:?}: expected \"next-step\", \"same-step\" or \"disabled\""
+            ))),
+        }
+    }
+}
+
+/// `n` copies of one environment, stepped in parallel, resetting a copy whose episode ended
+/// as its [`Autoreset`] mode says. The core of `kernelnav.KernelNavVectorEnv`.
 #[pyclass(module = "kernelnav._native")]
 #[derive(Debug)]
 pub struct VecSim {
@@ -215,11 +241,15 @@ pub struct VecSim {
     max_episode_steps: Option<u64>,
     p: usize,
     started: bool,
+    mode: Autoreset,
+    /// Same-step mode: the last observation of each copy whose episode the last step ended.
+    final_obs: Vec<f64>,
 }
 
-/// One copy's state, output slots and action, as the step loop zips them.
+/// One copy's state, output slots (observation, final observation) and action, as the step
+/// loop zips them.
 type Slot<'a> = (
-    (&'a mut sim2d::Env, &'a mut [f64]),
+    ((&'a mut sim2d::Env, &'a mut [f64]), &'a mut [f64]),
     ((&'a mut Outcome, &'a mut bool), &'a f64),
 );
 
@@ -230,8 +260,9 @@ impl VecSim {
     fn run(&mut self) {
         let p = self.p;
         let limit = self.max_episode_steps;
-        let one = |((env, obs), ((out, reset), a)): Slot<'_>| {
-            if *reset {
+        let mode = self.mode;
+        let one = |(((env, obs), last), ((out, ended), a)): Slot<'_>| {
+            if *ended && mode == Autoreset::NextStep {
                 env.reset_into(None, obs);
                 *out = Outcome::default();
             } else {
@@ -243,13 +274,29 @@ impl VecSim {
                     terminated: o.terminated,
                     truncated,
                 };
+                if mode == Autoreset::SameStep && (o.terminated || truncated) {
+                    last.copy_from_slice(obs);
+                    env.reset_into(None, obs);
+                }
             }
-            *reset = out.terminated || out.truncated;
+            *ended = out.terminated || out.truncated;
         };
-        if self.envs.len() < PARALLEL_FROM {
+        // Same-step mode keeps final observations; the others write them nowhere (an empty
+        // slot per copy).
+        let width = if mode == Autoreset::SameStep { p } else { 0 };
+        let n = self.envs.len();
+        self.final_obs.resize(n * width, 0.0);
+        let mut empty = vec![[0.0f64; 0]; n];
+        let finals: Vec<&mut [f64]> = if width > 0 {
+            self.final_obs.chunks_mut(width).collect()
+        } else {
+            empty.iter_mut().map(|e| &mut e[..]).collect()
+        };
+        if n < PARALLEL_FROM {
             self.envs
                 .iter_mut()
                 .zip(self.obs.chunks_mut(p))
+                .zip(finals)
                 .zip(
                     self.outcomes
                         .iter_mut()
@@ -261,6 +308,7 @@ impl VecSim {
             self.envs
                 .par_iter_mut()
                 .zip(self.obs.par_chunks_mut(p))
+                .zip(finals)
                 .zip(
                     self.outcomes
                         .par_iter_mut()
@@ -281,16 +329,19 @@ impl VecSim {
 impl VecSim {
     /// `num_envs` copies of the environment of [`Sim`], built alike (like `num_envs`
     /// separate `Sim`s with the same arguments; reset seeds make them differ).
-    /// `max_episode_steps` truncates episodes (Gymnasium's `TimeLimit`).
+    /// `max_episode_steps` truncates episodes (Gymnasium's `TimeLimit`). `autoreset`:
+    /// `"next-step"` (Gymnasium's default), `"same-step"` or `"disabled"`.
     #[new]
-    #[pyo3(signature = (world, num_envs, settings = None, seed = 0, max_episode_steps = None))]
+    #[pyo3(signature = (world, num_envs, settings = None, seed = 0, max_episode_steps = None, autoreset = "next-step"))]
     fn new(
         world: &PyWorld,
         num_envs: usize,
         settings: Option<&Bound<'_, PyDict>>,
         seed: u64,
         max_episode_steps: Option<u64>,
+        autoreset: &str,
     ) -> PyResult<Self> {
+        let mode = Autoreset::parse(autoreset)?;
         if num_envs == 0 {
             return Err(value_error("num_envs must be at least 1"));
         }
@@ -309,7 +360,41 @@ impl VecSim {
             p,
             envs,
             started: false,
+            mode,
+            final_obs: Vec::new(),
         })
+    }
+
+    /// The autoreset mode: `"next-step"`, `"same-step"` or `"disabled"`.
+    #[getter]
+    fn autoreset(&self) -> &'static str {
+        match self.mode {
+            Autoreset::NextStep => "next-step",
+            Autoreset::SameStep => "same-step",
+            Autoreset::Disabled => "disabled",
+        }
+    }
+
+    /// Same-step mode: the last observation (`num_envs x p`; rows of the copies whose episode
+    /// the last step did not end are meaningless) and the mask of the copies whose episode it
+    /// ended. In the other modes the mask is all false.
+    #[allow(clippy::type_complexity)]
+    fn final_observations<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>)> {
+        let n = self.envs.len();
+        let same = self.mode == Autoreset::SameStep && self.final_obs.len() == n * self.p;
+        let obs = if same {
+            self.final_obs.clone()
+        } else {
+            vec![0.0; n * self.p]
+        };
+        let mask: Vec<bool> = self.autoreset.iter().map(|&e| e && same).collect();
+        Ok((
+            PyArray1::from_vec(py, obs).reshape([n, self.p])?,
+            mask.into_pyarray(py),
+        ))
     }
 
     /// The number of copies.
@@ -388,6 +473,15 @@ impl VecSim {
             return Err(PyRuntimeError::new_err("step called before reset"));
         }
         let n = self.envs.len();
+        if self.mode == Autoreset::Disabled {
+            let ended: Vec<usize> = (0..n).filter(|&i| self.autoreset[i]).collect();
+            if !ended.is_empty() {
+                return Err(PyRuntimeError::new_err(format!(
+                    "step on envs {ended:?} whose episode ended (autoreset disabled): reset \
+                     them first with options={{\"reset_mask\": mask}}"
+                )));
+            }
+        }
         let mut buf = std::mem::take(&mut self.actions);
         let read = read_actions(actions, n, 1, &mut buf);
         self.actions = buf;

@@ -10,11 +10,11 @@ import kernelnav
 from kernelnav import KernelNavEnv, KernelNavVectorEnv
 
 
-def sync(n, world, limit=None, **kw):
+def sync(n, world, limit=None, mode=AutoresetMode.NEXT_STEP, **kw):
     def make():
         env = KernelNavEnv(world, **kw)
         return gym.wrappers.TimeLimit(env, limit) if limit else env
-    return SyncVectorEnv([make for _ in range(n)], autoreset_mode=AutoresetMode.NEXT_STEP)
+    return SyncVectorEnv([make for _ in range(n)], autoreset_mode=mode)
 
 
 @pytest.mark.parametrize("limit", [None, 40])
@@ -101,3 +101,55 @@ def test_vector_bad_inputs_raise():
         envs.step(a)
     with pytest.raises(ValueError, match="3 seeds for 4 envs"):
         envs.reset(seed=[1, 2, 3])
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
+def test_other_autoreset_modes_match_sync_vector_env(room, mode):
+    n = 6
+    kw = dict(reset_mode="spawn-region", range_noise=0.01)
+    ours = KernelNavVectorEnv(n, room, max_episode_steps=40, autoreset_mode=mode, **kw)
+    ref = sync(n, room, 40, mode, **kw)
+    assert ours.metadata["autoreset_mode"] == mode
+    np.testing.assert_array_equal(ours.reset(seed=3)[0], ref.reset(seed=3)[0])
+    rng = np.random.default_rng(1)
+    finals = 0
+    for _ in range(300):
+        a = rng.uniform(-0.3, 0.3, size=(n, 1))
+        r1 = ours.step(a)
+        r2 = ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x, y)
+        ended = r1[2] | r1[3]
+        if mode == AutoresetMode.SAME_STEP:
+            assert set(r1[4]) == set(r2[4])
+            if ended.any():
+                np.testing.assert_array_equal(r1[4]["_final_obs"], r2[4]["_final_obs"])
+                for f1, f2 in zip(r1[4]["final_obs"], r2[4]["final_obs"]):
+                    if f2 is None:
+                        assert f1 is None
+                    else:
+                        np.testing.assert_array_equal(f1, f2)
+                finals += int(ended.sum())
+        elif ended.any():
+            o1, _ = ours.reset(options={"reset_mask": ended})
+            o2, _ = ref.reset(options={"reset_mask": ended})
+            np.testing.assert_array_equal(o1, o2)
+            finals += int(ended.sum())
+    assert finals > 0, "the run must end episodes"
+
+
+def test_disabled_autoreset_refuses_to_step_an_ended_env(room):
+    envs = KernelNavVectorEnv(2, room, max_episode_steps=3, autoreset_mode="Disabled")
+    envs.reset(seed=0)
+    for _ in range(3):
+        *_, trunc, _ = envs.step(np.zeros((2, 1)))
+    assert trunc.all()
+    with pytest.raises(RuntimeError, match=r"envs \[0, 1\] whose episode ended"):
+        envs.step(np.zeros((2, 1)))
+    envs.reset(options={"reset_mask": np.array([True, True])})
+    envs.step(np.zeros((2, 1)))
+
+
+def test_an_unknown_autoreset_mode_is_a_value_error(room):
+    with pytest.raises(ValueError, match="autoreset_mode 'sometimes'"):
+        KernelNavVectorEnv(2, room, autoreset_mode="sometimes")

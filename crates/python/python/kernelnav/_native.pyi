@@ -68,7 +68,8 @@ class Sim:
         """An H x W x 3 uint8 image of the world, the robot and its beams."""
 
 class VecSim:
-    """``num_envs`` environments stepped in parallel without the GIL, next-step autoreset."""
+    """``num_envs`` environments stepped in parallel without the GIL; ``autoreset`` is
+    ``"next-step"``, ``"same-step"`` or ``"disabled"``."""
 
     def __init__(
         self,
@@ -77,9 +78,15 @@ class VecSim:
         settings: Optional[dict[str, Any]] = None,
         seed: int = 0,
         max_episode_steps: Optional[int] = None,
+        autoreset: str = "next-step",
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...
+    @property
+    def autoreset(self) -> str: ...
+    def final_observations(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+        """Same-step mode: the last step's final observations (num_envs, p) and the mask of
+        the copies whose episode it ended."""
     def observation_bounds(self) -> tuple[list[float], list[float]]: ...
     def action_bounds(self) -> tuple[list[float], list[float]]: ...
     def reset(

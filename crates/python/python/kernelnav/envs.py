@@ -183,10 +183,19 @@ class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
 
 class KernelNavVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`KernelNavEnv`, stepped in one call in Rust, in parallel
-    (rayon) with the GIL released, following ``gymnasium.vector.VectorEnv`` with next-step
-    autoreset (Gymnasium's default): the step after a copy's episode ends resets that copy,
-    returning its first observation with reward 0 and ``terminated = truncated = False``, and
-    ignores its action.
+    (rayon) with the GIL released, following ``gymnasium.vector.VectorEnv``.
+
+    ``autoreset_mode`` (a ``gymnasium.vector.AutoresetMode`` or its value) says what happens
+    when a copy's episode ends, exactly as Gymnasium's ``SyncVectorEnv`` does it:
+
+    - ``NEXT_STEP`` (the default, Gymnasium's): the step after it resets that copy, returning
+      its first observation with reward 0 and ``terminated = truncated = False``, and ignores
+      its action;
+    - ``SAME_STEP``: the step that ends it resets the copy at once and returns the next
+      episode's first observation; the ended episode's last one is in ``info["final_obs"]``
+      (``info["_final_obs"]`` masks the copies it holds);
+    - ``DISABLED``: nothing resets it; stepping it again before
+      ``reset(options={"reset_mask": mask})`` raises ``RuntimeError``.
 
     Copy ``i`` is seeded with ``seed + i`` on ``reset(seed=seed)``. ``max_episode_steps``
     truncates episodes (``gymnasium.make_vec`` passes the registered 1,000). Other keyword
@@ -205,6 +214,7 @@ class KernelNavVectorEnv(VectorEnv):
         world: Optional[WorldArg] = None,
         *,
         max_episode_steps: Optional[int] = None,
+        autoreset_mode: Union[AutoresetMode, str] = AutoresetMode.NEXT_STEP,
         profile: Optional[str] = None,
         crash: Optional[str] = None,
         crash_distance: Optional[float] = None,
@@ -225,7 +235,21 @@ class KernelNavVectorEnv(VectorEnv):
             profile, crash, crash_distance, range_noise, reset_mode, max_range, speed,
             max_turn_rate, dt,
         )
-        self._vec = VecSim(_world(world), num_envs, self.settings, 0, max_episode_steps)
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode {autoreset_mode!r}: expected one of "
+                f"{[m.value for m in AutoresetMode]}"
+            ) from None
+        native_mode = {
+            AutoresetMode.NEXT_STEP: "next-step",
+            AutoresetMode.SAME_STEP: "same-step",
+            AutoresetMode.DISABLED: "disabled",
+        }[self.autoreset_mode]
+        self._vec = VecSim(
+            _world(world), num_envs, self.settings, 0, max_episode_steps, native_mode
+        )
         self.num_envs = num_envs
         low, high = self._vec.observation_bounds()
         self.single_observation_space = spaces.Box(
@@ -237,7 +261,7 @@ class KernelNavVectorEnv(VectorEnv):
         )
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.metadata = dict(self.metadata)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.render_mode = render_mode
         self.px_per_m = px_per_m
         self.max_episode_steps = max_episode_steps
@@ -276,7 +300,12 @@ class KernelNavVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Steps every copy (actions of shape ``(num_envs, 1)``)."""
         obs, rewards, terminated, truncated = self._vec.step(actions)
-        return obs, rewards, terminated, truncated, {}
+        infos: dict[str, Any] = {}
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            final, ended = self._vec.final_observations()
+            for i in np.flatnonzero(ended):
+                infos = self._add_info(infos, {"final_obs": final[i], "final_info": {}}, int(i))
+        return obs, rewards, terminated, truncated, infos
 
     def render(self) -> Optional[tuple[Any, ...]]:
         """One frame per copy, as ``render_mode`` says."""
