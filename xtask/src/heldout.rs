@@ -3,11 +3,12 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::MultiProgress;
-use knaf::{Controller, Knaf, PolicyFile, TrainConfig};
+use knaf::{Controller, Knaf, Observer, PolicyFile, TrainConfig};
 use lab::generalist::{self, GeneralistLayout, Plan};
 use lab::heldout::{CONDITIONS, Entry, Outcome, SuiteWorld};
 use lab::{Protocol, suite};
@@ -95,9 +96,22 @@ fn bench(
     md_csv: (PathBuf, PathBuf),
     pictures: &Path,
 ) -> Result<Outcome> {
-    let protocol = Protocol::default();
-    let out = lab::heldout::run(worlds, entries, &CONDITIONS, protocol)?;
-    let (md, csv) = lab::report::heldout(&out);
+    let out = lab::heldout::run(worlds, entries, &CONDITIONS, Protocol::default())?;
+    write_bench(worlds, entries, &out, md_csv, pictures)?;
+    Ok(out)
+}
+
+/// Writes the tables of `out` (the outcome of `entries` on `worlds`) and the clean worst case
+/// of every controller as a picture.
+fn write_bench(
+    worlds: &[SuiteWorld],
+    entries: &[Entry<'_>],
+    out: &Outcome,
+    md_csv: (PathBuf, PathBuf),
+    pictures: &Path,
+) -> Result<()> {
+    let protocol = out.protocol;
+    let (md, csv) = lab::report::heldout(out);
     std::fs::create_dir_all(pictures)
         .with_context(|| format!("creating {}", pictures.display()))?;
     sim2d::write_atomic(&md_csv.1, csv.as_bytes())?;
@@ -134,7 +148,7 @@ fn bench(
             .write(pictures.join(format!("worst-{}.svg", e.name.replace(['/', '\\'], "-"))))?;
     }
     println!("{md}");
-    Ok(out)
+    Ok(())
 }
 
 /// Run-time controllers over `models`, by name.
@@ -242,127 +256,169 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
         |_| Ok(TrainConfig::default()),
         &layout.paper(),
     )?);
-    // The baseline trains on its own thread beside them, on the specialists' total step cap.
+    // The baseline trains on its own thread beside them, on the specialists' total step cap,
+    // while the others are trained, composed and tested; it is tested last.
     let budget = plan.config.max_steps.saturating_mul(k as u64);
     let bars = MultiProgress::new();
-    let (outs, dr) = std::thread::scope(|scope| {
+    let worlds = args.suite.worlds()?;
+    // Set when the rest fails, so that the baseline stops instead of training on.
+    let cancel = AtomicBool::new(false);
+    std::thread::scope(|scope| -> Result<()> {
         let dr = (!args.no_baseline).then(|| {
             scope.spawn(|| {
-                let mut obs = crate::train::bar(&bars, "randomized", budget);
+                let mut obs = Cancellable {
+                    inner: crate::train::bar(&bars, "randomized", budget),
+                    cancel: &cancel,
+                };
                 generalist::train_randomized(&plan, budget, &layout, &mut obs)
             })
         });
-        let outs = crate::train::run_jobs_selecting(&bars, jobs, &selections);
-        let dr = dr.map(|h| h.join().expect("the baseline's training does not panic"));
-        (outs, dr)
-    });
-    let outs = outs?;
-    let mut specialists = Vec::new();
-    for (o, selected) in &outs[..k] {
-        let from = match selected {
-            Some(s) => {
-                println!(
-                    "{}: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
-                    o.job.name,
-                    s.step,
-                    s.score.driven,
-                    s.score.tests,
-                    s.score.mean,
-                    s.model.model_order()
-                );
-                o.job.dir.best()
+        let rest = || -> Result<()> {
+            let outs = crate::train::run_jobs_selecting(&bars, jobs, &selections)?;
+            let mut specialists = Vec::new();
+            for (o, selected) in &outs[..k] {
+                let from = match selected {
+                    Some(s) => {
+                        println!(
+                            "{}: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                            o.job.name,
+                            s.step,
+                            s.score.driven,
+                            s.score.tests,
+                            s.score.mean,
+                            s.model.model_order()
+                        );
+                        o.job.dir.best()
+                    }
+                    None => o.job.dir.policy(),
+                };
+                let p = PolicyFile::load(&from)?;
+                let path = layout.specialist(&o.job.name);
+                std::fs::create_dir_all(path.parent().expect("in a directory"))?;
+                p.save(&path)?;
+                specialists.push(p);
             }
-            None => o.job.dir.policy(),
-        };
-        let p = PolicyFile::load(&from)?;
-        let path = layout.specialist(&o.job.name);
-        std::fs::create_dir_all(path.parent().expect("in a directory"))?;
-        p.save(&path)?;
-        specialists.push(p);
-    }
-    let outs: Vec<lab::RunOutput> = outs.into_iter().map(|(o, _)| o).collect();
-    let paper_files: Vec<PolicyFile> = outs[k..]
-        .iter()
-        .map(|o| PolicyFile::load(&o.job.dir.policy()))
-        .collect::<knaf::Result<_>>()?;
-    let (composite, secs) = generalist::compose_specialists(&plan, &specialists, &layout)?;
-    println!(
-        "composed {k} specialists ({} atoms) into {} atoms in {secs:.2} s",
-        specialists
-            .iter()
-            .map(|p| p.model.model_order())
-            .sum::<usize>(),
-        composite.model_order()
-    );
-    let randomized = match dr {
-        None => None,
-        Some(dr) => {
-            let (dr, selected) = dr?;
+            let paper_files: Vec<PolicyFile> = outs[k..]
+                .iter()
+                .map(|(o, _)| PolicyFile::load(&o.job.dir.policy()))
+                .collect::<knaf::Result<_>>()?;
+            let (composite, secs) = generalist::compose_specialists(&plan, &specialists, &layout)?;
             println!(
-                "domain randomisation: {} steps, model order {}",
-                dr.steps, dr.model_order
+                "composed {k} specialists ({} atoms) into {} atoms in {secs:.2} s",
+                specialists
+                    .iter()
+                    .map(|p| p.model.model_order())
+                    .sum::<usize>(),
+                composite.model_order()
             );
-            if let Some(s) = selected {
-                println!(
-                    "domain randomisation: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
-                    s.step,
-                    s.score.driven,
-                    s.score.tests,
-                    s.score.mean,
-                    s.model.model_order()
-                );
+            let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
+            let paper_composite =
+                compose::compose(&paper_models, &compose::ComposeOptions::default())?;
+            let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
+            let extra = runtimes(&["switching".into(), "mixture".into()], &spec_models)?;
+            let mut names = vec!["composite".to_string(), "paper-1/2/3/4".into()];
+            names.extend(paper::names());
+            names.extend(plan.worlds.iter().map(|(n, _)| format!("specialist-{n}")));
+            let spec_sim = specialists[0].sim_settings().clone();
+            let paper_sim = paper_files[0].sim_settings().clone();
+            let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> =
+                vec![(&composite, &spec_sim), (&paper_composite, &paper_sim)];
+            controllers.extend(
+                paper_models
+                    .iter()
+                    .map(|m| (*m as &(dyn Controller + Sync), &paper_sim)),
+            );
+            controllers.extend(
+                spec_models
+                    .iter()
+                    .map(|m| (*m as &(dyn Controller + Sync), &spec_sim)),
+            );
+            let mut entries: Vec<Entry<'_>> = names
+                .iter()
+                .zip(controllers)
+                .map(|(name, (controller, sim))| Entry {
+                    name,
+                    controller,
+                    sim,
+                })
+                .collect();
+            for (name, c) in &extra {
+                entries.push(Entry {
+                    name,
+                    controller: c.as_ref(),
+                    sim: &spec_sim,
+                });
             }
-            Some(PolicyFile::load(&layout.randomized())?)
+            let protocol = Protocol::default();
+            let mut outcome = lab::heldout::run(&worlds, &entries, &CONDITIONS, protocol)?;
+            let randomized = match dr {
+                None => None,
+                Some(handle) => {
+                    let (dr, selected) = handle
+                        .join()
+                        .expect("the baseline's training does not panic")?;
+                    println!(
+                        "domain randomisation: {} steps, model order {}",
+                        dr.steps, dr.model_order
+                    );
+                    if let Some(s) = selected {
+                        println!(
+                            "domain randomisation: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                            s.step,
+                            s.score.driven,
+                            s.score.tests,
+                            s.score.mean,
+                            s.model.model_order()
+                        );
+                    }
+                    Some(PolicyFile::load(&layout.randomized())?)
+                }
+            };
+            if let Some(r) = &randomized {
+                let entry = Entry {
+                    name: "randomized",
+                    controller: &r.model,
+                    sim: &spec_sim,
+                };
+                let tested = lab::heldout::run(&worlds, &[entry], &CONDITIONS, protocol)?;
+                outcome.insert(1, tested)?;
+                entries.insert(1, entry);
+            }
+            write_bench(
+                &worlds,
+                &entries,
+                &outcome,
+                layout.heldout(),
+                &layout.pictures(),
+            )
+        };
+        let result = rest();
+        if result.is_err() {
+            cancel.store(true, Ordering::Relaxed);
         }
-    };
-    let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
-    let paper_composite = compose::compose(&paper_models, &compose::ComposeOptions::default())?;
-    let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
-    let extra = runtimes(&["switching".into(), "mixture".into()], &spec_models)?;
-    let mut names = vec!["composite".to_string(), "paper-1/2/3/4".into()];
-    names.extend(paper::names());
-    names.extend(plan.worlds.iter().map(|(n, _)| format!("specialist-{n}")));
-    let spec_sim = specialists[0].sim_settings().clone();
-    let paper_sim = paper_files[0].sim_settings().clone();
-    let mut controllers: Vec<(&(dyn Controller + Sync), &knaf::SimSettings)> =
-        vec![(&composite, &spec_sim), (&paper_composite, &paper_sim)];
-    if let Some(r) = &randomized {
-        names.insert(1, "randomized".into());
-        controllers.insert(1, (&r.model, &spec_sim));
+        result
+    })
+}
+
+/// Forwards to `inner` and stops the run once `cancel` is set.
+struct Cancellable<'a, O> {
+    inner: O,
+    cancel: &'a AtomicBool,
+}
+
+impl<O: Observer> Observer for Cancellable<'_, O> {
+    fn progress(&mut self, p: &knaf::Progress) -> bool {
+        self.inner.progress(p) && !self.cancel.load(Ordering::Relaxed)
     }
-    controllers.extend(
-        paper_models
-            .iter()
-            .map(|m| (*m as &(dyn Controller + Sync), &paper_sim)),
-    );
-    controllers.extend(
-        spec_models
-            .iter()
-            .map(|m| (*m as &(dyn Controller + Sync), &spec_sim)),
-    );
-    let mut entries: Vec<Entry<'_>> = names
-        .iter()
-        .zip(controllers)
-        .map(|(name, (controller, sim))| Entry {
-            name,
-            controller,
-            sim,
-        })
-        .collect();
-    for (name, c) in &extra {
-        entries.push(Entry {
-            name,
-            controller: c.as_ref(),
-            sim: &spec_sim,
-        });
+    fn episode(&mut self, e: &knaf::EpisodeRecord) {
+        self.inner.episode(e);
     }
-    bench(
-        &args.suite.worlds()?,
-        &entries,
-        layout.heldout(),
-        &layout.pictures(),
-    )?;
-    Ok(())
+    fn test(&mut self, t: &knaf::TestRecord) {
+        self.inner.test(t);
+    }
+    fn checkpoint(&mut self, c: &knaf::Checkpoint) -> knaf::Result<()> {
+        self.inner.checkpoint(c)
+    }
 }
 
 mod paper {

@@ -228,6 +228,51 @@ pub struct Outcome {
 }
 
 impl Outcome {
+    /// Puts the controllers of `other`, tested on the same worlds and starts under the same
+    /// conditions and protocol, at index `at` (at most the number of controllers): the result
+    /// is what one run over all the entries in that order gives, so that controllers ready at
+    /// different times can be tested apart and reported together.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if `at` is past the end or `other` was tested differently.
+    pub fn insert(&mut self, at: usize, other: Outcome) -> Result<()> {
+        let same_worlds = self.worlds.len() == other.worlds.len()
+            && self
+                .worlds
+                .iter()
+                .zip(&other.worlds)
+                .all(|(a, b)| (&a.name, &a.path, &a.starts) == (&b.name, &b.path, &b.starts));
+        let problem = if at > self.names.len() {
+            Some(format!("index {at} past {} controllers", self.names.len()))
+        } else if !same_worlds {
+            Some("the outcomes were tested on different worlds or starts".to_string())
+        } else if self.conditions != other.conditions || self.protocol != other.protocol {
+            Some("the outcomes were tested under different conditions or protocols".to_string())
+        } else {
+            None
+        };
+        if let Some(message) = problem {
+            return Err(Error::Invalid {
+                what: "outcome",
+                message,
+            });
+        }
+        let k = other.names.len();
+        for c in &mut self.cells {
+            if c.controller >= at {
+                c.controller += k;
+            }
+        }
+        self.cells.extend(other.cells.into_iter().map(|mut c| {
+            c.controller += at;
+            c
+        }));
+        self.cells
+            .sort_by_key(|c| (c.controller, c.condition, c.world, c.start));
+        self.names.splice(at..at, other.names);
+        Ok(())
+    }
+
     /// The figures of `controller` under `condition`, over the worlds for which `keep` is true.
     pub fn summary(
         &self,

@@ -51,6 +51,14 @@ fn suite(dir: &std::path::Path) -> Vec<SuiteWorld> {
     }]
 }
 
+fn entry<'a>(name: &'a str, controller: &'a Constant, sim: &'a SimSettings) -> Entry<'a> {
+    Entry {
+        name,
+        controller,
+        sim,
+    }
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("lab-heldout-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -189,4 +197,37 @@ fn tests_start_at_the_start_pose_whatever_resets_the_policy_trained_with() {
         assert_eq!(r.trajectory[0], (pose.x, pose.y), "start {start}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn outcomes_tested_apart_and_inserted_equal_one_run_over_all() {
+    let dir = tmp("insert");
+    let worlds = suite(&dir);
+    let sim = SimSettings::default();
+    let (a, b, c) = (Constant(0.3), Constant(0.0), Constant(-0.3));
+    let entry = |name, controller| entry(name, controller, &sim);
+    let conditions = &CONDITIONS[..2];
+    let p = Protocol::default();
+    let all = heldout::run(
+        &worlds,
+        &[entry("a", &a), entry("b", &b), entry("c", &c)],
+        conditions,
+        p,
+    )
+    .unwrap();
+    let mut parts =
+        heldout::run(&worlds, &[entry("a", &a), entry("c", &c)], conditions, p).unwrap();
+    let middle = heldout::run(&worlds, &[entry("b", &b)], conditions, p).unwrap();
+    parts.insert(1, middle.clone()).unwrap();
+    assert_eq!(parts.names, all.names);
+    assert_eq!(parts.cells, all.cells);
+    // Driving straight crashes, circling does not: the inserted controller's cells moved too.
+    assert!(
+        parts.summary(1, 0, |_| true).unwrap().driven
+            < parts.summary(0, 0, |_| true).unwrap().driven
+    );
+
+    let mut other = heldout::run(&worlds, &[entry("a", &a)], &CONDITIONS[..1], p).unwrap();
+    assert!(other.insert(0, middle.clone()).is_err(), "other conditions");
+    assert!(other.insert(5, middle).is_err(), "past the end");
 }
