@@ -158,6 +158,8 @@ def run_one(algo: str, world: str, args: argparse.Namespace) -> dict:
     fp, sv = log.first_perfect, log.solved
     print(f"[{label}] " + (f"first perfect test at {fp[0]} steps, {fp[1]:.1f} s" if fp
                            else f"no perfect test within {args.budget} steps")
+          + (f"; {args.tests_to_pass} in a row at {sv[0]} steps, {sv[1]:.1f} s"
+             if sv and args.tests_to_pass > 1 else "")
           + f"; ran {steps} steps in {wall:.1f} s", flush=True)
     return {
         "algo": algo, "world": world, "seed": args.seed, "budget": args.budget,
