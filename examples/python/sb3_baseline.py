@@ -131,8 +131,12 @@ class TestEvery(BaseCallback):
             if perfect and self.log.first_perfect is None:
                 self.log.first_perfect = (step, wall)
             train_s = wall - self.log.test_wall_s
+            # SB3's Monitor: the last (up to) 100 training episodes.
+            eps = list(self.model.ep_info_buffer or [])
+            train = (f"train episodes: mean reward {np.mean([e['r'] for e in eps]):6.0f}, "
+                     f"length {np.mean([e['l'] for e in eps]):5.0f}" if eps else "")
             print(f"[{self.label}] step {step:>7}: test reward {r.reward:7.0f}, "
-                  f"{r.crashes:3d} crashes{' (perfect)' if perfect else ''} | "
+                  f"{r.crashes:3d} crashes{' (perfect)' if perfect else ''} | {train} | "
                   f"{step / max(train_s, 1e-9):6.0f} train steps/s, {wall:7.1f} s", flush=True)
             if self.passes >= self.tests_to_pass:
                 self.log.solved = (step, wall)
