@@ -218,7 +218,9 @@ pub trait Observer {
     fn episode(&mut self, _e: &EpisodeRecord) {}
     /// Called after each periodic test.
     fn test(&mut self, _t: &TestRecord) {}
-    /// Called when a checkpoint should be written; the trainer is in a consistent state.
+    /// Called when a checkpoint should be written; the trainer is in a consistent state. Called
+    /// every `checkpoint_interval` steps and when the run ends, once per step: a run that ends
+    /// on a checkpoint step hands that checkpoint over once.
     fn checkpoint(&mut self, _c: &Checkpoint) -> Result<()> {
         Ok(())
     }
@@ -624,6 +626,9 @@ impl<E: Resumable + Clone> Trainer<E> {
         let window = self.state.bellman_ring.len() as u64;
         let rho = self.state.config.noise_correlation;
         let innovation = (1.0 - rho * rho).sqrt();
+        // The step of the last checkpoint handed over, so that a run ending on a checkpoint
+        // step hands that checkpoint over once, not twice.
+        let mut handed = None;
         while self.state.step < self.state.config.max_steps {
             let st = &mut self.state;
             let t = st.step;
@@ -735,9 +740,12 @@ impl<E: Resumable + Clone> Trainer<E> {
                 .is_multiple_of(self.state.config.checkpoint_interval)
             {
                 self.checkpoint_to(observer)?;
+                handed = Some(self.state.step);
             }
         }
-        self.checkpoint_to(observer)?;
+        if handed != Some(self.state.step) {
+            self.checkpoint_to(observer)?;
+        }
         Ok(Finish::StepCap)
     }
 }

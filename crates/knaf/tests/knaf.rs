@@ -255,6 +255,31 @@ fn encode(m: &Knaf) -> Vec<u8> {
     .unwrap()
 }
 
+/// Records the step of every checkpoint handed over.
+#[derive(Default)]
+struct CheckpointSteps(Vec<u64>);
+
+impl knaf::Observer for CheckpointSteps {
+    fn checkpoint(&mut self, c: &knaf::Checkpoint) -> knaf::Result<()> {
+        self.0.push(c.state.step);
+        Ok(())
+    }
+}
+
+#[test]
+fn each_checkpoint_is_handed_over_once_including_the_last() {
+    // Ends on a checkpoint step (3,000 = 2 x 1,500), then between two.
+    for (steps, want) in [
+        (3_000, vec![1_500, 3_000]),
+        (3_100, vec![1_500, 3_000, 3_100]),
+    ] {
+        let mut t = Trainer::new(small_config(steps), round_env(), None).unwrap();
+        let mut seen = CheckpointSteps::default();
+        t.run(&mut seen).unwrap();
+        assert_eq!(seen.0, want, "checkpoint steps of a {steps}-step run");
+    }
+}
+
 #[test]
 fn same_seed_same_policy_bytes_with_one_thread_or_many() {
     let run = || {
