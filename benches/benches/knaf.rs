@@ -228,19 +228,26 @@ fn bench_steps(c: &mut Criterion) {
         eprintln!("knaf_step/maze/order={target}: model order {lo}..={hi} at the ends of samples");
 
         let (mut lo, mut hi, mut kept, mut steps) = (order, order, 0, 0);
+        let (mut near_duplicate, mut interval) = (0, 0);
         group.bench_function(format!("nosim/order={target}"), |b| {
             b.iter_custom(|iters| {
                 let mut model = base.model().clone();
+                let before = model.expansion().refreshes();
                 let start = Instant::now();
                 let (k, l, h) = replay(&mut model, &stream, &cfg, 0, iters, eps_hold);
                 let e = start.elapsed();
                 (lo, hi, kept, steps) = (lo.min(l), hi.max(h), kept + k, steps + iters);
+                let after = model.expansion().refreshes();
+                near_duplicate += after.near_duplicate - before.near_duplicate;
+                interval += after.interval - before.interval;
                 e
             })
         });
+        // The O(N^3) refreshes of V (rkhs::Refreshes) over every measured and warm-up step.
         eprintln!(
             "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
-             steps kept their atom; density order {}",
+             steps kept their atom; {near_duplicate} refreshes after a near-duplicate atom, \
+             {interval} by the interval; density order {}",
             100.0 * kept as f64 / steps.max(1) as f64,
             base.model().density().len()
         );

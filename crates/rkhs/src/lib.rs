@@ -89,4 +89,4 @@ pub use error::{Error, FileProblem, Result};
 pub use expansion::{Expansion, MAX_OUTPUTS};
 pub use kernel::{AtomColumns, Gaussian, Kernel};
 pub use simd::{FORCE_BUILD_VAR, SimdLevel};
-pub use sparse::{KompParams, PruneReport, SparseExpansion};
+pub use sparse::{KompParams, PruneReport, Refreshes, SparseExpansion};

@@ -67,6 +67,19 @@ impl KompParams {
     }
 }
 
+/// How often a [`SparseExpansion`] recomputed its inverse Gram matrix from scratch (O(N^3)
+/// each) on its own, since it was created or loaded: the refreshes that explain a slow
+/// incremental step. Explicit [`SparseExpansion::refresh`] calls are not counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub struct Refreshes {
+    /// After keeping an atom that lies almost in the span of the others (a Schur complement
+    /// below 1e-6, where the rank-one update would lose digits).
+    pub near_duplicate: u64,
+    /// Because [`KompParams::refresh_interval`] changes had accumulated.
+    pub interval: u64,
+}
+
 /// What one pruning pass did.
 ///
 /// Which atoms went is in [`SparseExpansion::last_removed`] (their stable ids, in the order
@@ -129,6 +142,8 @@ pub struct SparseExpansion<K = Gaussian> {
     deferred: bool,
     params: KompParams,
     changes_since_refresh: usize,
+    /// The automatic refreshes so far (not serialised: a loaded expansion starts at 0).
+    refreshes: Refreshes,
     /// ids[n]: the stable id of the atom in slot n.
     ids: Vec<u64>,
     /// The id the next appended atom gets.
@@ -240,6 +255,7 @@ impl<K: Kernel> SparseExpansion<K> {
             deferred,
             params,
             changes_since_refresh: 0,
+            refreshes: Refreshes::default(),
             ids,
             next_id,
             removed,
@@ -258,6 +274,7 @@ impl<K: Kernel> SparseExpansion<K> {
             deferred: false,
             params,
             changes_since_refresh: 0,
+            refreshes: Refreshes::default(),
             ids: (0..n).collect(),
             next_id: n,
             removed: Vec::new(),
@@ -408,6 +425,12 @@ impl<K: Kernel> SparseExpansion<K> {
         Ok(())
     }
 
+    /// The refreshes of the inverse Gram matrix this expansion made on its own since it was
+    /// created or loaded ([`Refreshes`]).
+    pub fn refreshes(&self) -> Refreshes {
+        self.refreshes
+    }
+
     fn note_change(&mut self) {
         self.changes_since_refresh += 1;
         if let Some(every) = self.params.refresh_interval {
@@ -415,7 +438,9 @@ impl<K: Kernel> SparseExpansion<K> {
             if self.changes_since_refresh >= every.saturating_mul(n) {
                 // A failed refresh keeps the incrementally updated inverse, which is still
                 // usable; the next interval tries again.
-                if self.refresh().is_err() {
+                if self.refresh().is_ok() {
+                    self.refreshes.interval += 1;
+                } else {
                     self.changes_since_refresh = 0;
                 }
             }
@@ -462,6 +487,7 @@ impl<K: Kernel> SparseExpansion<K> {
     /// a positive budget rarely allows: their removal is nearly free).
     fn after_append(&mut self, s: f64) {
         if s < SMALL_SCHUR && self.refresh().is_ok() {
+            self.refreshes.near_duplicate += 1;
             return;
         }
         self.note_change();

@@ -236,6 +236,39 @@ fn duplicate_atoms_are_absorbed_without_breaking_the_inverse() {
 }
 
 #[test]
+fn automatic_refreshes_are_counted_by_cause() {
+    let kernel = rkhs::Gaussian::isotropic(1, 1.0).unwrap();
+    // Well-separated atoms, no interval: nothing refreshes.
+    let mut f = SparseExpansion::new(kernel.clone(), 1, params()).unwrap();
+    for i in 0..10 {
+        f.append_and_prune(&[3.0 * f64::from(i)], &[1.0], 0.0);
+    }
+    assert_eq!(f.refreshes(), rkhs::Refreshes::default());
+    // A kept near-duplicate (1e-4 apart: Schur complement about 1e-8) refreshes once, and an
+    // explicit refresh is not counted.
+    f.append_and_prune(&[1e-4], &[1.0], 0.0);
+    assert_eq!(f.len(), 11);
+    f.refresh().unwrap();
+    assert_eq!(
+        (f.refreshes().near_duplicate, f.refreshes().interval),
+        (1, 0)
+    );
+    // An interval of 1: a refresh once the changes since the last one reach the order (at
+    // least 16). Appending only, that is at order 16, and then never again within 40 atoms
+    // (the order stays ahead of the count).
+    let mut g = SparseExpansion::new(kernel, 1, params().refresh_interval(Some(1))).unwrap();
+    for i in 0..40 {
+        g.append_and_prune(&[3.0 * f64::from(i)], &[1.0], 0.0);
+    }
+    assert_eq!(
+        (g.refreshes().near_duplicate, g.refreshes().interval),
+        (0, 1)
+    );
+    // A clone carries the counts.
+    assert_eq!(g.clone().refreshes(), g.refreshes());
+}
+
+#[test]
 fn tiny_and_huge_bandwidths() {
     for sigma in [1e-6, 1e6] {
         let kernel = rkhs::Gaussian::isotropic(2, sigma).unwrap();
