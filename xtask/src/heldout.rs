@@ -152,6 +152,32 @@ fn write_bench(
 }
 
 /// Run-time controllers over `models`, by name.
+/// The benchmark's entries: the named controllers with their simulator settings, then the
+/// run-time controllers of [`runtimes`], which run with `runtime_sim`.
+fn entries<'a>(
+    named: impl Iterator<
+        Item = (
+            &'a String,
+            &'a (dyn Controller + Sync),
+            &'a knaf::SimSettings,
+        ),
+    >,
+    runtime: &'a [(String, Box<dyn Controller + Send + Sync + 'a>)],
+    runtime_sim: &'a knaf::SimSettings,
+) -> Vec<Entry<'a>> {
+    let named = named.map(|(name, controller, sim)| Entry {
+        name,
+        controller,
+        sim,
+    });
+    let runtime = runtime.iter().map(|(name, c)| Entry {
+        name,
+        controller: c.as_ref(),
+        sim: runtime_sim,
+    });
+    named.chain(runtime).collect()
+}
+
 fn runtimes<'a>(
     names: &[String],
     models: &[&'a Knaf],
@@ -196,23 +222,15 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
     let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
     let sims: Vec<knaf::SimSettings> = files.iter().map(|f| f.sim_settings().clone()).collect();
     let extra = runtimes(&args.runtime, &models)?;
-    let mut entries: Vec<Entry<'_>> = names
-        .iter()
-        .zip(&models)
-        .zip(&sims)
-        .map(|((name, m), sim)| Entry {
-            name,
-            controller: *m,
-            sim,
-        })
-        .collect();
-    for (name, c) in &extra {
-        entries.push(Entry {
-            name,
-            controller: c.as_ref(),
-            sim: &sims[0],
-        });
-    }
+    let entries = entries(
+        names
+            .iter()
+            .zip(&models)
+            .zip(&sims)
+            .map(|((name, m), sim)| (name, *m as &(dyn Controller + Sync), sim)),
+        &extra,
+        &sims[0],
+    );
     bench(
         &args.suite.worlds()?,
         &entries,
@@ -333,22 +351,14 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
                     .iter()
                     .map(|m| (*m as &(dyn Controller + Sync), &spec_sim)),
             );
-            let mut entries: Vec<Entry<'_>> = names
-                .iter()
-                .zip(controllers)
-                .map(|(name, (controller, sim))| Entry {
-                    name,
-                    controller,
-                    sim,
-                })
-                .collect();
-            for (name, c) in &extra {
-                entries.push(Entry {
-                    name,
-                    controller: c.as_ref(),
-                    sim: &spec_sim,
-                });
-            }
+            let mut entries = entries(
+                names
+                    .iter()
+                    .zip(controllers)
+                    .map(|(name, (controller, sim))| (name, controller, sim)),
+                &extra,
+                &spec_sim,
+            );
             let protocol = Protocol::default();
             let mut outcome = lab::heldout::run(&worlds, &entries, &CONDITIONS, protocol)?;
             let randomized = match dr {
