@@ -57,6 +57,11 @@ pub struct HeldoutArgs {
     /// Also test the policies together without merging them: switching, mixture or both.
     #[arg(long, value_parser = ["switching", "mixture"], num_args = 1..)]
     pub runtime: Vec<String>,
+    /// Also test every controller with its commands passing a scan shield (`sim2d::Shield`,
+    /// default settings: a 360-ray lidar of its own and a 20 s look-ahead), and the shield
+    /// alone (commanding straight ahead).
+    #[arg(long)]
+    pub shield: bool,
     #[command(flatten)]
     pub suite: SuiteArgs,
     /// Output directory (heldout.md, heldout.csv, pictures/).
@@ -122,13 +127,14 @@ fn write_bench(
         };
         let w = &worlds[s.worst.world];
         let start = w.starts[s.worst.start];
-        let r = lab::heldout::test_from(
+        let r = lab::heldout::test_shielded_from(
             e.controller,
             &w.path,
             start,
             e.sim,
             &CONDITIONS[0],
             protocol,
+            e.shield,
         )?;
         let title = format!(
             "{}: worst held-out case, {} from start {}: reward {:.0}, {} crashes",
@@ -169,11 +175,13 @@ fn entries<'a>(
         name,
         controller,
         sim,
+        shield: None,
     });
     let runtime = runtime.iter().map(|(name, c)| Entry {
         name,
         controller: c.as_ref(),
         sim: runtime_sim,
+        shield: None,
     });
     named.chain(runtime).collect()
 }
@@ -222,7 +230,7 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
     let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
     let sims: Vec<knaf::SimSettings> = files.iter().map(|f| f.sim_settings().clone()).collect();
     let extra = runtimes(&args.runtime, &models)?;
-    let entries = entries(
+    let mut entries = entries(
         names
             .iter()
             .zip(&models)
@@ -231,6 +239,31 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
         &extra,
         &sims[0],
     );
+    let shield = lab::heldout::default_shield(&sims[0])?;
+    let straight = lab::heldout::Constant {
+        state_dim: models[0].state_dim(),
+        action: vec![0.0; models[0].action_dim()],
+    };
+    let shielded_names: Vec<String> = entries
+        .iter()
+        .map(|e| format!("{}+shield", e.name))
+        .chain(["straight+shield".to_string()])
+        .collect();
+    if args.shield {
+        let shielded: Vec<Entry<'_>> = entries
+            .iter()
+            .map(|e| (e.controller, e.sim))
+            .chain([(&straight as &(dyn Controller + Sync), &sims[0])])
+            .zip(&shielded_names)
+            .map(|((controller, sim), name)| Entry {
+                name,
+                controller,
+                sim,
+                shield: Some(&shield),
+            })
+            .collect();
+        entries.extend(shielded);
+    }
     bench(
         &args.suite.worlds()?,
         &entries,
@@ -359,6 +392,18 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
                 &extra,
                 &spec_sim,
             );
+            // The composite behind a scan shield. (The shield alone and the baseline behind
+            // it: `cargo xtask heldout --shield`, which takes as long again.)
+            let shield = lab::heldout::default_shield(&spec_sim)?;
+            entries.insert(
+                1,
+                Entry {
+                    name: "composite+shield",
+                    controller: &composite,
+                    sim: &spec_sim,
+                    shield: Some(&shield),
+                },
+            );
             let protocol = Protocol::default();
             let mut outcome = lab::heldout::run(&worlds, &entries, &CONDITIONS, protocol)?;
             let randomized = match dr {
@@ -389,9 +434,12 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
                     name: "randomized",
                     controller: &r.model,
                     sim: &spec_sim,
+                    shield: None,
                 };
-                let tested = lab::heldout::run(&worlds, &[entry], &CONDITIONS, protocol)?;
-                outcome.insert(1, tested)?;
+                outcome.insert(
+                    1,
+                    lab::heldout::run(&worlds, &[entry], &CONDITIONS, protocol)?,
+                )?;
                 entries.insert(1, entry);
             }
             write_bench(
@@ -402,7 +450,20 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
                 &layout.pictures(),
             )
         };
-        let result = rest();
+        // The baseline is the longest job: while it trains on its thread, everything else
+        // shares the other cores, so that it keeps one to itself (results do not depend on the
+        // thread count).
+        let others =
+            std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1));
+        let result = if args.no_baseline {
+            rest()
+        } else {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(others)
+                .build()
+                .context("starting the worker threads")?
+                .install(rest)
+        };
         if result.is_err() {
             cancel.store(true, Ordering::Relaxed);
         }

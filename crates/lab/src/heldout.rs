@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
-use sim2d::{Pose, PoseSpec, World, WorldSpec};
+use sim2d::{Pose, PoseSpec, Shield, ShieldState, World, WorldSpec};
 
 use crate::error::{Error, Result};
 use crate::paper::Protocol;
@@ -115,6 +115,175 @@ impl<E: Environment> Environment for ActuationNoise<E> {
     }
 }
 
+/// An environment with a robot in a world: what [`Shielded`] scans.
+pub trait Robot: Environment {
+    /// The world.
+    fn world(&self) -> &World;
+    /// The robot's pose.
+    fn pose(&self) -> Pose;
+}
+
+impl Robot for sim2d::Env {
+    fn world(&self) -> &World {
+        sim2d::Env::world(self)
+    }
+    fn pose(&self) -> Pose {
+        sim2d::Env::pose(self)
+    }
+}
+
+impl<E: Robot> Robot for ActuationNoise<E> {
+    fn world(&self) -> &World {
+        self.inner.world()
+    }
+    fn pose(&self) -> Pose {
+        self.inner.pose()
+    }
+}
+
+/// An environment whose commands pass a [`Shield`] first: before each step the shield's own
+/// lidar scans the world at the robot's pose (with the same range noise as the robot's, when
+/// there is any) and the filter may replace the command.
+#[derive(Debug, Clone)]
+pub struct Shielded<'s, E> {
+    inner: E,
+    shield: &'s Shield,
+    state: ShieldState,
+    scan: Vec<f64>,
+    rays: Vec<f64>,
+    noise: Option<(Normal<f64>, ChaCha8Rng)>,
+    overridden: u64,
+    steps: u64,
+}
+
+impl<'s, E: Robot> Shielded<'s, E> {
+    /// Wraps `inner`, built with `env`, in `shield`; `range_noise` (m) and `seed` set the
+    /// noise of the shield's scan.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if the shield was built for another robot or crash distance.
+    pub fn new(
+        inner: E,
+        shield: &'s Shield,
+        env: &sim2d::EnvParams,
+        range_noise: f64,
+        seed: u64,
+    ) -> Result<Self> {
+        if shield.robot() != env.robot() || shield.crash_distance() != env.crash().distance() {
+            return Err(Error::Invalid {
+                what: "shield",
+                message: format!(
+                    "built for {:?} and crash distance {} m, but the environment has {:?} and {} m",
+                    shield.robot(),
+                    shield.crash_distance(),
+                    env.robot(),
+                    env.crash().distance()
+                ),
+            });
+        }
+        let noise = if range_noise > 0.0 {
+            let normal = Normal::new(0.0, range_noise).map_err(|e| Error::Invalid {
+                what: "range_noise",
+                message: format!(
+                    "must be a finite standard deviation >= 0, got {range_noise}: {e}"
+                ),
+            })?;
+            // Its own stream, apart from the robot's range noise.
+            Some((normal, ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44)))
+        } else {
+            None
+        };
+        Ok(Shielded {
+            inner,
+            state: shield.state(),
+            scan: vec![0.0; shield.lidar().scan_len()],
+            rays: vec![0.0; shield.lidar().scratch_len()],
+            shield,
+            noise,
+            overridden: 0,
+            steps: 0,
+        })
+    }
+
+    /// Steps whose command the shield replaced, and steps in all.
+    pub fn overrides(&self) -> (u64, u64) {
+        (self.overridden, self.steps)
+    }
+}
+
+impl<E: Robot> Environment for Shielded<'_, E> {
+    fn observation_dim(&self) -> usize {
+        self.inner.observation_dim()
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.inner.action_bounds()
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
+        self.state.reset();
+        self.inner.reset(seed, obs);
+    }
+    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {
+        let lidar = self.shield.lidar();
+        lidar.scan_into(
+            self.inner.world(),
+            self.inner.pose(),
+            &mut self.rays,
+            &mut self.scan,
+        );
+        if let Some((normal, rng)) = &mut self.noise {
+            let max = lidar.params().max_range;
+            for r in &mut self.scan {
+                *r = (*r + normal.sample(rng)).clamp(0.0, max);
+            }
+        }
+        let v = self.shield.filter(&self.scan, action[0], &mut self.state);
+        self.overridden += u64::from(v.overridden);
+        self.steps += 1;
+        let t = self.inner.step(&[v.action], obs);
+        if t.terminated || t.truncated {
+            self.state.reset();
+        }
+        t
+    }
+    fn position(&self) -> Option<(f64, f64)> {
+        self.inner.position()
+    }
+}
+
+/// A [`Shield`] of the default settings for the robot and crash distance of `sim`.
+///
+/// # Errors
+/// If `sim` does not describe a valid environment.
+pub fn default_shield(sim: &SimSettings) -> Result<Shield> {
+    let env = sim.params(0)?;
+    Ok(Shield::new(
+        &sim2d::ShieldParams::default(),
+        env.robot(),
+        env.crash().distance(),
+    )?)
+}
+
+/// A controller that always commands the same action: with a [`Shield`], the shield alone.
+#[derive(Debug, Clone)]
+pub struct Constant {
+    /// The state dimension it accepts.
+    pub state_dim: usize,
+    /// The action.
+    pub action: Vec<f64>,
+}
+
+impl Controller for Constant {
+    fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action.len()
+    }
+    fn act(&self, _s: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(&self.action);
+    }
+}
+
 /// `world`'s file with its spawn moved to `start`, as a world.
 pub fn world_from(path: &Path, start: Pose) -> Result<World> {
     let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
@@ -142,19 +311,66 @@ pub fn test_from<C: Controller + ?Sized>(
     condition: &Condition,
     protocol: Protocol,
 ) -> Result<TestResult> {
+    test_shielded_from(c, world, start, sim, condition, protocol, None)
+}
+
+/// [`test_from`], with the commands passing `shield` first when it is given.
+pub fn test_shielded_from<C: Controller + ?Sized>(
+    c: &C,
+    world: &Path,
+    start: Pose,
+    sim: &SimSettings,
+    condition: &Condition,
+    protocol: Protocol,
+    shield: Option<&Shield>,
+) -> Result<TestResult> {
+    Ok(test_counting_overrides(c, world, start, sim, condition, protocol, shield)?.0)
+}
+
+/// [`test_shielded_from`], also returning the steps whose command the shield replaced.
+fn test_counting_overrides<C: Controller + ?Sized>(
+    c: &C,
+    world: &Path,
+    start: Pose,
+    sim: &SimSettings,
+    condition: &Condition,
+    protocol: Protocol,
+    shield: Option<&Shield>,
+) -> Result<(TestResult, u64)> {
     let w = world_from(world, start)?;
     let sim = SimSettings {
         range_noise: condition.range_noise,
         ..protocol.test_settings(sim)
     };
-    let env = sim2d::Env::new(w, sim.params(protocol.seed)?)?;
-    Ok(if condition.turn_noise > 0.0 {
-        let mut env = ActuationNoise::new(env, condition.turn_noise, protocol.seed)?;
-        knaf::evaluate(c, &mut env, protocol.steps, protocol.seed)?
+    let params = sim.params(protocol.seed)?;
+    let env = sim2d::Env::new(w, params.clone())?;
+    fn run<C: Controller + ?Sized, E: Robot>(
+        c: &C,
+        env: E,
+        shield: Option<&Shield>,
+        params: &sim2d::EnvParams,
+        range_noise: f64,
+        protocol: Protocol,
+    ) -> Result<(TestResult, u64)> {
+        Ok(match shield {
+            None => (
+                knaf::evaluate(c, &mut { env }, protocol.steps, protocol.seed)?,
+                0,
+            ),
+            Some(p) => {
+                let mut env = Shielded::new(env, p, params, range_noise, protocol.seed)?;
+                let r = knaf::evaluate(c, &mut env, protocol.steps, protocol.seed)?;
+                (r, env.overrides().0)
+            }
+        })
+    }
+    let noise = condition.range_noise;
+    if condition.turn_noise > 0.0 {
+        let env = ActuationNoise::new(env, condition.turn_noise, protocol.seed)?;
+        run(c, env, shield, &params, noise, protocol)
     } else {
-        let mut env = env;
-        knaf::evaluate(c, &mut env, protocol.steps, protocol.seed)?
-    })
+        run(c, env, shield, &params, noise, protocol)
+    }
 }
 
 /// A controller under test, by name, with the simulator settings it was trained with (its
@@ -167,6 +383,9 @@ pub struct Entry<'a> {
     pub controller: &'a (dyn Controller + Sync),
     /// Its simulator settings.
     pub sim: &'a SimSettings,
+    /// When given, its commands pass this shield first (built for the robot and crash
+    /// distance of `sim`).
+    pub shield: Option<&'a Shield>,
 }
 
 impl std::fmt::Debug for Entry<'_> {
@@ -190,6 +409,8 @@ pub struct Cell {
     pub reward: f64,
     /// Crashes.
     pub crashes: u64,
+    /// Steps whose command a shield replaced (0 without one).
+    pub overridden: u64,
 }
 
 /// One controller's figures under one condition.
@@ -203,6 +424,8 @@ pub struct Summary {
     pub driven: usize,
     /// (world, start) pairs tested.
     pub pairs: usize,
+    /// Steps whose command a shield replaced, over those pairs.
+    pub overridden: u64,
 }
 
 impl Summary {
@@ -298,6 +521,7 @@ impl Outcome {
                 .filter(|c| c.reward >= driven_threshold(self.protocol))
                 .count(),
             pairs: cells.len(),
+            overridden: cells.iter().map(|c| c.overridden).sum(),
         })
     }
 }
@@ -324,13 +548,15 @@ pub fn run(
         .par_iter()
         .map(|&(controller, condition, world, start)| {
             let w = &worlds[world];
-            let r = test_from(
-                entries[controller].controller,
+            let e = &entries[controller];
+            let (r, overridden) = test_counting_overrides(
+                e.controller,
                 &w.path,
                 w.starts[start],
-                entries[controller].sim,
+                e.sim,
                 &conditions[condition],
                 protocol,
+                e.shield,
             )?;
             Ok(Cell {
                 controller,
@@ -339,6 +565,7 @@ pub fn run(
                 start,
                 reward: r.reward,
                 crashes: r.crashes,
+                overridden,
             })
         })
         .collect::<Result<Vec<Cell>>>()?;

@@ -207,7 +207,7 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             "## {} (range noise {} m, turn-rate noise {} rad/s)\n",
             cond.name, cond.range_noise, cond.turn_noise
         );
-        md.push_str("| controller | held-out: mean | worst | driven | control: mean | driven |\n|---|---|---|---|---|---|\n");
+        md.push_str("| controller | held-out: mean | worst | driven | control: mean | driven | held-out steps the shield replaced |\n|---|---|---|---|---|---|---|\n");
         for (c, name) in out.names.iter().enumerate() {
             let h = out.summary(c, k, held);
             let p = out.summary(c, k, paper);
@@ -226,7 +226,13 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             let paper_cols = p.map_or("- | -".into(), |s| {
                 format!("{:.0} | {} of {}", s.mean, s.driven, s.pairs)
             });
-            let _ = writeln!(md, "| {name} | {held_cols} | {paper_cols} |");
+            let replaced = h.filter(|s| s.overridden > 0).map_or("-".into(), |s| {
+                format!(
+                    "{:.1}%",
+                    100.0 * s.overridden as f64 / (s.pairs as f64 * out.protocol.steps as f64)
+                )
+            });
+            let _ = writeln!(md, "| {name} | {held_cols} | {paper_cols} | {replaced} |");
         }
         md.push('\n');
     }
@@ -252,13 +258,14 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
         }
         md.push('\n');
     }
-    let mut csv = String::from("controller,condition,world,family,start,x,y,yaw,reward,crashes\n");
+    let mut csv =
+        String::from("controller,condition,world,family,start,x,y,yaw,reward,crashes,overridden\n");
     for c in &out.cells {
         let w = &out.worlds[c.world];
         let p = w.starts[c.start];
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             out.names[c.controller],
             out.conditions[c.condition].name,
             w.name,
@@ -268,7 +275,8 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             p.y,
             p.yaw,
             c.reward,
-            c.crashes
+            c.crashes,
+            c.overridden
         );
     }
     (md, csv)

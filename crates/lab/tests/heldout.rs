@@ -56,6 +56,7 @@ fn entry<'a>(name: &'a str, controller: &'a Constant, sim: &'a SimSettings) -> E
         name,
         controller,
         sim,
+        shield: None,
     }
 }
 
@@ -76,11 +77,13 @@ fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
             name: "circle",
             controller: &circle,
             sim: &sim,
+            shield: None,
         },
         Entry {
             name: "straight",
             controller: &straight,
             sim: &sim,
+            shield: None,
         },
     ];
     let protocol = Protocol {
@@ -135,6 +138,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
         start,
         reward,
         crashes: 0,
+        overridden: 0,
     };
     let w = |name: &str, family: &str| SuiteWorld {
         name: name.into(),
@@ -230,4 +234,83 @@ fn outcomes_tested_apart_and_inserted_equal_one_run_over_all() {
     let mut other = heldout::run(&worlds, &[entry("a", &a)], &CONDITIONS[..1], p).unwrap();
     assert!(other.insert(0, middle.clone()).is_err(), "other conditions");
     assert!(other.insert(5, middle).is_err(), "past the end");
+}
+
+#[test]
+fn behind_the_shield_straight_ahead_never_crashes_and_the_overrides_are_counted() {
+    let dir = tmp("shield");
+    let worlds = suite(&dir);
+    let straight = Constant(0.0);
+    let sim = SimSettings::default();
+    let shield = heldout::default_shield(&sim).unwrap();
+    let entries = [
+        Entry {
+            name: "straight",
+            controller: &straight,
+            sim: &sim,
+            shield: None,
+        },
+        Entry {
+            name: "straight+shield",
+            controller: &straight,
+            sim: &sim,
+            shield: Some(&shield),
+        },
+    ];
+    let protocol = Protocol {
+        steps: 600,
+        seed: 0,
+    };
+    let out = heldout::run(&worlds, &entries, &CONDITIONS, protocol).unwrap();
+    for condition in 0..CONDITIONS.len() {
+        // Unshielded: a crash every 84 steps (clean; about as often with noise).
+        let plain = out.summary(0, condition, |_| true).unwrap();
+        assert!(plain.worst.crashes >= 5, "{plain:?}");
+        assert_eq!(plain.overridden, 0);
+        // Shielded, under every condition: no crash, and some commands replaced (straight
+        // ahead reaches a wall within 13 s from either start), but not most of them.
+        let s = out.summary(1, condition, |_| true).unwrap();
+        let crashes: u64 = out
+            .cells
+            .iter()
+            .filter(|c| c.controller == 1 && c.condition == condition)
+            .map(|c| c.crashes)
+            .sum();
+        assert_eq!((crashes, s.mean, s.driven), (0, 600.0, 2), "{s:?}");
+        assert!(s.overridden > 0 && s.overridden < 2 * 600, "{s:?}");
+    }
+    // The report names the share replaced.
+    let (md, csv) = lab::report::heldout(&out);
+    assert!(md.contains("held-out steps the shield replaced"), "{md}");
+    assert!(csv.lines().next().unwrap().ends_with(",overridden"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_shield_for_another_robot_is_refused() {
+    let dir = tmp("shield-robot");
+    let worlds = suite(&dir);
+    let sim = SimSettings::default();
+    let other = sim2d::Shield::new(
+        &sim2d::ShieldParams::default(),
+        &sim2d::RobotParams {
+            speed: 0.3,
+            ..sim2d::RobotParams::default()
+        },
+        0.2,
+    )
+    .unwrap();
+    let e = heldout::test_shielded_from(
+        &Constant(0.0),
+        &worlds[0].path,
+        worlds[0].starts[0],
+        &sim,
+        &CONDITIONS[0],
+        Protocol { steps: 10, seed: 0 },
+        Some(&other),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("shield") && e.contains("0.3"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -118,6 +118,7 @@ mod generate;
 mod lidar;
 mod polygon;
 mod pose;
+mod shield;
 mod svg;
 mod world;
 
@@ -136,6 +137,7 @@ pub use generate::{
 };
 pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
 pub use pose::{Pose, sinc, wrap_angle};
+pub use shield::{MAX_CANDIDATES, Shield, ShieldParams, ShieldState, Verdict};
 pub use svg::{Picture, contact_sheet};
 pub use world::{
     BoxSpec, CircleSpec, DEFAULT_CRASH_DISTANCE, DiscSpec, MAX_ANGLE, MAX_COORDINATE,

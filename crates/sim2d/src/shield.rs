@@ -1,0 +1,810 @@
+//! A safety filter that reads a range scan: before each step it checks, with the robot's own
+//! dynamics, that the commanded turn rate leads to a pose from which some manoeuvre stays clear
+//! of every obstacle the scan shows for a look-ahead horizon, and replaces the command with the
+//! nearest turn rate that does when it does not.
+//!
+//! The filter knows only what the scan shows: it never reads the world. Obstacles are the
+//! scan's hit points, each grown into two discs on a grid in the robot's frame: a narrow one of
+//! the crash distance plus the margin (plus about 1.4 cells for the grid), which the manoeuvre
+//! under way must clear, and a wide one about 2.8 cells larger, which a new manoeuvre must
+//! clear, so that what passes at one step still passes at the next, where the grid lies
+//! differently. A new manoeuvre must also stay where the scan sees free space (unless
+//! [`ShieldParams::unseen_is_free`]). A manoeuvre is one turn rate held for a while and then
+//! another (a circle at the turn limit is the longest-lived escape), all at the robot's
+//! constant speed.
+//!
+//! ```
+//! use sim2d::{EnvParams, Shield, ShieldParams, World};
+//!
+//! // A 4 x 4 m box, the robot 1.1 m from its east wall and facing it.
+//! let walls = [(0.0, 2.0, 4.2, 0.2), (0.0, -2.0, 4.2, 0.2), (2.0, 0.0, 0.2, 4.2), (-2.0, 0.0, 0.2, 4.2)];
+//! let mut text = String::from("name = \"box\"\nspawn = { x = 0.8, y = 0.0, yaw = 0.0 }\n");
+//! for (cx, cy, length, thickness) in walls {
+//!     text += &format!("[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n");
+//! }
+//! let world = World::from_toml_str(&text, "example")?;
+//! let params = EnvParams::default();
+//! let shield = Shield::new(&ShieldParams::default(), params.robot(), params.crash().distance())?;
+//! let mut state = shield.state();
+//! let robot = params.robot();
+//! let mut pose = world.spawn();
+//! let mut turned = 0;
+//! // Straight ahead would reach the wall in 7 s; the filter turns away in time.
+//! for _ in 0..500 {
+//!     let scan = shield.lidar().scan(&world, pose);
+//!     let v = shield.filter(&scan, 0.0, &mut state);
+//!     turned += usize::from(v.overridden);
+//!     pose = pose.advance(robot.speed, v.action, robot.dt);
+//!     assert!(world.clearance(pose.x, pose.y) > 0.2);
+//! }
+//! assert!(turned > 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+
+use crate::env::RobotParams;
+use crate::error::{Error, ParamProblem, Result};
+use crate::lidar::{Lidar, LidarParams};
+use crate::pose::Pose;
+
+/// The filter's settings.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct ShieldParams {
+    /// Rays of the filter's own scan, spread evenly over the full circle (default 360: one a
+    /// degree, as a 2D lidar on a mobile base reports).
+    pub rays: usize,
+    /// Longest range of that scan, metres (default 20; the filter's lidar stops at the look-ahead
+    /// distance plus the margins when that is shorter, which decides the same).
+    pub max_range: f64,
+    /// Look-ahead, in steps: a command passes when some manoeuvre from the pose it leads to
+    /// stays clear this long (default 200: 20 s, nearly a whole circle at the default turn
+    /// limit, 21 s).
+    pub horizon: usize,
+    /// Added to the crash distance, metres (default 0.03).
+    pub margin: f64,
+    /// Turn rates the filter may command instead, spread evenly over the turn limit (default
+    /// 9, both limits and straight ahead among them; at most [`MAX_CANDIDATES`]).
+    pub candidates: usize,
+    /// Cell size of the obstacle grid, metres (default 0.03). New manoeuvres keep about 4.2
+    /// cells more than the crash distance plus margin from every hit (0.36 m in all by
+    /// default), the one under way about 1.4 cells more (0.27 m), so smaller cells are less
+    /// cautious.
+    pub cell: f64,
+    /// `false` (the default): a new manoeuvre must also stay where the scan sees free space,
+    /// the crash distance short of the nearest hit along each of its three nearest rays, so
+    /// that nothing hidden behind an obstacle can block it later. `true`: space no ray
+    /// reached counts as free.
+    pub unseen_is_free: bool,
+}
+
+impl Default for ShieldParams {
+    fn default() -> Self {
+        Self {
+            rays: 360,
+            max_range: 20.0,
+            horizon: 200,
+            margin: 0.03,
+            candidates: 9,
+            cell: 0.03,
+            unseen_is_free: false,
+        }
+    }
+}
+
+/// What the filter decided for one command.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Verdict {
+    /// The turn rate to apply, rad/s (the command when it passed).
+    pub action: f64,
+    /// `true` when the command was replaced.
+    pub overridden: bool,
+    /// Steps the best manoeuvre after `action` stays clear, capped at the horizon.
+    pub survival: usize,
+}
+
+/// What [`Shield::filter`] keeps between the steps of an episode: the manoeuvre it last found
+/// clear (followed when nothing else is), and its buffers, so that filtering allocates
+/// nothing. Made by [`Shield::state`]; [`ShieldState::reset`] it when an episode starts.
+#[derive(Clone, Debug)]
+pub struct ShieldState {
+    /// The obstacle grid: a cell is blocked for new manoeuvres when it holds at least
+    /// `2 epoch`, and for the manoeuvre under way when it holds `2 epoch + 1` (older values
+    /// are earlier steps', so the grid is never cleared).
+    grid: Vec<u32>,
+    epoch: u32,
+    /// The manoeuvre that passed last, tried first (it usually passes again).
+    hint: Option<usize>,
+    /// Per ray, the shortest range of it and its two neighbours, less the crash distance.
+    seen: Vec<f64>,
+    /// The turn rates of the last clear manoeuvre still ahead, the next one first.
+    plan: VecDeque<f64>,
+}
+
+impl ShieldState {
+    /// Forgets the last manoeuvre (the robot was moved).
+    pub fn reset(&mut self) {
+        self.plan.clear();
+        self.hint = None;
+    }
+}
+
+/// The filter, built once for a robot and crash distance. `Send` and `Sync`.
+#[derive(Clone, Debug)]
+pub struct Shield {
+    params: ShieldParams,
+    robot: RobotParams,
+    crash_distance: f64,
+    lidar: Lidar,
+    /// The first-step turn rates the tables are built for (the command is checked as the
+    /// nearest of them); every `LEVELS_PER_CANDIDATE`-th is a candidate.
+    levels: Vec<f64>,
+    /// Each manoeuvre's turn rates after the first step: the `j`-th candidate held for so
+    /// many steps, then the second rate. The first `candidates` hold their rate throughout.
+    rates: Vec<(usize, usize, f64)>,
+    /// Per first-step level and manoeuvre, the grid cell of each of its `horizon` poses
+    /// (the first step's first); `u32::MAX` off the grid.
+    cells: Vec<u32>,
+    /// Cells from the grid's centre to its edge.
+    half: i64,
+    /// Per row offset `dy` in `-r..=r`, the half-width of the blocked disc, in cells: for
+    /// new manoeuvres (`strict`) and for the one under way (`lenient`).
+    strict: Vec<i64>,
+    lenient: Vec<i64>,
+    /// Hit points further away than this cannot block any manoeuvre.
+    reach: f64,
+    /// `(cos, sin)` of each ray's angle.
+    ray_dirs: Vec<(f64, f64)>,
+    /// Per cell, the distance of the cell's far corner from the robot and the nearest ray.
+    cell_rays: Vec<(f32, u16)>,
+}
+
+/// First-step levels per gap between two candidates.
+const LEVELS_PER_CANDIDATE: usize = 4;
+
+/// The most candidate turn rates.
+pub const MAX_CANDIDATES: usize = 64;
+
+impl Shield {
+    /// A filter for `robot` that keeps the robot's centre at least `crash_distance` plus the
+    /// margin from every obstacle the scan shows.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParam`] naming the setting: no rays, no candidate, a horizon under 2
+    /// steps, a non-positive or non-finite cell, range or crash distance, a negative margin.
+    pub fn new(params: &ShieldParams, robot: &RobotParams, crash_distance: f64) -> Result<Self> {
+        let bad = |p: ParamProblem| Err(Error::InvalidParam(p));
+        if params.rays == 0 {
+            return bad(ParamProblem::Empty {
+                name: "shield rays",
+            });
+        }
+        if !(2..=MAX_CANDIDATES).contains(&params.candidates) {
+            return bad(ParamProblem::OutOfRange {
+                name: "shield candidates",
+                value: params.candidates as f64,
+                min: 2.0,
+                max: MAX_CANDIDATES as f64,
+            });
+        }
+        if params.horizon < 2 {
+            return bad(ParamProblem::OutOfRange {
+                name: "shield horizon",
+                value: params.horizon as f64,
+                min: 2.0,
+                max: f64::INFINITY,
+            });
+        }
+        for (name, value) in [
+            ("shield cell", params.cell),
+            ("shield max_range", params.max_range),
+            ("crash distance", crash_distance),
+        ] {
+            if !value.is_finite() {
+                return bad(ParamProblem::NonFinite { name, value });
+            }
+            if value <= 0.0 {
+                return bad(ParamProblem::NonPositive { name, value });
+            }
+        }
+        if !params.margin.is_finite() {
+            return bad(ParamProblem::NonFinite {
+                name: "shield margin",
+                value: params.margin,
+            });
+        }
+        if params.margin < 0.0 {
+            return bad(ParamProblem::Negative {
+                name: "shield margin",
+                value: params.margin,
+            });
+        }
+        let w = robot.max_turn_rate;
+        let n = params.candidates;
+        let nl = LEVELS_PER_CANDIDATE * (n - 1) + 1;
+        let levels: Vec<f64> = (0..nl)
+            .map(|i| -w + 2.0 * w * i as f64 / (nl - 1) as f64)
+            .collect();
+        let candidate = |j: usize| levels[LEVELS_PER_CANDIDATE * j];
+        let horizon = params.horizon;
+        // Held throughout (each candidate), then held for a while and switched to a limit or
+        // straight ahead.
+        let mut rates: Vec<(usize, usize, f64)> =
+            (0..n).map(|j| (j, horizon, candidate(j))).collect();
+        for hold in [5, 10, 20, 35, 50, 80] {
+            if hold + 1 >= horizon {
+                continue;
+            }
+            for j in 0..n {
+                for then in [-w, 0.0, w] {
+                    if then != candidate(j) {
+                        rates.push((j, hold, then));
+                    }
+                }
+            }
+        }
+        let d = crash_distance + params.margin;
+        let h = params.cell;
+        // A point q in a cell whose centre c is blocked by hit p (in cell centre pc) when
+        // |c - pc| <= d + sqrt(2) h covers every q within d of p: |q - c| and |p - pc| are
+        // each at most h / sqrt(2). A manoeuvre clear at one step may not be at the next,
+        // where the grid lies differently: new manoeuvres are checked with 2 sqrt(2) h more
+        // (clear then means farther than d + 2 sqrt(2) h from every hit), so that the one
+        // under way stays clear at every later step unless the scan shows something new.
+        let q = std::f64::consts::SQRT_2 * h;
+        let disc = |radius: f64| {
+            let r = radius / h;
+            let ri = r.floor() as i64;
+            (-ri..=ri)
+                .map(|dy| ((r * r - (dy * dy) as f64).max(0.0)).sqrt().floor() as i64)
+                .collect::<Vec<_>>()
+        };
+        let strict = disc(d + 3.0 * q);
+        let lenient = disc(d + q);
+        let travel = horizon as f64 * robot.speed * robot.dt;
+        let reach = travel + d + 4.0 * q;
+        let half = (reach / h).ceil() as i64 + 1;
+        // Nothing beyond `reach` is stamped, and every cell a manoeuvre visits lies within
+        // `travel + h` of the robot: a scan that stops at `reach` plus the crash distance
+        // decides the same, and its rays stop early.
+        let range = params.max_range.min(reach + crash_distance);
+        let angles = (0..params.rays)
+            .map(|i| -PI + 2.0 * PI * i as f64 / params.rays as f64)
+            .collect();
+        let lidar = Lidar::new(LidarParams::with_angles(angles).max_range(range))?;
+        let ray_dirs = lidar
+            .scan_angles()
+            .iter()
+            .map(|a| {
+                let (s, c) = a.sin_cos();
+                (c, s)
+            })
+            .collect();
+        if params.rays > usize::from(u16::MAX) {
+            return bad(ParamProblem::OutOfRange {
+                name: "shield rays",
+                value: params.rays as f64,
+                min: 1.0,
+                max: f64::from(u16::MAX),
+            });
+        }
+        let side = 2 * half + 1;
+        let cell_of = |x: f64, y: f64| {
+            let ix = (x / h).round() as i64 + half;
+            let iy = (y / h).round() as i64 + half;
+            if (0..side).contains(&ix) && (0..side).contains(&iy) {
+                (iy * side + ix) as u32
+            } else {
+                u32::MAX
+            }
+        };
+        let mut cells = Vec::with_capacity(nl * rates.len() * horizon);
+        for &first in &levels {
+            let start = Pose::default().advance(robot.speed, first, robot.dt);
+            for &(j, hold, then) in &rates {
+                let mut p = start;
+                cells.push(cell_of(p.x, p.y));
+                for k in 1..horizon {
+                    let rate = if k <= hold { candidate(j) } else { then };
+                    p = p.advance(robot.speed, rate, robot.dt);
+                    cells.push(cell_of(p.x, p.y));
+                }
+            }
+        }
+        let nr = params.rays as f64;
+        let mut cell_rays = Vec::with_capacity((side * side) as usize);
+        for iy in 0..side {
+            for ix in 0..side {
+                let (x, y) = (((ix - half) as f64) * h, ((iy - half) as f64) * h);
+                let k = ((y.atan2(x) + PI) / (2.0 * PI) * nr).round() as usize % params.rays;
+                let far = (x.hypot(y) + std::f64::consts::FRAC_1_SQRT_2 * h) as f32;
+                cell_rays.push((far, k as u16));
+            }
+        }
+        Ok(Self {
+            params: params.clone(),
+            robot: *robot,
+            crash_distance,
+            lidar,
+            levels,
+            rates,
+            cells,
+            half,
+            strict,
+            lenient,
+            reach,
+            ray_dirs,
+            cell_rays,
+        })
+    }
+
+    /// The robot it was built for.
+    #[must_use]
+    pub fn robot(&self) -> &RobotParams {
+        &self.robot
+    }
+
+    /// The crash distance it was built for, metres.
+    #[must_use]
+    pub fn crash_distance(&self) -> f64 {
+        self.crash_distance
+    }
+
+    /// The settings.
+    #[must_use]
+    pub fn params(&self) -> &ShieldParams {
+        &self.params
+    }
+
+    /// The filter's lidar: scan with it at the robot's pose to get what [`Shield::filter`]
+    /// reads.
+    #[must_use]
+    pub fn lidar(&self) -> &Lidar {
+        &self.lidar
+    }
+
+    /// Buffers for [`Shield::filter`].
+    #[must_use]
+    pub fn state(&self) -> ShieldState {
+        let side = (2 * self.half + 1) as usize;
+        ShieldState {
+            grid: vec![0; side * side],
+            epoch: 0,
+            hint: None,
+            seen: vec![0.0; self.lidar.scan_len()],
+            plan: VecDeque::with_capacity(self.params.horizon),
+        }
+    }
+
+    /// Checks turn rate `action` (clipped to the turn limit) against `scan`, a scan of
+    /// [`Shield::lidar`] at the robot's pose, and returns the turn rate to apply:
+    ///
+    /// 1. `action` itself when some manoeuvre from the pose it leads to stays clear of the
+    ///    wide discs for the horizon;
+    /// 2. else the candidate turn rate nearest `action` for which one does;
+    /// 3. else the rest of the manoeuvre kept from an earlier step (its last turn rate held
+    ///    on), when it stays clear of the narrow discs at least as long as any new one does;
+    /// 4. else the turn rate (`action` or a candidate) whose best manoeuvre stays clear of the
+    ///    narrow discs longest, the nearest `action` among equals.
+    ///
+    /// The manoeuvre behind the answer is kept in `state` for step 3 of later calls.
+    ///
+    /// # Panics
+    /// If `scan` is not [`Lidar::scan_len`] long or `action` is NaN.
+    #[track_caller]
+    pub fn filter(&self, scan: &[f64], action: f64, state: &mut ShieldState) -> Verdict {
+        assert_eq!(
+            scan.len(),
+            self.lidar.scan_len(),
+            "Shield::filter: scan length"
+        );
+        assert!(!action.is_nan(), "Shield::filter: action is NaN");
+        self.mark(scan, state);
+        let n = scan.len();
+        for (i, seen) in state.seen.iter_mut().enumerate() {
+            let r = |j: usize| {
+                let r = scan[j % n];
+                if r.is_finite() {
+                    r
+                } else {
+                    self.params.max_range
+                }
+            };
+            *seen = r(i + n - 1).min(r(i)).min(r(i + 1)) - self.crash_distance;
+        }
+        let w = self.robot.max_turn_rate;
+        let action = action.clamp(-w, w);
+        let horizon = self.params.horizon;
+        let nl = self.levels.len();
+        let level = (((action + w) / (2.0 * w) * (nl - 1) as f64).round() as usize).min(nl - 1);
+        let (survival, m) = self.survival(level, state, true);
+        if survival >= horizon {
+            state.hint = m;
+            self.keep(m, &mut state.plan);
+            return Verdict {
+                action,
+                overridden: false,
+                survival,
+            };
+        }
+        let n = self.params.candidates;
+        // The candidates nearest the command first (the lower turn rate first among equals).
+        let mut order = [0usize; MAX_CANDIDATES];
+        for (j, o) in order.iter_mut().enumerate().take(n) {
+            *o = j;
+        }
+        let away = |j: usize| (self.levels[LEVELS_PER_CANDIDATE * j] - action).abs();
+        order[..n].sort_by(|&a, &b| away(a).total_cmp(&away(b)).then(a.cmp(&b)));
+        // The candidate whose best manoeuvre stays clear longest, the nearest the command
+        // among equals; the command itself when nothing beats it. The first candidate in
+        // `order` that clears the horizon is that one, so the search stops there.
+        let best = |strict: bool, first: (usize, Option<usize>)| {
+            if first.0 >= horizon {
+                return (action, first.0, first.1);
+            }
+            let mut found = [(0, None); MAX_CANDIDATES];
+            for &j in &order[..n] {
+                let (s, m) = self.survival(LEVELS_PER_CANDIDATE * j, state, strict);
+                if s >= horizon {
+                    return (self.levels[LEVELS_PER_CANDIDATE * j], s, m);
+                }
+                found[j] = (s, m);
+            }
+            let mut best = (action, first.0, first.1);
+            for (j, &(s, m)) in found.iter().enumerate().take(n) {
+                let u = self.levels[LEVELS_PER_CANDIDATE * j];
+                if s > best.1 || (s == best.1 && (u - action).abs() < (best.0 - action).abs()) {
+                    best = (u, s, m);
+                }
+            }
+            best
+        };
+        let mut chosen = best(true, (survival, m));
+        if chosen.1 < horizon {
+            // Nothing new clears the wide margin: the manoeuvre under way, or whatever lasts
+            // longest with the narrow one.
+            let plan = self.plan_survival(state);
+            chosen = best(false, self.survival(level, state, false));
+            if plan > 0 && plan >= chosen.1 {
+                let u = state.plan.pop_front().expect("a clear plan is not empty");
+                if state.plan.is_empty() {
+                    state.plan.push_back(u);
+                }
+                return Verdict {
+                    action: u,
+                    overridden: u != action,
+                    survival: plan,
+                };
+            }
+        }
+        self.keep(chosen.2, &mut state.plan);
+        Verdict {
+            action: chosen.0,
+            overridden: chosen.0 != action,
+            survival: chosen.1,
+        }
+    }
+
+    /// Makes manoeuvre `m` (if any) the plan: its turn rates after the first step (the last
+    /// held on when they run out).
+    fn keep(&self, m: Option<usize>, plan: &mut VecDeque<f64>) {
+        plan.clear();
+        if let Some(m) = m {
+            let (j, hold, then) = self.rates[m];
+            let u = self.levels[LEVELS_PER_CANDIDATE * j];
+            plan.extend((1..self.params.horizon).map(|k| if k <= hold { u } else { then }));
+        }
+    }
+
+    /// Steps the plan stays clear from the robot's pose (its last turn rate held on), up to
+    /// the horizon; 0 for no plan.
+    fn plan_survival(&self, state: &ShieldState) -> usize {
+        let plan = &state.plan;
+        let narrow = 2 * state.epoch + 1;
+        let Some(&last) = plan.back() else {
+            return 0;
+        };
+        let mut p = Pose::default();
+        for k in 0..self.params.horizon {
+            let u = plan.get(k).copied().unwrap_or(last);
+            p = p.advance(self.robot.speed, u, self.robot.dt);
+            if self.cell(p.x, p.y).is_none_or(|c| state.grid[c] >= narrow) {
+                return k;
+            }
+        }
+        self.params.horizon
+    }
+
+    fn cell(&self, x: f64, y: f64) -> Option<usize> {
+        let h = self.params.cell;
+        let ix = (x / h).round() as i64 + self.half;
+        let iy = (y / h).round() as i64 + self.half;
+        let side = 2 * self.half + 1;
+        ((0..side).contains(&ix) && (0..side).contains(&iy)).then(|| (iy * side + ix) as usize)
+    }
+
+    /// Stamps the hits of `scan` into the grid for a new epoch, both discs of each in one
+    /// pass.
+    fn mark(&self, scan: &[f64], state: &mut ShieldState) {
+        if state.epoch >= u32::MAX / 2 - 1 {
+            state.grid.fill(0);
+            state.epoch = 0;
+        }
+        state.epoch += 1;
+        let h = self.params.cell;
+        let side = 2 * self.half + 1;
+        let (wide, narrow) = (2 * state.epoch, 2 * state.epoch + 1);
+        let ri = (self.strict.len() / 2) as i64;
+        let rl = (self.lenient.len() / 2) as i64;
+        // Row `y`'s span of the disc (`half_widths`, radius `r` rows) about cell (cx, cy),
+        // clipped to the grid; empty (lo > hi) when the row misses it.
+        let span = |half_widths: &[i64], r: i64, (cx, cy): (i64, i64), y: i64| -> (i64, i64) {
+            let dy = y - cy;
+            if dy.abs() > r {
+                return (1, 0);
+            }
+            let w = half_widths[(dy + r) as usize];
+            ((cx - w).max(0), (cx + w).min(side - 1))
+        };
+        // The cells of span `a` outside span `b`: at most two runs.
+        let minus = |(lo, hi): (i64, i64), (blo, bhi): (i64, i64)| {
+            if blo > bhi || bhi < lo || blo > hi {
+                [(lo, hi), (1, 0)]
+            } else {
+                [(lo, blo - 1), (bhi + 1, hi)]
+            }
+        };
+        let mut last: Option<(i64, i64)> = None;
+        for (&r, &(c, s)) in scan.iter().zip(&self.ray_dirs) {
+            if !r.is_finite() || r > self.reach || r >= self.lidar.params().max_range {
+                continue;
+            }
+            let at = (
+                (r * c / h).round() as i64 + self.half,
+                (r * s / h).round() as i64 + self.half,
+            );
+            // A disc is stamped about its hit's cell, so a hit in the same cell as the last
+            // stamps the same cells, and of the next hit's disc only the part outside the
+            // last one's is new (every cell of the last disc is marked by now, by it or the
+            // one before). A cell keeps the larger of its value and the wide disc's: values of
+            // earlier epochs are smaller than both, and the narrow disc's is the larger.
+            if last == Some(at) {
+                continue;
+            }
+            for y in (at.1 - ri).max(0)..=(at.1 + ri).min(side - 1) {
+                let row = &mut state.grid[(y * side) as usize..((y + 1) * side) as usize];
+                let (wide_new, narrow_new) = (
+                    span(&self.strict, ri, at, y),
+                    span(&self.lenient, rl, at, y),
+                );
+                let (wide_old, narrow_old) = match last {
+                    Some(p) => (span(&self.strict, ri, p, y), span(&self.lenient, rl, p, y)),
+                    None => ((1, 0), (1, 0)),
+                };
+                for (lo, hi) in minus(wide_new, wide_old) {
+                    if lo <= hi {
+                        for v in &mut row[lo as usize..=hi as usize] {
+                            *v = (*v).max(wide);
+                        }
+                    }
+                }
+                for (lo, hi) in minus(narrow_new, narrow_old) {
+                    if lo <= hi {
+                        row[lo as usize..=hi as usize].fill(narrow);
+                    }
+                }
+            }
+            last = Some(at);
+        }
+    }
+
+    /// Steps the best manoeuvre starting with first-step level `level` stays clear (the
+    /// first step included), capped at the horizon, and which manoeuvre that is (none when the
+    /// first step is blocked).
+    fn survival(&self, level: usize, state: &ShieldState, strict: bool) -> (usize, Option<usize>) {
+        let at_least = 2 * state.epoch + u32::from(!strict);
+        let check_seen = !self.params.unseen_is_free;
+        let blocked = |c: u32| {
+            c == u32::MAX || {
+                let c = c as usize;
+                state.grid[c] >= at_least
+                    || (check_seen && {
+                        let (far, ray) = self.cell_rays[c];
+                        f64::from(far) > state.seen[usize::from(ray)]
+                    })
+            }
+        };
+        let horizon = self.params.horizon;
+        let m_count = self.rates.len();
+        let path = |m: usize| {
+            let at = (level * m_count + m) * horizon;
+            &self.cells[at..at + horizon]
+        };
+        if blocked(path(0)[0]) {
+            return (0, None);
+        }
+        let clear_from = |m: usize, from: usize| {
+            path(m)[from..]
+                .iter()
+                .position(|&c| blocked(c))
+                .map_or(horizon, |k| from + k)
+        };
+        if let Some(m) = state.hint
+            && clear_from(m, 1) >= horizon
+        {
+            return (horizon, Some(m));
+        }
+        // Each candidate held throughout, then the switches after a prefix that is clear.
+        let n = self.params.candidates;
+        let mut held = [0usize; MAX_CANDIDATES];
+        let mut best = (1, None);
+        for (j, held) in held.iter_mut().enumerate().take(n) {
+            let k = clear_from(j, 1);
+            *held = k;
+            if k > best.0 {
+                best = (k, Some(j));
+                if k >= horizon {
+                    return best;
+                }
+            }
+        }
+        for m in n..m_count {
+            let (j, hold, _) = self.rates[m];
+            if held[j] <= hold {
+                // Blocked before the switch: no better than holding on.
+                continue;
+            }
+            let k = clear_from(m, hold + 1);
+            if k > best.0 {
+                best = (k, Some(m));
+                if k >= horizon {
+                    return best;
+                }
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::World;
+
+    fn shield() -> Shield {
+        Shield::new(&ShieldParams::default(), &RobotParams::default(), 0.2).unwrap()
+    }
+
+    fn boxed(spawn: (f64, f64, f64), extra: &str) -> World {
+        let mut text = format!(
+            "name = \"box\"\nspawn = {{ x = {}, y = {}, yaw = {} }}\n",
+            spawn.0, spawn.1, spawn.2
+        );
+        // Walls 0.2 m thick, their inner faces 2.9 m from the centre.
+        for (cx, cy, length, thickness) in [
+            (0.0, 3.0, 6.2, 0.2),
+            (0.0, -3.0, 6.2, 0.2),
+            (3.0, 0.0, 0.2, 6.2),
+            (-3.0, 0.0, 0.2, 6.2),
+        ] {
+            text += &format!(
+                "[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n"
+            );
+        }
+        text += extra;
+        World::from_toml_str(&text, "test").unwrap()
+    }
+
+    #[test]
+    fn open_space_passes_the_command() {
+        let s = shield();
+        let w = boxed((-2.0, 0.0, 0.0), "");
+        let scan = s.lidar().scan(&w, w.spawn());
+        let v = s.filter(&scan, 0.1, &mut s.state());
+        assert_eq!(
+            v,
+            Verdict {
+                action: 0.1,
+                overridden: false,
+                survival: 200
+            }
+        );
+    }
+
+    #[test]
+    fn a_wall_ahead_is_turned_away_from_in_time() {
+        let s = shield();
+        let robot = RobotParams::default();
+        // 1 m from the east wall's face, facing it: straight ahead crashes within 6 s.
+        let w = boxed((1.9, 0.0, 0.0), "");
+        let mut state = s.state();
+        let mut pose = w.spawn();
+        let mut first = None;
+        for k in 0..200 {
+            let scan = s.lidar().scan(&w, pose);
+            let v = s.filter(&scan, 0.0, &mut state);
+            if v.overridden && first.is_none() {
+                first = Some((k, v));
+            }
+            pose = pose.advance(robot.speed, v.action, robot.dt);
+            assert!(
+                !w.is_within(pose.x, pose.y, 0.2),
+                "crashed at step {k}: {pose:?}"
+            );
+        }
+        let (k, v) = first.expect("overridden");
+        // Not at once (a turn later still clears the wall), and to a turn that clears it for the
+        // whole horizon.
+        assert!(k > 5, "{k} {v:?}");
+        assert!(v.action.abs() > 0.05 && v.survival == 200, "{v:?}");
+    }
+
+    #[test]
+    fn straight_ahead_with_the_filter_never_crashes_in_a_furnished_box() {
+        let s = shield();
+        let w = boxed(
+            (-2.0, -2.0, 0.7),
+            "[[box]]\ncx = -0.05\ncy = -0.15\nlength = 0.9\nthickness = 0.9\n\
+             [[circle]]\ncx = 1.5\ncy = 1.6\nr = 0.3\n",
+        );
+        let robot = RobotParams::default();
+        let mut state = s.state();
+        let mut pose = w.spawn();
+        let mut overridden = 0;
+        for _ in 0..3000 {
+            let scan = s.lidar().scan(&w, pose);
+            let v = s.filter(&scan, 0.0, &mut state);
+            overridden += usize::from(v.overridden);
+            pose = pose.advance(robot.speed, v.action, robot.dt);
+            assert!(!w.is_within(pose.x, pose.y, 0.2), "crashed at {pose:?}");
+        }
+        assert!(overridden > 0);
+        // Without the filter the same command crashes.
+        let mut pose = w.spawn();
+        let crashed = (0..3000).any(|_| {
+            pose = pose.advance(robot.speed, 0.0, robot.dt);
+            w.is_within(pose.x, pose.y, 0.2)
+        });
+        assert!(crashed);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let robot = RobotParams::default();
+        for (p, name) in [
+            (
+                ShieldParams {
+                    rays: 0,
+                    ..ShieldParams::default()
+                },
+                "shield rays",
+            ),
+            (
+                ShieldParams {
+                    horizon: 1,
+                    ..ShieldParams::default()
+                },
+                "shield horizon",
+            ),
+            (
+                ShieldParams {
+                    cell: 0.0,
+                    ..ShieldParams::default()
+                },
+                "shield cell",
+            ),
+            (
+                ShieldParams {
+                    margin: -0.1,
+                    ..ShieldParams::default()
+                },
+                "shield margin",
+            ),
+        ] {
+            let e = Shield::new(&p, &robot, 0.2).unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+    }
+}
