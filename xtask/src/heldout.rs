@@ -119,6 +119,19 @@ fn write_bench(
     let (md, csv) = lab::report::heldout(out);
     std::fs::create_dir_all(pictures)
         .with_context(|| format!("creating {}", pictures.display()))?;
+    // The worst cases of controllers an earlier run into this directory tested, and this one
+    // does not, would be mistaken for this run's.
+    let picture = |name: &str| format!("worst-{}.svg", name.replace(['/', '\\'], "-"));
+    let ours: Vec<String> = entries.iter().map(|e| picture(e.name)).collect();
+    for old in
+        std::fs::read_dir(pictures).with_context(|| format!("reading {}", pictures.display()))?
+    {
+        let old = old?.file_name().to_string_lossy().into_owned();
+        if old.starts_with("worst-") && old.ends_with(".svg") && !ours.contains(&old) {
+            let path = pictures.join(&old);
+            std::fs::remove_file(&path).with_context(|| format!("removing {}", path.display()))?;
+        }
+    }
     sim2d::write_atomic(&md_csv.1, csv.as_bytes())?;
     sim2d::write_atomic(&md_csv.0, md.as_bytes())?;
     for (c, e) in entries.iter().enumerate() {
@@ -151,7 +164,7 @@ fn write_bench(
             .trajectory(&poses)
             .crashes(&r.crash_indices)
             .breaks(&r.breaks)
-            .write(pictures.join(format!("worst-{}.svg", e.name.replace(['/', '\\'], "-"))))?;
+            .write(pictures.join(picture(e.name)))?;
     }
     println!("{md}");
     Ok(())

@@ -183,10 +183,15 @@ impl<'a> Picture<'a> {
         let mut o = String::with_capacity(16 * 1024);
         let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
         if with_title {
+            // A long title gets a smaller font so that it fits the width (about 0.55 em a
+            // character), down to 8 px.
+            let title = self.title_text();
+            let chars = title.chars().count().max(1) as f64;
+            let size = (((w - 16.0) / (0.55 * chars)).min(15.0)).max(8.0);
             let _ = writeln!(
                 o,
-                r##"<text x="8" y="19" font-size="15" fill="#222">{}</text>"##,
-                escape(&self.title_text())
+                r##"<text x="8" y="19" font-size="{size:.1}" fill="#222">{}</text>"##,
+                escape(&title)
             );
         }
 
