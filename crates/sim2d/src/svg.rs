@@ -187,7 +187,7 @@ impl<'a> Picture<'a> {
             // character), down to 8 px.
             let title = self.title_text();
             let chars = title.chars().count().max(1) as f64;
-            let size = (((w - 16.0) / (0.55 * chars)).min(15.0)).max(8.0);
+            let size = ((w - 16.0) / (0.55 * chars)).clamp(8.0, 15.0);
             let _ = writeln!(
                 o,
                 r##"<text x="8" y="19" font-size="{size:.1}" fill="#222">{}</text>"##,
