@@ -79,6 +79,10 @@ pub struct EvalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Test the policy behind a scan shield (`sim2d::Shield`, default settings), as `cargo
+    /// xtask heldout --shield` does.
+    #[arg(long)]
+    pub shield: bool,
 }
 
 /// The paper's worlds directory.
@@ -373,24 +377,48 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         steps: args.steps,
         seed: args.seed,
     };
-    let r =
-        lab::crossval::test_in(&policy.model, &args.world, sim, protocol).with_context(|| {
-            format!(
-                "testing {} in {}",
-                args.policy.display(),
-                args.world.display()
-            )
-        })?;
-    if args.json {
-        println!(
-            "{}",
-            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps })
-        );
+    let context = || {
+        format!(
+            "testing {} in {}",
+            args.policy.display(),
+            args.world.display()
+        )
+    };
+    let (r, replaced) = if args.shield {
+        let shield = lab::heldout::default_shield(sim)?;
+        let spawn = sim2d::World::load(&args.world)?.spawn();
+        let (r, replaced) = lab::heldout::test_counting_overrides(
+            &policy.model,
+            &args.world,
+            spawn,
+            sim,
+            &lab::heldout::CONDITIONS[0],
+            protocol,
+            Some(&shield),
+        )
+        .with_context(context)?;
+        (r, Some(replaced))
     } else {
-        println!(
+        let r = lab::crossval::test_in(&policy.model, &args.world, sim, protocol)
+            .with_context(context)?;
+        (r, None)
+    };
+    if args.json {
+        let mut j =
+            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps });
+        if let Some(n) = replaced {
+            j["shield_replaced"] = n.into();
+        }
+        println!("{j}");
+    } else {
+        print!(
             "reward {:.0}, crashes {}, over {} steps",
             r.reward, r.crashes, r.steps
         );
+        match replaced {
+            Some(n) => println!("; the shield replaced {n} commands"),
+            None => println!(),
+        }
     }
     Ok(())
 }

@@ -327,8 +327,9 @@ pub fn test_shielded_from<C: Controller + ?Sized>(
     Ok(test_counting_overrides(c, world, start, sim, condition, protocol, shield)?.0)
 }
 
-/// [`test_shielded_from`], also returning the steps whose command the shield replaced.
-fn test_counting_overrides<C: Controller + ?Sized>(
+/// [`test_shielded_from`], also returning the steps whose command the shield replaced (0
+/// without one).
+pub fn test_counting_overrides<C: Controller + ?Sized>(
     c: &C,
     world: &Path,
     start: Pose,
