@@ -140,7 +140,7 @@ fn write_bench(
         };
         let w = &worlds[s.worst.world];
         let start = w.starts[s.worst.start];
-        let r = lab::heldout::test_shielded_from(
+        let (r, _) = lab::heldout::test_shielded_from(
             e.controller,
             &w.path,
             start,

@@ -387,7 +387,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let (r, replaced) = if args.shield {
         let shield = lab::heldout::default_shield(sim)?;
         let spawn = sim2d::World::load(&args.world)?.spawn();
-        let (r, replaced) = lab::heldout::test_counting_overrides(
+        let (r, replaced) = lab::heldout::test_shielded_from(
             &policy.model,
             &args.world,
             spawn,

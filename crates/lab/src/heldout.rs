@@ -311,25 +311,12 @@ pub fn test_from<C: Controller + ?Sized>(
     condition: &Condition,
     protocol: Protocol,
 ) -> Result<TestResult> {
-    test_shielded_from(c, world, start, sim, condition, protocol, None)
+    Ok(test_shielded_from(c, world, start, sim, condition, protocol, None)?.0)
 }
 
-/// [`test_from`], with the commands passing `shield` first when it is given.
+/// [`test_from`], with the commands passing `shield` first when it is given; also returns the
+/// steps whose command the shield replaced (0 without one).
 pub fn test_shielded_from<C: Controller + ?Sized>(
-    c: &C,
-    world: &Path,
-    start: Pose,
-    sim: &SimSettings,
-    condition: &Condition,
-    protocol: Protocol,
-    shield: Option<&Shield>,
-) -> Result<TestResult> {
-    Ok(test_counting_overrides(c, world, start, sim, condition, protocol, shield)?.0)
-}
-
-/// [`test_shielded_from`], also returning the steps whose command the shield replaced (0
-/// without one).
-pub fn test_counting_overrides<C: Controller + ?Sized>(
     c: &C,
     world: &Path,
     start: Pose,
@@ -550,7 +537,7 @@ pub fn run(
         .map(|&(controller, condition, world, start)| {
             let w = &worlds[world];
             let e = &entries[controller];
-            let (r, overridden) = test_counting_overrides(
+            let (r, overridden) = test_shielded_from(
                 e.controller,
                 &w.path,
                 w.starts[start],
