@@ -151,7 +151,8 @@ pub struct Shielded<'s, E> {
     state: ShieldState,
     scan: Vec<f64>,
     rays: Vec<f64>,
-    noise: Option<(Normal<f64>, ChaCha8Rng)>,
+    /// The shield's lidar with the condition's range noise, and the noise's generator.
+    noise: Option<(sim2d::Lidar, ChaCha8Rng)>,
     overridden: u64,
     steps: u64,
 }
@@ -182,14 +183,10 @@ impl<'s, E: Robot> Shielded<'s, E> {
             });
         }
         let noise = if range_noise > 0.0 {
-            let normal = Normal::new(0.0, range_noise).map_err(|e| Error::Invalid {
-                what: "range_noise",
-                message: format!(
-                    "must be a finite standard deviation >= 0, got {range_noise}: {e}"
-                ),
-            })?;
+            let params = shield.lidar().params().clone().noise(range_noise, 0);
             // Its own stream, apart from the robot's range noise.
-            Some((normal, ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44)))
+            let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44);
+            Some((sim2d::Lidar::new(params)?, rng))
         } else {
             None
         };
@@ -230,11 +227,8 @@ impl<E: Robot> Environment for Shielded<'_, E> {
             &mut self.rays,
             &mut self.scan,
         );
-        if let Some((normal, rng)) = &mut self.noise {
-            let max = lidar.params().max_range;
-            for r in &mut self.scan {
-                *r = (*r + normal.sample(rng)).clamp(0.0, max);
-            }
+        if let Some((noisy, rng)) = &mut self.noise {
+            noisy.add_noise(rng, &mut self.scan);
         }
         let v = self.shield.filter(&self.scan, action[0], &mut self.state);
         self.overridden += u64::from(v.overridden);

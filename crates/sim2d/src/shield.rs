@@ -161,6 +161,15 @@ pub struct Shield {
     cell_rays: Vec<(f32, u16)>,
 }
 
+/// The index of the cell of `(x, y)` (robot frame, metres) in a grid of `cell`-metre cells
+/// reaching `half` cells from the robot each way, if it lies on the grid.
+fn grid_cell(x: f64, y: f64, cell: f64, half: i64) -> Option<usize> {
+    let ix = (x / cell).round() as i64 + half;
+    let iy = (y / cell).round() as i64 + half;
+    let side = 2 * half + 1;
+    ((0..side).contains(&ix) && (0..side).contains(&iy)).then(|| (iy * side + ix) as usize)
+}
+
 /// First-step levels per gap between two candidates.
 const LEVELS_PER_CANDIDATE: usize = 4;
 
@@ -291,15 +300,7 @@ impl Shield {
             });
         }
         let side = 2 * half + 1;
-        let cell_of = |x: f64, y: f64| {
-            let ix = (x / h).round() as i64 + half;
-            let iy = (y / h).round() as i64 + half;
-            if (0..side).contains(&ix) && (0..side).contains(&iy) {
-                (iy * side + ix) as u32
-            } else {
-                u32::MAX
-            }
-        };
+        let cell_of = |x: f64, y: f64| grid_cell(x, y, h, half).map_or(u32::MAX, |c| c as u32);
         let mut cells = Vec::with_capacity(nl * rates.len() * horizon);
         for &first in &levels {
             let start = Pose::default().advance(robot.speed, first, robot.dt);
@@ -518,11 +519,7 @@ impl Shield {
     }
 
     fn cell(&self, x: f64, y: f64) -> Option<usize> {
-        let h = self.params.cell;
-        let ix = (x / h).round() as i64 + self.half;
-        let iy = (y / h).round() as i64 + self.half;
-        let side = 2 * self.half + 1;
-        ((0..side).contains(&ix) && (0..side).contains(&iy)).then(|| (iy * side + ix) as usize)
+        grid_cell(x, y, self.params.cell, self.half)
     }
 
     /// Stamps the hits of `scan` into the grid for a new epoch, both discs of each in one
