@@ -4,10 +4,11 @@
 //! ```text
 //! cargo run --release -p lab --example shield_sweep -- POLICY.knaf SUITE/manifest.toml \
 //!     [horizon=200] [margin=0.03] [cell=0.03] [rays=360] [unseen=free|blocked] \
-//!     [cond=0|1|2] [noshield=1]
+//!     [cond=0|1|2] [noshield=1] [straight=1]
 //! ```
 //!
-//! Prints the pairs driven, the mean reward and the pairs not driven.
+//! `straight=1` tests the shield alone: a controller that commands straight ahead, with the
+//! policy's simulator settings. Prints the pairs driven, the mean reward and the pairs not driven.
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -34,7 +35,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let policy = PolicyFile::load(Path::new(policy))?;
     let worlds = lab::suite::load(Path::new(suite), 4)?;
     let mut p = ShieldParams::default();
-    let (mut condition, mut shielded) = (0, true);
+    let (mut condition, mut shielded, mut straight) = (0, true, false);
     for kv in settings {
         let (k, v) = kv
             .split_once('=')
@@ -47,6 +48,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             "unseen" => p.unseen_is_free = v == "free",
             "cond" => condition = v.parse()?,
             "noshield" => shielded = v != "1",
+            "straight" => straight = v == "1",
             _ => return Err(format!("unknown setting {k:?}").into()),
         }
     }
@@ -56,9 +58,13 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let sim = policy.sim_settings().clone();
     let env = sim.params(0)?;
     let shield = sim2d::Shield::new(&p, env.robot(), env.crash().distance())?;
+    let constant = heldout::Constant {
+        state_dim: policy.model.state_dim(),
+        action: vec![0.0],
+    };
     let entry = Entry {
         name: "policy",
-        controller: &policy.model,
+        controller: if straight { &constant } else { &policy.model },
         sim: &sim,
         shield: shielded.then_some(&shield),
     };

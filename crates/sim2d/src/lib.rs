@@ -137,7 +137,9 @@ pub use generate::{
 };
 pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
 pub use pose::{Pose, sinc, wrap_angle};
-pub use shield::{MAX_CANDIDATES, Shield, ShieldParams, ShieldState, Verdict};
+pub use shield::{
+    MAX_CANDIDATES, RECOVERY_STEPS, RECOVERY_TIE, Shield, ShieldParams, ShieldState, Verdict,
+};
 pub use svg::{Picture, contact_sheet};
 pub use world::{
     BoxSpec, CircleSpec, DEFAULT_CRASH_DISTANCE, DiscSpec, MAX_ANGLE, MAX_COORDINATE,

@@ -11,7 +11,9 @@
 //! differently. A new manoeuvre must also stay where the scan sees free space (unless
 //! [`ShieldParams::unseen_is_free`]). A manoeuvre is one turn rate held for a while and then
 //! another (a circle at the turn limit is the longest-lived escape), all at the robot's
-//! constant speed.
+//! constant speed. When the robot is inside the narrow margin already (range noise can show a
+//! wall it drives beside a little nearer than it is), the filter falls back on exact distances:
+//! the turn rate nearest the command that does not bring the robot nearer the hits.
 //!
 //! ```
 //! use sim2d::{EnvParams, Shield, ShieldParams, World};
@@ -121,6 +123,8 @@ pub struct ShieldState {
     seen: Vec<f64>,
     /// The turn rates of the last clear manoeuvre still ahead, the next one first.
     plan: VecDeque<f64>,
+    /// The last resort's hit points near the robot (robot frame, metres).
+    near: Vec<(f64, f64)>,
 }
 
 impl ShieldState {
@@ -155,6 +159,9 @@ pub struct Shield {
     lenient: Vec<i64>,
     /// Hit points further away than this cannot block any manoeuvre.
     reach: f64,
+    /// The wide disc's radius, metres: farther from every hit is as good as can be for the
+    /// last resort.
+    wide: f64,
     /// `(cos, sin)` of each ray's angle.
     ray_dirs: Vec<(f64, f64)>,
     /// Per cell, the distance of the cell's far corner from the robot and the nearest ray.
@@ -169,6 +176,13 @@ fn grid_cell(x: f64, y: f64, cell: f64, half: i64) -> Option<usize> {
     let side = 2 * half + 1;
     ((0..side).contains(&ix) && (0..side).contains(&iy)).then(|| (iy * side + ix) as usize)
 }
+
+/// Steps the last resort of [`Shield::filter`] looks ahead (3 s at the default time step).
+pub const RECOVERY_STEPS: usize = 30;
+
+/// Least distances (metres) within this of the largest count as equal in the last resort of
+/// [`Shield::filter`], which then takes the one nearest the command.
+pub const RECOVERY_TIE: f64 = 0.005;
 
 /// First-step levels per gap between two candidates.
 const LEVELS_PER_CANDIDATE: usize = 4;
@@ -336,6 +350,7 @@ impl Shield {
             strict,
             lenient,
             reach,
+            wide: d + 3.0 * q,
             ray_dirs,
             cell_rays,
         })
@@ -376,6 +391,7 @@ impl Shield {
             hint: None,
             seen: vec![0.0; self.lidar.scan_len()],
             plan: VecDeque::with_capacity(self.params.horizon),
+            near: Vec::with_capacity(self.lidar.scan_len()),
         }
     }
 
@@ -388,7 +404,13 @@ impl Shield {
     /// 3. else the rest of the manoeuvre kept from an earlier step (its last turn rate held
     ///    on), when it stays clear of the narrow discs at least as long as any new one does;
     /// 4. else the turn rate (`action` or a candidate) whose best manoeuvre stays clear of the
-    ///    narrow discs longest, the nearest `action` among equals.
+    ///    narrow discs longest, the nearest `action` among equals;
+    /// 5. when not even the first step clears the narrow discs and there is no manoeuvre
+    ///    under way (range noise can show the hits of a wall the robot drives beside a little
+    ///    nearer than they are), the turn rate that, held for [`RECOVERY_STEPS`], keeps the
+    ///    largest least distance from the hits (measured exactly, not on the grid; distances
+    ///    beyond the wide disc's radius count as equal), the nearest `action` among those
+    ///    within [`RECOVERY_TIE`] of the largest.
     ///
     /// The manoeuvre behind the answer is kept in `state` for step 3 of later calls.
     ///
@@ -479,6 +501,16 @@ impl Shield {
                     survival: plan,
                 };
             }
+            if chosen.1 == 0 {
+                let u = self.recover(scan, action, &order[..n], state);
+                state.plan.clear();
+                state.hint = None;
+                return Verdict {
+                    action: u,
+                    overridden: u != action,
+                    survival: 0,
+                };
+            }
         }
         self.keep(chosen.2, &mut state.plan);
         Verdict {
@@ -486,6 +518,47 @@ impl Shield {
             overridden: chosen.0 != action,
             survival: chosen.1,
         }
+    }
+
+    /// Step 5 of [`Shield::filter`]: of `action` and the candidates (`order`, nearest `action`
+    /// first), the turn rate that, held, keeps the largest least distance from the hits of
+    /// `scan` over the next [`RECOVERY_STEPS`], the first within [`RECOVERY_TIE`] of the
+    /// largest.
+    fn recover(&self, scan: &[f64], action: f64, order: &[usize], state: &mut ShieldState) -> f64 {
+        let (speed, dt) = (self.robot.speed, self.robot.dt);
+        // Distances are capped at the wide disc's radius, so hits farther than `within` from
+        // the robot cannot count.
+        let far = self.wide;
+        let within = RECOVERY_STEPS as f64 * speed * dt + far;
+        state.near.clear();
+        for (&r, &(c, s)) in scan.iter().zip(&self.ray_dirs) {
+            if r.is_finite() && r <= within && r < self.lidar.params().max_range {
+                state.near.push((r * c, r * s));
+            }
+        }
+        let least = |u: f64| {
+            let mut p = Pose::default();
+            let mut least = far * far;
+            for _ in 0..RECOVERY_STEPS {
+                p = p.advance(speed, u, dt);
+                for &(x, y) in &state.near {
+                    least = least.min((x - p.x).powi(2) + (y - p.y).powi(2));
+                }
+            }
+            least.sqrt()
+        };
+        let mut scored = [(0.0, 0.0); MAX_CANDIDATES + 1];
+        scored[0] = (action, least(action));
+        for (k, &j) in order.iter().enumerate() {
+            let u = self.levels[LEVELS_PER_CANDIDATE * j];
+            scored[k + 1] = (u, least(u));
+        }
+        let scored = &scored[..=order.len()];
+        let top = scored.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
+        scored
+            .iter()
+            .find(|s| s.1 >= top - RECOVERY_TIE)
+            .map_or(action, |s| s.0)
     }
 
     /// Makes manoeuvre `m` (if any) the plan: its turn rates after the first step (the last
@@ -765,6 +838,22 @@ mod tests {
             w.is_within(pose.x, pose.y, 0.2)
         });
         assert!(crashed);
+    }
+
+    #[test]
+    fn inside_the_narrow_margin_a_turn_towards_the_wall_is_replaced() {
+        let s = shield();
+        // 0.25 m from the east wall's face and heading north along it: the next pose is
+        // inside every hit's narrow disc, so no manoeuvre clears the grid.
+        let w = boxed((2.65, 0.0, std::f64::consts::FRAC_PI_2), "");
+        let scan = s.lidar().scan(&w, w.spawn());
+        // Turning right, towards the wall, is replaced by the nearest turn rate that does not
+        // bring the robot nearer it: straight ahead.
+        let v = s.filter(&scan, -0.3, &mut s.state());
+        assert!(v.overridden && v.action == 0.0 && v.survival == 0, "{v:?}");
+        // A turn away already is kept.
+        let v = s.filter(&scan, 0.3, &mut s.state());
+        assert!(!v.overridden && v.action == 0.3, "{v:?}");
     }
 
     #[test]
