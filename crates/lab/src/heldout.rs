@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
-use sim2d::{Pose, PoseSpec, Shield, ShieldState, World, WorldSpec};
+use sim2d::{Pose, PoseSpec, Shield, ShieldState, Verdict, World, WorldSpec};
 
 use crate::error::{Error, Result};
 use crate::paper::Protocol;
@@ -141,6 +141,90 @@ impl<E: Robot> Robot for ActuationNoise<E> {
     }
 }
 
+/// What a shield keeps between the steps of an episode beside the filter's own state: its
+/// scan's buffers and, when the scan is noisy, the noisy lidar and the noise's generator.
+/// Owned, so that an environment that is not a [`Robot`] (the Python binding's) can filter
+/// exactly as [`Shielded`] does.
+#[derive(Debug, Clone)]
+pub struct ShieldScan {
+    state: ShieldState,
+    scan: Vec<f64>,
+    rays: Vec<f64>,
+    /// The shield's lidar with the range noise, and the noise's generator.
+    noise: Option<(sim2d::Lidar, ChaCha8Rng)>,
+}
+
+/// The noise stream of a shield's scan for `seed`: apart from the robot's range noise.
+fn shield_noise_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44)
+}
+
+impl ShieldScan {
+    /// Buffers for `shield`; `range_noise` (m, 0 for none) and `seed` set the noise of its
+    /// scan.
+    ///
+    /// # Errors
+    /// If `range_noise` is negative or not finite.
+    pub fn new(shield: &Shield, range_noise: f64, seed: u64) -> Result<Self> {
+        let noise = if range_noise != 0.0 {
+            let params = shield.lidar().params().clone().noise(range_noise, 0);
+            Some((sim2d::Lidar::new(params)?, shield_noise_rng(seed)))
+        } else {
+            None
+        };
+        Ok(Self {
+            state: shield.state(),
+            scan: vec![0.0; shield.lidar().scan_len()],
+            rays: vec![0.0; shield.lidar().scratch_len()],
+            noise,
+        })
+    }
+
+    /// Restarts the scan's noise stream as [`ShieldScan::new`] with `seed` would.
+    pub fn reseed(&mut self, seed: u64) {
+        if let Some((_, rng)) = &mut self.noise {
+            *rng = shield_noise_rng(seed);
+        }
+    }
+
+    /// Forgets the manoeuvre under way (a new episode).
+    pub fn reset(&mut self) {
+        self.state.reset();
+    }
+
+    /// Scans `world` from `pose` with the shield's lidar (and the noise) and filters
+    /// `action`.
+    pub fn filter(&mut self, shield: &Shield, world: &World, pose: Pose, action: f64) -> Verdict {
+        shield
+            .lidar()
+            .scan_into(world, pose, &mut self.rays, &mut self.scan);
+        if let Some((noisy, rng)) = &mut self.noise {
+            noisy.add_noise(rng, &mut self.scan);
+        }
+        shield.filter(&self.scan, action, &mut self.state)
+    }
+}
+
+/// Checks that `shield` was built for the robot and crash distance of `env`.
+///
+/// # Errors
+/// [`Error::Invalid`] naming both when it was not.
+pub fn check_shield(shield: &Shield, env: &sim2d::EnvParams) -> Result<()> {
+    if shield.robot() != env.robot() || shield.crash_distance() != env.crash().distance() {
+        return Err(Error::Invalid {
+            what: "shield",
+            message: format!(
+                "built for {:?} and crash distance {} m, but the environment has {:?} and {} m",
+                shield.robot(),
+                shield.crash_distance(),
+                env.robot(),
+                env.crash().distance()
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// An environment whose commands pass a [`Shield`] first: before each step the shield's own
 /// lidar scans the world at the robot's pose (with the same range noise as the robot's, when
 /// there is any) and the filter may replace the command.
@@ -148,11 +232,7 @@ impl<E: Robot> Robot for ActuationNoise<E> {
 pub struct Shielded<'s, E> {
     inner: E,
     shield: &'s Shield,
-    state: ShieldState,
-    scan: Vec<f64>,
-    rays: Vec<f64>,
-    /// The shield's lidar with the condition's range noise, and the noise's generator.
-    noise: Option<(sim2d::Lidar, ChaCha8Rng)>,
+    scan: ShieldScan,
     overridden: u64,
     steps: u64,
 }
@@ -170,33 +250,11 @@ impl<'s, E: Robot> Shielded<'s, E> {
         range_noise: f64,
         seed: u64,
     ) -> Result<Self> {
-        if shield.robot() != env.robot() || shield.crash_distance() != env.crash().distance() {
-            return Err(Error::Invalid {
-                what: "shield",
-                message: format!(
-                    "built for {:?} and crash distance {} m, but the environment has {:?} and {} m",
-                    shield.robot(),
-                    shield.crash_distance(),
-                    env.robot(),
-                    env.crash().distance()
-                ),
-            });
-        }
-        let noise = if range_noise > 0.0 {
-            let params = shield.lidar().params().clone().noise(range_noise, 0);
-            // Its own stream, apart from the robot's range noise.
-            let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44);
-            Some((sim2d::Lidar::new(params)?, rng))
-        } else {
-            None
-        };
+        check_shield(shield, env)?;
         Ok(Shielded {
             inner,
-            state: shield.state(),
-            scan: vec![0.0; shield.lidar().scan_len()],
-            rays: vec![0.0; shield.lidar().scratch_len()],
+            scan: ShieldScan::new(shield, range_noise, seed)?,
             shield,
-            noise,
             overridden: 0,
             steps: 0,
         })
@@ -216,26 +274,21 @@ impl<E: Robot> Environment for Shielded<'_, E> {
         self.inner.action_bounds()
     }
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
-        self.state.reset();
+        self.scan.reset();
         self.inner.reset(seed, obs);
     }
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {
-        let lidar = self.shield.lidar();
-        lidar.scan_into(
+        let v = self.scan.filter(
+            self.shield,
             self.inner.world(),
             self.inner.pose(),
-            &mut self.rays,
-            &mut self.scan,
+            action[0],
         );
-        if let Some((noisy, rng)) = &mut self.noise {
-            noisy.add_noise(rng, &mut self.scan);
-        }
-        let v = self.shield.filter(&self.scan, action[0], &mut self.state);
         self.overridden += u64::from(v.overridden);
         self.steps += 1;
         let t = self.inner.step(&[v.action], obs);
         if t.terminated || t.truncated {
-            self.state.reset();
+            self.scan.reset();
         }
         t
     }

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use crate::error::{IntoPy, value_error};
 use crate::render::rasterise;
 use crate::settings::sim_settings;
+use crate::shield::shield_arg;
 use crate::world::PyWorld;
 
 fn build_env(
@@ -88,22 +89,47 @@ pub struct Sim {
     obs: Vec<f64>,
     action: Vec<f64>,
     started: bool,
+    /// The scan shield the commands pass, with its scan (noisy as the robot's), as
+    /// `lab::heldout::Shielded` runs it.
+    shield: Option<(sim2d::Shield, lab::heldout::ShieldScan)>,
 }
 
 #[pymethods]
 impl Sim {
     /// An environment in `world` with simulator settings `settings` (the keys of a config's
-    /// `[sim]` table; missing keys take their defaults) and generator seed `seed`.
+    /// `[sim]` table; missing keys take their defaults) and generator seed `seed`. `shield`
+    /// (`True` or a dict of settings) passes every command through a scan shield first.
     #[new]
-    #[pyo3(signature = (world, settings = None, seed = 0))]
-    fn new(world: &PyWorld, settings: Option<&Bound<'_, PyDict>>, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (world, settings = None, seed = 0, shield = None))]
+    fn new(
+        world: &PyWorld,
+        settings: Option<&Bound<'_, PyDict>>,
+        seed: u64,
+        shield: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let env = build_env(world, settings, seed)?;
+        let shield = match shield_arg(shield)? {
+            Some(p) => {
+                let s = crate::shield::build(&p, env.params())?;
+                let noise = sim_settings(settings)?.range_noise;
+                let scan = lab::heldout::ShieldScan::new(&s, noise, seed).py()?;
+                Some((s, scan))
+            }
+            None => None,
+        };
         Ok(Self {
             obs: vec![0.0; env.observation_dim()],
             action: Vec::with_capacity(1),
             env,
             started: false,
+            shield,
         })
+    }
+
+    /// Whether commands pass a scan shield.
+    #[getter]
+    fn shielded(&self) -> bool {
+        self.shield.is_some()
     }
 
     /// Lower and upper bounds of each observation value (lists).
@@ -128,12 +154,20 @@ impl Sim {
     /// them). Returns the first observation.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
+        if let Some((_, scan)) = &mut self.shield {
+            scan.reset();
+            if let Some(s) = seed {
+                scan.reseed(s);
+            }
+        }
         self.env.reset_into(seed, &mut self.obs);
         self.started = true;
         PyArray1::from_slice(py, &self.obs)
     }
 
-    /// One step: `(observation, reward, terminated, truncated, info)`.
+    /// One step: `(observation, reward, terminated, truncated, info)`. Behind a shield, `info`
+    /// holds `shield_replaced` (whether the shield replaced the command) and `shield_action`
+    /// (the turn rate applied).
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -145,13 +179,21 @@ impl Sim {
             ));
         }
         read_actions(action, 1, 1, &mut self.action)?;
-        let o = self.env.step_into(self.action[0], &mut self.obs);
+        let info = PyDict::new(py);
+        let mut u = self.action[0];
+        if let Some((shield, scan)) = &mut self.shield {
+            let v = scan.filter(shield, self.env.world(), self.env.pose(), u);
+            u = v.action;
+            info.set_item("shield_replaced", v.overridden)?;
+            info.set_item("shield_action", v.action)?;
+        }
+        let o = self.env.step_into(u, &mut self.obs);
         (
             PyArray1::from_slice(py, &self.obs),
             o.reward,
             o.terminated,
             o.truncated,
-            PyDict::new(py),
+            info,
         )
             .into_pyobject(py)
     }

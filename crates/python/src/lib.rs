@@ -7,7 +7,9 @@
 //!   `python/kernelnav/envs.py` wrap them);
 //! - [`SparseExpansion`](regress::Regressor): online sparse kernel regression (KOMP);
 //! - [`Policy`](policy::Policy), [`train`](policy::train), [`compose`](policy::compose):
-//!   KNAF policies and their files, the same files as `cargo xtask`.
+//!   KNAF policies and their files, the same files as `cargo xtask`;
+//! - [`Shield`](shield::PyShield): the scan shield, for any scan; the environment and
+//!   `Policy.evaluate` take `shield=` too.
 //!
 //! Errors are mapped to Python exceptions in one place ([`error`]).
 
@@ -17,6 +19,7 @@ mod policy;
 mod regress;
 mod render;
 mod settings;
+mod shield;
 mod world;
 
 use pyo3::prelude::*;
@@ -30,6 +33,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::VecSim>()?;
     m.add_class::<regress::Regressor>()?;
     m.add_class::<policy::Policy>()?;
+    m.add_class::<shield::PyShield>()?;
     m.add_function(wrap_pyfunction!(policy::train, m)?)?;
     m.add_function(wrap_pyfunction!(policy::compose, m)?)?;
     m.add_function(wrap_pyfunction!(world::paper_worlds, m)?)?;

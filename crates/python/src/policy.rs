@@ -12,6 +12,7 @@ use pyo3::types::PyDict;
 
 use crate::error::{IntoPy, value_error};
 use crate::settings::{sim_settings, train_config};
+use crate::shield::shield_arg;
 
 /// A KNAF policy with its provenance.
 #[pyclass(module = "kernelnav._native", frozen)]
@@ -185,8 +186,10 @@ impl Policy {
     /// The authors' test protocol in a world file (as `cargo xtask eval`): `steps` steps of
     /// the deterministic policy from a reset with `seed`, resetting after each crash, under the
     /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
-    /// {"reward", "crashes", "steps"}.
-    #[pyo3(signature = (world, steps = 1000, seed = 0, sim = None))]
+    /// {"reward", "crashes", "steps"}. `shield` (`True` or a dict of settings) tests the
+    /// policy behind a scan shield, as `cargo xtask eval --shield` does, and adds
+    /// "shield_replaced", the commands it replaced.
+    #[pyo3(signature = (world, steps = 1000, seed = 0, sim = None, shield = None))]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
@@ -194,6 +197,7 @@ impl Policy {
         steps: u64,
         seed: u64,
         sim: Option<&Bound<'py, PyDict>>,
+        shield: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let settings = match sim {
             Some(d) => sim_settings(Some(d))?,
@@ -201,13 +205,43 @@ impl Policy {
         };
         let protocol = lab::Protocol { steps, seed };
         let model = &self.file.model;
-        let r = py
-            .detach(|| lab::crossval::test_in(model, &world, &settings, protocol))
-            .py()?;
         let d = PyDict::new(py);
-        d.set_item("reward", r.reward)?;
-        d.set_item("crashes", r.crashes)?;
-        d.set_item("steps", r.steps)?;
+        match shield_arg(shield)? {
+            None => {
+                let r = py
+                    .detach(|| lab::crossval::test_in(model, &world, &settings, protocol))
+                    .py()?;
+                d.set_item("reward", r.reward)?;
+                d.set_item("crashes", r.crashes)?;
+                d.set_item("steps", r.steps)?;
+            }
+            Some(p) => {
+                let shield = crate::shield::build(&p, &settings.params(seed).py()?)?;
+                let condition = lab::heldout::Condition {
+                    name: "evaluate",
+                    range_noise: settings.range_noise,
+                    turn_noise: 0.0,
+                };
+                let (r, replaced) = py
+                    .detach(|| {
+                        let spawn = sim2d::World::load(&world)?.spawn();
+                        lab::heldout::test_shielded_from(
+                            model,
+                            &world,
+                            spawn,
+                            &settings,
+                            &condition,
+                            protocol,
+                            Some(&shield),
+                        )
+                    })
+                    .py()?;
+                d.set_item("reward", r.reward)?;
+                d.set_item("crashes", r.crashes)?;
+                d.set_item("steps", r.steps)?;
+                d.set_item("shield_replaced", replaced)?;
+            }
+        }
         Ok(d)
     }
 

@@ -107,6 +107,27 @@ def test_evaluate_follows_the_protocol(trained, repo):
     assert (total, crashes) == (r["reward"], r["crashes"])
 
 
+def test_evaluate_behind_the_shield_follows_the_protocol(trained, repo):
+    _, maze, _ = trained
+    sim = {"range_noise": 0.02}
+    r = maze.evaluate(repo / "worlds" / "maze.toml", steps=300, seed=0, sim=sim, shield=True)
+    assert set(r) == {"reward", "crashes", "steps", "shield_replaced"}
+    # the same drive by hand through the shielded Gymnasium env: the same noise streams (the
+    # robot's and the shield's scan's), so the same commands replaced
+    env = KernelNavEnv("maze", range_noise=0.02, shield=True)
+    obs, _ = env.reset(seed=0)
+    total, crashes, replaced = 0.0, 0, 0
+    for _ in range(300):
+        obs, rew, term, trunc, info = env.step(maze.act(obs))
+        total += rew
+        replaced += int(info["shield_replaced"])
+        if term or trunc:
+            crashes += int(term)
+            obs, _ = env.reset()
+    assert (total, crashes, replaced) == (r["reward"], r["crashes"], r["shield_replaced"])
+    assert replaced > 0
+
+
 def test_compose(trained, tmp_path):
     root, maze, rnd = trained
     both = kernelnav.compose([maze, rnd])

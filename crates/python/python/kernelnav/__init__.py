@@ -7,6 +7,8 @@
 - :class:`SparseExpansion`: online sparse kernel regression (Gaussian kernel, KOMP pruning).
 - :class:`Policy`, :func:`train`, :func:`compose`: KNAF policies and their files, the same
   files as the ``cargo xtask`` CLI.
+- :class:`Shield`: the scan shield, a safety filter for any controller's turn rate given a
+  360-ray scan; the environments take ``shield=True`` to put it in front of the robot.
 
 Every computation runs in the Rust crates (sim2d, rkhs, knaf, compose, lab); this package is a
 thin binding.
@@ -14,6 +16,7 @@ thin binding.
 
 from kernelnav._native import (
     Policy,
+    Shield,
     SparseExpansion,
     World,
     __version__,
@@ -31,6 +34,7 @@ __all__ = [
     "KernelNavVectorEnv",
     "PAPER_ENV_IDS",
     "Policy",
+    "Shield",
     "SparseExpansion",
     "World",
     "__version__",

@@ -47,8 +47,18 @@ class World:
 class Sim:
     """One environment (the core of kernelnav.KernelNavEnv)."""
 
-    def __init__(self, world: World, settings: Optional[dict[str, Any]] = None, seed: int = 0) -> None:
-        """``settings``: the keys of a config file's ``[sim]`` table (None values: defaults)."""
+    def __init__(
+        self,
+        world: World,
+        settings: Optional[dict[str, Any]] = None,
+        seed: int = 0,
+        shield: Union[None, bool, dict[str, Any]] = None,
+    ) -> None:
+        """``settings``: the keys of a config file's ``[sim]`` table (None values: defaults).
+        ``shield``: True or a dict of Shield settings to pass every command through a scan
+        shield (``info`` then holds ``shield_replaced`` and ``shield_action``)."""
+    @property
+    def shielded(self) -> bool: ...
     def observation_bounds(self) -> tuple[list[float], list[float]]: ...
     def action_bounds(self) -> tuple[list[float], list[float]]: ...
     @property
@@ -172,9 +182,38 @@ class Policy:
         """For a policy returned by train: world, seed, steps, finish, model_order, loss,
         test_reward, wall_s."""
     def evaluate(
-        self, world: _Path, steps: int = 1000, seed: int = 0, sim: Optional[dict[str, Any]] = None
+        self,
+        world: _Path,
+        steps: int = 1000,
+        seed: int = 0,
+        sim: Optional[dict[str, Any]] = None,
+        shield: Union[None, bool, dict[str, Any]] = None,
     ) -> dict[str, Any]:
-        """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps."""
+        """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps; behind
+        a scan shield (True or a dict of settings) also shield_replaced."""
+
+class Shield:
+    """The scan shield (sim2d::Shield) for scans from anywhere: replaces a turn rate when no
+    manoeuvre from where it leads stays clear of the scan's hits for the look-ahead."""
+
+    def __init__(
+        self, settings: Optional[dict[str, Any]] = None, sim: Optional[dict[str, Any]] = None
+    ) -> None:
+        """``settings``: horizon (steps), margin (m), cell (m), rays, candidates, max_range (m),
+        unseen_is_free; ``sim``: the ``[sim]`` keys of the robot and crash distance."""
+    @property
+    def angles(self) -> npt.NDArray[np.float64]:
+        """The ray angles of the scan ``filter`` takes (radians, robot frame)."""
+    @property
+    def max_range(self) -> float: ...
+    @property
+    def settings(self) -> dict[str, Any]: ...
+    def reset(self) -> None:
+        """Forgets the manoeuvre under way (a new episode, or the robot was moved)."""
+    def filter(self, scan: Sequence[float], action: float) -> tuple[float, bool, int]:
+        """(turn rate to apply, whether it replaced ``action``, steps its manoeuvre stays clear)."""
+    def scan(self, world: World, pose: tuple[float, float, float]) -> npt.NDArray[np.float64]:
+        """The shield's own noiseless scan of ``world`` from ``pose``."""
 
 def train(
     world: _Path,

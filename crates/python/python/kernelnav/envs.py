@@ -92,6 +92,10 @@ class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: ``None``, ``"rgb_array"`` (an ``H x W x 3`` uint8 image of the world, the
             robot and its beams, rasterised in Rust) or ``"svg"`` (the SVG text).
         px_per_m: render scale.
+        shield: ``True`` (default settings) or a dict of :class:`kernelnav.Shield` settings:
+            every action passes the scan shield first, which reads its own 360-ray scan (with
+            the same ``range_noise``) and may replace the turn rate; ``info`` then holds
+            ``shield_replaced`` (bool) and ``shield_action`` (the turn rate applied).
 
     The registered ids add Gymnasium's ``TimeLimit`` of 1,000 steps; the raw env never
     truncates.
@@ -114,6 +118,7 @@ class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
         dt: Optional[float] = None,
         render_mode: Optional[str] = None,
         px_per_m: float = 60.0,
+        shield: Union[None, bool, dict[str, Any]] = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -123,7 +128,7 @@ class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
             profile, crash, crash_distance, range_noise, reset_mode, max_range, speed,
             max_turn_rate, dt,
         )
-        self._sim = Sim(_world(world), self.settings, 0)
+        self._sim = Sim(_world(world), self.settings, 0, shield)
         low, high = self._sim.observation_bounds()
         self.observation_space = spaces.Box(
             np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
@@ -199,7 +204,9 @@ class KernelNavVectorEnv(VectorEnv):
 
     Copy ``i`` is seeded with ``seed + i`` on ``reset(seed=seed)``. ``max_episode_steps``
     truncates episodes (``gymnasium.make_vec`` passes the registered 1,000). Other keyword
-    arguments as :class:`KernelNavEnv`. ``render()`` returns one frame per copy.
+    arguments as :class:`KernelNavEnv`, except ``shield`` (a shielded vector env is
+    ``gymnasium.make_vec(..., vectorization_mode="sync", shield=True)``). ``render()`` returns
+    one frame per copy.
     """
 
     metadata = {
@@ -226,7 +233,14 @@ class KernelNavVectorEnv(VectorEnv):
         dt: Optional[float] = None,
         render_mode: Optional[str] = None,
         px_per_m: float = 60.0,
+        shield: Union[None, bool, dict[str, Any]] = None,
     ) -> None:
+        if shield:
+            raise ValueError(
+                "shield: the Rust vector env has no scan shield; use "
+                "gymnasium.make_vec(..., vectorization_mode='sync', shield=...) (copies of "
+                "KernelNavEnv) instead"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r}: expected one of {self.metadata['render_modes']} or None"
