@@ -18,7 +18,7 @@ fn manifest(set: &str) -> Manifest {
 /// suite, to keep the test short).
 #[test]
 fn committed_worlds_match_their_manifests() {
-    for set in ["heldout", "train", "validation"] {
+    for set in ["heldout", "train", "validation", "validation-narrow"] {
         let m = manifest(set);
         let mut families = HashSet::new();
         for e in m.world.iter().filter(|e| families.insert(e.family.clone())) {
@@ -37,7 +37,7 @@ fn the_heldout_suite_shares_no_world_with_training_or_validation() {
     let held: HashSet<_> = manifest("heldout").world.iter().map(key).collect();
     let families: HashSet<_> = held.iter().map(|(f, _)| f.clone()).collect();
     assert!(families.len() >= 6, "{families:?}");
-    for set in ["train", "validation"] {
+    for set in ["train", "validation", "validation-narrow"] {
         for e in &manifest(set).world {
             assert!(
                 !held.contains(&key(e)),
