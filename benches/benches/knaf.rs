@@ -7,7 +7,8 @@
 //! budget, among the growing one times 1, 4, 16, ..., under which `CALIBRATION_STEPS` steps of
 //! the recorded stream move the order least. Each measurement continues a clone of the grown
 //! run with the holding budget; the range of orders it went through, and (simulator-free) the
-//! share of steps that kept their atom and the density's order, are printed.
+//! share of steps that kept their atom, the density's order and how far the inverse Gram
+//! matrix V has drifted from a fresh inverse at the end of a sample, are printed.
 //!
 //! - `knaf_step/maze/order=N/beams=5`: `Trainer::run`, the step as training runs it (pi(s) plus
 //!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
@@ -229,6 +230,7 @@ fn bench_steps(c: &mut Criterion) {
 
         let (mut lo, mut hi, mut kept, mut steps) = (order, order, 0, 0);
         let (mut near_duplicate, mut interval) = (0, 0);
+        let mut inverse_err: f64 = 0.0;
         group.bench_function(format!("nosim/order={target}"), |b| {
             b.iter_custom(|iters| {
                 let mut model = base.model().clone();
@@ -240,6 +242,7 @@ fn bench_steps(c: &mut Criterion) {
                 let after = model.expansion().refreshes();
                 near_duplicate += after.near_duplicate - before.near_duplicate;
                 interval += after.interval - before.interval;
+                inverse_err = inverse_err.max(inverse_error(model.expansion()));
                 e
             })
         });
@@ -247,12 +250,30 @@ fn bench_steps(c: &mut Criterion) {
         eprintln!(
             "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
              steps kept their atom; {near_duplicate} refreshes after a near-duplicate atom, \
-             {interval} by the interval; density order {}",
+             {interval} by the interval; density order {}; V against a fresh inverse: {inverse_err:.1e} \
+             (largest relative difference at the end of a sample)",
             100.0 * kept as f64 / steps.max(1) as f64,
             base.model().density().len()
         );
     }
     group.finish();
+}
+
+/// The largest entry of |V - V_fresh| over the largest of |V_fresh|: how far the incremental
+/// inverse Gram matrix has drifted from a fresh one.
+fn inverse_error(e: &rkhs::SparseExpansion) -> f64 {
+    let v = e.inverse_gram();
+    let Ok(fresh) = e.fresh_inverse_gram() else {
+        return f64::NAN;
+    };
+    let (mut diff, mut top) = (0.0f64, 0.0f64);
+    for j in 0..v.ncols() {
+        for i in 0..v.nrows() {
+            diff = diff.max((v[(i, j)] - fresh[(i, j)]).abs());
+            top = top.max(fresh[(i, j)].abs());
+        }
+    }
+    diff / top
 }
 
 criterion_group!(benches, bench_steps);
