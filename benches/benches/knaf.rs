@@ -230,7 +230,7 @@ fn bench_steps(c: &mut Criterion) {
 
         let (mut lo, mut hi, mut kept, mut steps) = (order, order, 0, 0);
         let (mut near_duplicate, mut interval) = (0, 0);
-        let mut inverse_err: f64 = 0.0;
+        let (mut inverse_err, mut fresh_failed) = (0.0f64, 0);
         group.bench_function(format!("nosim/order={target}"), |b| {
             b.iter_custom(|iters| {
                 let mut model = base.model().clone();
@@ -242,7 +242,10 @@ fn bench_steps(c: &mut Criterion) {
                 let after = model.expansion().refreshes();
                 near_duplicate += after.near_duplicate - before.near_duplicate;
                 interval += after.interval - before.interval;
-                inverse_err = inverse_err.max(inverse_error(model.expansion()));
+                match inverse_error(model.expansion()) {
+                    Some(e) => inverse_err = inverse_err.max(e),
+                    None => fresh_failed += 1,
+                }
                 e
             })
         });
@@ -251,7 +254,8 @@ fn bench_steps(c: &mut Criterion) {
             "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
              steps kept their atom; {near_duplicate} refreshes after a near-duplicate atom, \
              {interval} by the interval; density order {}; V against a fresh inverse: {inverse_err:.1e} \
-             (largest relative difference at the end of a sample)",
+             (largest relative difference at the end of a sample; {fresh_failed} fresh inverses \
+             failed)",
             100.0 * kept as f64 / steps.max(1) as f64,
             base.model().density().len()
         );
@@ -261,11 +265,10 @@ fn bench_steps(c: &mut Criterion) {
 
 /// The largest entry of |V - V_fresh| over the largest of |V_fresh|: how far the incremental
 /// inverse Gram matrix has drifted from a fresh one.
-fn inverse_error(e: &rkhs::SparseExpansion) -> f64 {
+/// `None` if the fresh inverse could not be computed.
+fn inverse_error(e: &rkhs::SparseExpansion) -> Option<f64> {
     let v = e.inverse_gram();
-    let Ok(fresh) = e.fresh_inverse_gram() else {
-        return f64::NAN;
-    };
+    let fresh = e.fresh_inverse_gram().ok()?;
     let (mut diff, mut top) = (0.0f64, 0.0f64);
     for j in 0..v.ncols() {
         for i in 0..v.nrows() {
@@ -273,7 +276,7 @@ fn inverse_error(e: &rkhs::SparseExpansion) -> f64 {
             top = top.max(fresh[(i, j)].abs());
         }
     }
-    diff / top
+    Some(diff / top)
 }
 
 criterion_group!(benches, bench_steps);

@@ -392,7 +392,12 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             &args.world,
             spawn,
             sim,
-            &lab::heldout::CONDITIONS[0],
+            // The policy's own noise, as the unshielded test has it.
+            &lab::heldout::Condition {
+                name: "eval",
+                range_noise: sim.range_noise,
+                turn_noise: 0.0,
+            },
             protocol,
             Some(&shield),
         )

@@ -160,13 +160,21 @@ fn shield_noise_rng(seed: u64) -> ChaCha8Rng {
 }
 
 impl ShieldScan {
-    /// Buffers for `shield`; `range_noise` (m, 0 for none) and `seed` set the noise of its
-    /// scan.
+    /// Buffers for `shield` (pass the same shield to [`ShieldScan::filter`]); `range_noise`
+    /// (m, 0 for none) and `seed` set the noise of its scan.
     ///
     /// # Errors
-    /// If `range_noise` is negative or not finite.
+    /// [`Error::Invalid`] if `range_noise` is negative or not finite.
     pub fn new(shield: &Shield, range_noise: f64, seed: u64) -> Result<Self> {
-        let noise = if range_noise != 0.0 {
+        if !(range_noise.is_finite() && range_noise >= 0.0) {
+            return Err(Error::Invalid {
+                what: "range_noise",
+                message: format!(
+                    "the shield's scan noise must be finite and >= 0, got {range_noise}"
+                ),
+            });
+        }
+        let noise = if range_noise > 0.0 {
             let params = shield.lidar().params().clone().noise(range_noise, 0);
             Some((sim2d::Lidar::new(params)?, shield_noise_rng(seed)))
         } else {
@@ -194,6 +202,9 @@ impl ShieldScan {
 
     /// Scans `world` from `pose` with the shield's lidar (and the noise) and filters
     /// `action`.
+    ///
+    /// # Panics
+    /// If `shield` is not the one the buffers were made for (its scan has another length).
     pub fn filter(&mut self, shield: &Shield, world: &World, pose: Pose, action: f64) -> Verdict {
         shield
             .lidar()
@@ -275,6 +286,10 @@ impl<E: Robot> Environment for Shielded<'_, E> {
     }
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
         self.scan.reset();
+        if let Some(s) = seed {
+            // As the robot's own noise: a seeded reset restarts the stream.
+            self.scan.reseed(s);
+        }
         self.inner.reset(seed, obs);
     }
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {

@@ -314,3 +314,41 @@ fn a_shield_for_another_robot_is_refused() {
     assert!(e.contains("shield") && e.contains("0.3"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
+    use knaf::Environment;
+    let dir = tmp("shield-reseed");
+    let worlds = suite(&dir);
+    let sim = SimSettings {
+        range_noise: 0.05,
+        ..SimSettings::default()
+    };
+    let params = sim.params(0).unwrap();
+    let shield = heldout::default_shield(&sim).unwrap();
+    // Built with seeds 1 and 7, both reset with seed 7: the same drive, step for step.
+    let drive = |built: u64| {
+        let w = heldout::world_from(&worlds[0].path, worlds[0].starts[0]).unwrap();
+        let env = sim2d::Env::new(w, params.clone()).unwrap();
+        let mut env = heldout::Shielded::new(env, &shield, &params, 0.05, built).unwrap();
+        let mut obs = vec![0.0; env.observation_dim()];
+        env.reset(Some(7), &mut obs);
+        let mut trace = Vec::new();
+        for _ in 0..300 {
+            let t = env.step(&[0.0], &mut obs);
+            trace.push((obs.clone(), t.terminated));
+            if t.terminated {
+                env.reset(None, &mut obs);
+            }
+        }
+        (trace, env.overrides())
+    };
+    let (a, b) = (drive(1), drive(7));
+    assert!(a.1.0 > 0, "the shield stepped in");
+    assert_eq!(a, b);
+    for bad in [-0.01, f64::NAN] {
+        let e = heldout::ShieldScan::new(&shield, bad, 0).unwrap_err().to_string();
+        assert!(e.contains("range_noise"), "{e}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -104,7 +104,8 @@ impl PyShield {
         PyArray1::from_slice(py, self.shield.lidar().scan_angles())
     }
 
-    /// Ranges beyond this (metres) cannot matter to the filter.
+    /// The range of the shield's own scan, metres: the look-ahead's travel plus the margins
+    /// (3.6 m by default), whatever the robot's sensor range; farther hits cannot matter.
     #[getter]
     fn max_range(&self) -> f64 {
         self.shield.lidar().params().max_range
@@ -131,9 +132,13 @@ impl PyShield {
     }
 
     /// Filters turn rate `action` (rad/s) against `scan`, one range per ray of `angles`
-    /// (metres; `inf` or `nan` where a ray returned nothing). Returns `(turn_rate, replaced,
-    /// survival)`: the turn rate to apply, whether it replaced `action`, and the steps its
-    /// best manoeuvre stays clear (capped at the horizon).
+    /// (metres; `inf` or `nan` where a ray returned nothing: a range of 0 is a hit at the
+    /// robot). Returns `(turn_rate, replaced, survival)`: the turn rate to apply; whether it
+    /// differs from `action` clipped to the turn limit (a command beyond the limit that passes
+    /// comes back clipped, not replaced); and the steps its best manoeuvre stays clear,
+    /// capped at the horizon, 0 when the robot is inside the shield's margin already and the
+    /// last resort chose (the turn rate nearest `action` that keeps farthest from the hits,
+    /// which can be `action` itself).
     fn filter(&mut self, scan: Vec<f64>, action: f64) -> PyResult<(f64, bool, usize)> {
         let n = self.shield.lidar().scan_len();
         if scan.len() != n {
@@ -161,13 +166,18 @@ impl PyShield {
         py: Python<'py>,
         world: &PyWorld,
         pose: (f64, f64, f64),
-    ) -> Bound<'py, PyArray1<f64>> {
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (x, y, yaw) = pose;
+        if !(x.is_finite() && y.is_finite() && yaw.is_finite()) {
+            return Err(value_error(format!(
+                "pose ({x}, {y}, {yaw}) must be finite"
+            )));
+        }
         let s = self
             .shield
             .lidar()
             .scan(&world.world, sim2d::Pose { x, y, yaw });
-        PyArray1::from_vec(py, s)
+        Ok(PyArray1::from_vec(py, s))
     }
 
     fn __repr__(&self) -> String {

@@ -121,3 +121,32 @@ def test_bad_inputs_raise():
         s.filter([1.0] * 360, float("nan"))
     # no return on some rays is fine
     s.filter([math.inf] * 180 + [math.nan] * 180, 0.0)
+
+
+def test_settings_too_large_for_memory_are_refused_not_allocated():
+    for settings, message in [
+        ({"cell": 1e-300}, "obstacle grid"),
+        ({"margin": 1e300}, "obstacle grid"),
+        ({"rays": 10**9}, "shield rays"),
+        ({"horizon": 10**7}, "shield horizon"),
+        ({"horizon": 5000, "candidates": 64, "cell": 0.5}, "manoeuvre table"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            Shield(settings)
+
+
+def test_an_empty_settings_dict_is_the_defaults_and_the_vector_env_refuses_it():
+    env = KernelNavEnv("maze", shield={})
+    env.reset(seed=0)
+    assert set(env.step(np.zeros(1))[4]) == {"shield_replaced", "shield_action"}
+    with pytest.raises(ValueError, match="vector env has no scan shield"):
+        kernelnav.KernelNavVectorEnv(2, "maze", shield={})
+    kernelnav.KernelNavVectorEnv(2, "maze", shield=False)
+
+
+def test_a_pose_that_is_not_finite_is_refused():
+    s = Shield()
+    world = World.from_toml(BOX)
+    for pose in [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0, math.nan)]:
+        with pytest.raises(ValueError, match="must be finite"):
+            s.scan(world, pose)

@@ -361,6 +361,18 @@ pub enum ParamProblem {
     /// The step limit is zero.
     #[error("max_steps must be >= 1 when set")]
     ZeroStepLimit,
+    /// Settings that would need more memory than allowed (a table or grid of `size` entries).
+    #[error("{what} would have {size} entries, more than the {max} allowed; {hint}")]
+    TooLarge {
+        /// What would be too large.
+        what: &'static str,
+        /// Its size.
+        size: u64,
+        /// The most allowed.
+        max: u64,
+        /// Which settings to change.
+        hint: &'static str,
+    },
 }
 
 /// What went wrong generating a world ([`crate::generate`]).

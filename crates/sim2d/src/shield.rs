@@ -190,6 +190,17 @@ const LEVELS_PER_CANDIDATE: usize = 4;
 /// The most candidate turn rates.
 pub const MAX_CANDIDATES: usize = 64;
 
+/// The longest look-ahead, in steps.
+pub const MAX_HORIZON: usize = 10_000;
+
+/// The most cells of the obstacle grid (the grid reaches the look-ahead's travel plus the
+/// margins each way: 0.03 m cells and 20 s give 229 x 229).
+const MAX_GRID_CELLS: u64 = 1 << 22;
+
+/// The most entries of the table of every manoeuvre's cells (33 first-step levels x 153
+/// manoeuvres x 200 steps by default: 1.0 M).
+const MAX_TABLE_ENTRIES: u64 = 1 << 26;
+
 impl Shield {
     /// A filter for `robot` that keeps the robot's centre at least `crash_distance` plus the
     /// margin from every obstacle the scan shows.
@@ -204,6 +215,14 @@ impl Shield {
                 name: "shield rays",
             });
         }
+        if params.rays > usize::from(u16::MAX) {
+            return bad(ParamProblem::OutOfRange {
+                name: "shield rays",
+                value: params.rays as f64,
+                min: 1.0,
+                max: f64::from(u16::MAX),
+            });
+        }
         if !(2..=MAX_CANDIDATES).contains(&params.candidates) {
             return bad(ParamProblem::OutOfRange {
                 name: "shield candidates",
@@ -212,12 +231,12 @@ impl Shield {
                 max: MAX_CANDIDATES as f64,
             });
         }
-        if params.horizon < 2 {
+        if !(2..=MAX_HORIZON).contains(&params.horizon) {
             return bad(ParamProblem::OutOfRange {
                 name: "shield horizon",
                 value: params.horizon as f64,
                 min: 2.0,
-                max: f64::INFINITY,
+                max: MAX_HORIZON as f64,
             });
         }
         for (name, value) in [
@@ -284,11 +303,31 @@ impl Shield {
                 .map(|dy| ((r * r - (dy * dy) as f64).max(0.0)).sqrt().floor() as i64)
                 .collect::<Vec<_>>()
         };
-        let strict = disc(d + 3.0 * q);
-        let lenient = disc(d + q);
         let travel = horizon as f64 * robot.speed * robot.dt;
         let reach = travel + d + 4.0 * q;
-        let half = (reach / h).ceil() as i64 + 1;
+        // Checked before anything of these sizes is allocated.
+        let half_cells = (reach / h).ceil() + 1.0;
+        let grid_cells = (2.0 * half_cells + 1.0).powi(2);
+        if grid_cells.is_nan() || grid_cells > MAX_GRID_CELLS as f64 {
+            return bad(ParamProblem::TooLarge {
+                what: "the shield's obstacle grid",
+                size: grid_cells.min(u64::MAX as f64) as u64,
+                max: MAX_GRID_CELLS,
+                hint: "use larger shield cells, a shorter horizon or a smaller margin",
+            });
+        }
+        let table = (nl * rates.len()) as u64 * horizon as u64;
+        if table > MAX_TABLE_ENTRIES {
+            return bad(ParamProblem::TooLarge {
+                what: "the shield's manoeuvre table",
+                size: table,
+                max: MAX_TABLE_ENTRIES,
+                hint: "use fewer shield candidates or a shorter horizon",
+            });
+        }
+        let half = half_cells as i64;
+        let strict = disc(d + 3.0 * q);
+        let lenient = disc(d + q);
         // Nothing beyond `reach` is stamped, and every cell a manoeuvre visits lies within
         // `travel + h` of the robot: a scan that stops at `reach` plus the crash distance
         // decides the same, and its rays stop early.
@@ -305,14 +344,6 @@ impl Shield {
                 (c, s)
             })
             .collect();
-        if params.rays > usize::from(u16::MAX) {
-            return bad(ParamProblem::OutOfRange {
-                name: "shield rays",
-                value: params.rays as f64,
-                min: 1.0,
-                max: f64::from(u16::MAX),
-            });
-        }
         let side = 2 * half + 1;
         let cell_of = |x: f64, y: f64| grid_cell(x, y, h, half).map_or(u32::MAX, |c| c as u32);
         let mut cells = Vec::with_capacity(nl * rates.len() * horizon);
@@ -888,9 +919,53 @@ mod tests {
                 },
                 "shield margin",
             ),
+            // Settings whose tables would not fit in memory are refused before anything of
+            // their size is allocated.
+            (
+                ShieldParams {
+                    rays: 1_000_000_000,
+                    ..ShieldParams::default()
+                },
+                "shield rays",
+            ),
+            (
+                ShieldParams {
+                    horizon: 1_000_000,
+                    ..ShieldParams::default()
+                },
+                "shield horizon",
+            ),
+            (
+                ShieldParams {
+                    cell: 1e-300,
+                    ..ShieldParams::default()
+                },
+                "obstacle grid",
+            ),
+            (
+                ShieldParams {
+                    margin: 1e300,
+                    ..ShieldParams::default()
+                },
+                "obstacle grid",
+            ),
+            (
+                ShieldParams {
+                    horizon: 5000,
+                    candidates: 64,
+                    cell: 0.5,
+                    ..ShieldParams::default()
+                },
+                "manoeuvre table",
+            ),
         ] {
             let e = Shield::new(&p, &robot, 0.2).unwrap_err().to_string();
             assert!(e.contains(name), "{e}");
         }
+        // A huge crash distance too.
+        let e = Shield::new(&ShieldParams::default(), &robot, 1e300)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("obstacle grid"), "{e}");
     }
 }

@@ -211,7 +211,9 @@ class Shield:
     def reset(self) -> None:
         """Forgets the manoeuvre under way (a new episode, or the robot was moved)."""
     def filter(self, scan: Sequence[float], action: float) -> tuple[float, bool, int]:
-        """(turn rate to apply, whether it replaced ``action``, steps its manoeuvre stays clear)."""
+        """(turn rate to apply, whether it differs from ``action`` clipped to the turn limit,
+        steps its manoeuvre stays clear: 0 when the last resort chose). ``inf``/``nan`` ranges
+        are no return; a range of 0 is a hit at the robot."""
     def scan(self, world: World, pose: tuple[float, float, float]) -> npt.NDArray[np.float64]:
         """The shield's own noiseless scan of ``world`` from ``pose``."""
 

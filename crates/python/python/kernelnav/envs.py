@@ -235,7 +235,7 @@ class KernelNavVectorEnv(VectorEnv):
         px_per_m: float = 60.0,
         shield: Union[None, bool, dict[str, Any]] = None,
     ) -> None:
-        if shield:
+        if shield is not None and shield is not False:
             raise ValueError(
                 "shield: the Rust vector env has no scan shield; use "
                 "gymnasium.make_vec(..., vectorization_mode='sync', shield=...) (copies of "
