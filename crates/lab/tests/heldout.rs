@@ -347,7 +347,9 @@ fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
     assert!(a.1.0 > 0, "the shield stepped in");
     assert_eq!(a, b);
     for bad in [-0.01, f64::NAN] {
-        let e = heldout::ShieldScan::new(&shield, bad, 0).unwrap_err().to_string();
+        let e = heldout::ShieldScan::new(&shield, bad, 0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("range_noise"), "{e}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
