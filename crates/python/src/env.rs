@@ -111,7 +111,8 @@ impl Sim {
         let shield = match shield_arg(shield)? {
             Some(p) => {
                 let s = crate::shield::build(&p, env.params())?;
-                let noise = sim_settings(settings)?.range_noise;
+                // The robot's own range noise, as the benchmark's shielded envs have it.
+                let noise = env.params().lidar().params().noise_std;
                 let scan = lab::heldout::ShieldScan::new(&s, noise, seed).py()?;
                 Some((s, scan))
             }
