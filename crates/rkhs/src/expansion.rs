@@ -5,7 +5,7 @@ use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::kernel::{AtomColumns, Gaussian, Kernel};
+use crate::kernel::{AtomColumns, Gaussian, Kernel, gaussian_block, gaussian_tail};
 use crate::simd::multiversion;
 
 /// The largest number of outputs M an expansion may have (a guard against hostile files).
@@ -319,6 +319,24 @@ impl<K: Kernel> Expansion<K> {
         // chunk length is a multiple of 4, so the sum has the same bits as
         // `eval_from_similarities` on all similarities at once.
         let m = self.outputs;
+        if m <= LANES_MAX_M
+            && let Some(gaussian) = self.kernel.as_gaussian()
+        {
+            // One pass: each block of kernel values goes into the sums while it is in
+            // registers, so the sums' dependent chain overlaps the next block's exps.
+            let mut p = Partial::new(m);
+            gaussian_eval_lanes(
+                x,
+                self.atom_columns(),
+                gaussian.precisions(),
+                &self.weights,
+                m,
+                &mut p.lanes,
+            );
+            p.count = self.len();
+            p.finish(out);
+            return;
+        }
         let mut partial = (m <= LANES_MAX_M).then(|| Partial::new(m));
         if partial.is_none() {
             out.fill(0.0);
@@ -572,19 +590,11 @@ fn add_to_lanes_m<const M: usize>(lanes: &mut [f64], count: usize, sims: &[f64],
         count += 1;
     }
     let groups = sims.len() / 4;
-    // A local copy, so that the sums stay in registers. Lane l of output j sits at l * M + j,
-    // the position of w_{n,j} for the n = l (mod 4) of a group of four atoms, so a group is one
-    // elementwise fused multiply-add over 4M contiguous numbers (whole vectors), with each
-    // similarity repeated M times.
+    // A local copy, so that the sums stay in registers.
     let mut acc = [0.0f64; 4 * LANES_MAX_M];
     let acc = &mut acc[..4 * M];
     acc.copy_from_slice(lanes);
-    for (s4, w4) in sims.chunks_exact(4).zip(w.chunks_exact(4 * M)) {
-        let s: [f64; 4] = s4.try_into().expect("a group of four");
-        for (i, (a, &wi)) in acc.iter_mut().zip(w4).enumerate() {
-            *a = s[i / M].mul_add(wi, *a);
-        }
-    }
+    add_groups::<M>(acc, &sims[..4 * groups], &w[..4 * groups * M]);
     lanes.copy_from_slice(acc);
     count += 4 * groups;
     for (&s, wn) in sims[4 * groups..]
@@ -597,6 +607,84 @@ fn add_to_lanes_m<const M: usize>(lanes: &mut [f64], count: usize, sims: &[f64],
         }
         count += 1;
     }
+}
+
+/// acc[l * M + j] += sims[n] w_{n,j} for the atoms n = l (mod 4) of whole groups of four, in
+/// order. Lane l of output j sits at l * M + j, the position of w_{n,j} for the n = l (mod 4)
+/// of a group, so a group is one elementwise fused multiply-add over 4M contiguous numbers
+/// (whole vectors), with each similarity repeated M times.
+#[inline(always)]
+fn add_groups<const M: usize>(acc: &mut [f64], sims: &[f64], w: &[f64]) {
+    debug_assert!(sims.len().is_multiple_of(4) && w.len() == sims.len() * M);
+    for (s4, w4) in sims.chunks_exact(4).zip(w.chunks_exact(4 * M)) {
+        let s: [f64; 4] = s4.try_into().expect("a group of four");
+        for (i, (a, &wi)) in acc.iter_mut().zip(w4).enumerate() {
+            *a = s[i / M].mul_add(wi, *a);
+        }
+    }
+}
+
+multiversion! {
+    /// The lanes of a fresh [`Partial`] for M = `m` outputs after adding every atom of a
+    /// Gaussian expansion: its kernel values computed `BLOCK` atoms at a time (as
+    /// `gaussian_chunk` does) and each block added to the sums right away. The same
+    /// operations in the same order as the two passes of [`Expansion::eval_from_similarities`]
+    /// over [`Kernel::similarities_into`], so the same bits.
+    fn gaussian_eval_lanes<const BLOCK: usize = [16, 16, 64]>(
+        x: &[f64],
+        atoms: AtomColumns<'_>,
+        precisions: &[f64],
+        w: &[f64],
+        m: usize,
+        lanes: &mut [f64; 4 * LANES_MAX_M],
+    ) {
+        let lanes = &mut lanes[..];
+        match m {
+            1 => gaussian_eval_m::<BLOCK, 1>(x, atoms, precisions, w, lanes),
+            2 => gaussian_eval_m::<BLOCK, 2>(x, atoms, precisions, w, lanes),
+            3 => gaussian_eval_m::<BLOCK, 3>(x, atoms, precisions, w, lanes),
+            4 => gaussian_eval_m::<BLOCK, 4>(x, atoms, precisions, w, lanes),
+            5 => gaussian_eval_m::<BLOCK, 5>(x, atoms, precisions, w, lanes),
+            6 => gaussian_eval_m::<BLOCK, 6>(x, atoms, precisions, w, lanes),
+            7 => gaussian_eval_m::<BLOCK, 7>(x, atoms, precisions, w, lanes),
+            _ => gaussian_eval_m::<BLOCK, 8>(x, atoms, precisions, w, lanes),
+        }
+    }
+}
+
+#[inline(always)]
+fn gaussian_eval_m<const B: usize, const M: usize>(
+    x: &[f64],
+    atoms: AtomColumns<'_>,
+    precisions: &[f64],
+    w: &[f64],
+    lanes: &mut [f64],
+) {
+    let n = atoms.len();
+    debug_assert_eq!(w.len(), n * M);
+    let mut acc = [0.0f64; 4 * LANES_MAX_M];
+    let acc = &mut acc[..4 * M];
+    let mut start = 0;
+    let mut block = [0.0f64; B];
+    while start + B <= n {
+        gaussian_block::<B>(x, atoms, precisions, start, &mut block);
+        add_groups::<M>(acc, &block, &w[start * M..(start + B) * M]);
+        start += B;
+    }
+    let mut block = [0.0f64; 16];
+    if B > 16 {
+        // What is left of a wide block, 16 atoms at a time.
+        while start + 16 <= n {
+            gaussian_block::<16>(x, atoms, precisions, start, &mut block);
+            add_groups::<M>(acc, &block, &w[start * M..(start + 16) * M]);
+            start += 16;
+        }
+    }
+    lanes[..4 * M].copy_from_slice(acc);
+    // The last atoms (fewer than 16), as the two-pass path takes them.
+    let tail = &mut block[..n - start];
+    gaussian_tail(x, atoms, precisions, start, tail);
+    add_to_lanes_m::<M>(lanes, start, tail, &w[start * M..]);
 }
 
 multiversion! {

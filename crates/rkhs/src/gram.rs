@@ -12,10 +12,46 @@ use crate::simd::multiversion;
 #[derive(Debug, Clone, Default)]
 pub(crate) struct GramInverse {
     n: usize,
+    /// A multiple of 8, so that with `data` starting on a cache line every row does too.
     stride: usize,
-    data: Vec<f64>,
+    data: Lines,
     /// diag[i] == data[i * stride + i], always (same bits).
     diag: Vec<f64>,
+}
+
+/// f64s in whole cache lines that start on a cache-line boundary (64 bytes), so that the
+/// vector loads of a row of V never straddle two lines. A `Vec<f64>` is only 8-byte aligned.
+#[derive(Debug, Clone, Default)]
+struct Lines(Vec<Line>);
+
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([f64; 8]);
+
+impl Lines {
+    /// `len` zeros; `len` a multiple of 8.
+    fn zeros(len: usize) -> Self {
+        debug_assert!(len.is_multiple_of(8));
+        Lines(vec![Line([0.0; 8]); len / 8])
+    }
+}
+
+impl std::ops::Deref for Lines {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        // SAFETY: a `Line` is exactly eight f64s (`repr(C)`, size 64, no padding), so the
+        // vector's buffer holds 8 len() initialised f64s, suitably aligned.
+        unsafe { std::slice::from_raw_parts(self.0.as_ptr().cast::<f64>(), self.0.len() * 8) }
+    }
+}
+
+impl std::ops::DerefMut for Lines {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        // SAFETY: as in `deref`, and the borrow is unique.
+        unsafe {
+            std::slice::from_raw_parts_mut(self.0.as_mut_ptr().cast::<f64>(), self.0.len() * 8)
+        }
+    }
 }
 
 impl GramInverse {
@@ -25,7 +61,7 @@ impl GramInverse {
         let mut g = GramInverse {
             n: 0,
             stride: 0,
-            data: Vec::new(),
+            data: Lines::default(),
             diag: Vec::new(),
         };
         g.grow_to(n.max(4));
@@ -56,12 +92,18 @@ impl GramInverse {
         self.diag[i]
     }
 
+    /// The diagonal V_00, ..., V_{N-1,N-1}.
+    #[inline]
+    pub(crate) fn diagonal(&self) -> &[f64] {
+        &self.diag[..self.n]
+    }
+
     fn grow_to(&mut self, cap: usize) {
         if cap <= self.stride {
             return;
         }
-        let new_stride = cap.max(2 * self.stride);
-        let mut data = vec![0.0; new_stride * new_stride];
+        let new_stride = cap.max(2 * self.stride).next_multiple_of(8);
+        let mut data = Lines::zeros(new_stride * new_stride);
         for i in 0..self.n {
             data[i * new_stride..i * new_stride + i + 1]
                 .copy_from_slice(&self.data[i * self.stride..i * self.stride + i + 1]);
@@ -215,7 +257,8 @@ fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
         use crate::simd::SimdLevel;
         match SimdLevel::active() {
             // The AVX-512 build reuses the 256-bit kernel: its four partial sums per dot product
-            // are one 256-bit register, and the loop is bound by memory, not by vector width.
+            // are one 256-bit register, and a 512-bit update of u measured slower
+            // (docs/PERFORMANCE.md).
             SimdLevel::Avx512 | SimdLevel::Avx2 => {
                 #[cfg(test)]
                 crate::simd::note_ran(SimdLevel::active());

@@ -38,6 +38,16 @@ pub trait Kernel: Clone + Send + Sync + std::fmt::Debug {
         }
     }
 
+    /// The Gaussian kernel this kernel is, if it is one; `None` by default.
+    ///
+    /// Not for implementors to override: it lets [`Expansion::eval_into`](crate::Expansion::eval_into)
+    /// take a loop that computes the Gaussian's kernel values and sums them with the weights in
+    /// one pass (the same bits as the two-pass path any kernel takes).
+    #[doc(hidden)]
+    fn as_gaussian(&self) -> Option<&Gaussian> {
+        None
+    }
+
     /// Writes k(a_n, x) for every atom a_n of `atoms` into `out` (length `atoms.len()`).
     ///
     /// The provided implementation gathers each atom and calls [`Kernel::similarity`]; it
@@ -215,6 +225,10 @@ impl Kernel for Gaussian {
         1.0
     }
 
+    fn as_gaussian(&self) -> Option<&Gaussian> {
+        Some(self)
+    }
+
     #[track_caller]
     fn gradient_into(&self, x: &[f64], y: &[f64], out: &mut [f64]) {
         assert_dims(self.dim(), x.len(), y.len());
@@ -286,19 +300,7 @@ multiversion! {
             full = gaussian_blocks::<16>(x, atoms, precisions, out, full);
         }
         // The last atoms (fewer than a block), dimension by dimension.
-        let tail = &mut out[full..];
-        tail.fill(0.0);
-        for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
-            let col = &atoms.column(i)[full..];
-            let h = -0.5 * p;
-            for (o, &a) in tail.iter_mut().zip(col) {
-                let d = a - xi;
-                *o = (d * d).mul_add(h, *o);
-            }
-        }
-        for o in tail.iter_mut() {
-            *o = exp_nonpos(*o);
-        }
+        gaussian_tail(x, atoms, precisions, full, &mut out[full..]);
     }
 }
 
@@ -316,23 +318,62 @@ fn gaussian_blocks<const B: usize>(
     let n = out.len();
     let end = from + (n - from) / B * B;
     for (b, o) in out[from..end].chunks_exact_mut(B).enumerate() {
-        let start = from + b * B;
-        let mut acc = [0.0f64; B];
-        for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
-            let col: &[f64; B] = atoms.column(i)[start..start + B]
-                .try_into()
-                .expect("a block of the column");
-            let h = -0.5 * p;
-            for (a, &c) in acc.iter_mut().zip(col) {
-                let d = c - xi;
-                *a = (d * d).mul_add(h, *a);
-            }
-        }
-        for (o, &a) in o.iter_mut().zip(&acc) {
-            *o = exp_nonpos(a);
-        }
+        let o: &mut [f64; B] = o.try_into().expect("a block of the output");
+        gaussian_block(x, atoms, precisions, from + b * B, o);
     }
     end
+}
+
+/// out[i] = k(a_{start+i}, x) for the `B` atoms from `start` on, with their exponents held in
+/// registers across the d dimensions and then exponentiated together (see `gaussian_chunk`).
+/// Per atom the operations and their order are those of `Gaussian::exponent`. Inlined into
+/// each dispatched build that uses it.
+#[inline(always)]
+pub(crate) fn gaussian_block<const B: usize>(
+    x: &[f64],
+    atoms: AtomColumns<'_>,
+    precisions: &[f64],
+    start: usize,
+    out: &mut [f64; B],
+) {
+    let mut acc = [0.0f64; B];
+    for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
+        let col: &[f64; B] = atoms.column(i)[start..start + B]
+            .try_into()
+            .expect("a block of the column");
+        let h = -0.5 * p;
+        for (a, &c) in acc.iter_mut().zip(col) {
+            let d = c - xi;
+            *a = (d * d).mul_add(h, *a);
+        }
+    }
+    for (o, &a) in out.iter_mut().zip(&acc) {
+        *o = exp_nonpos(a);
+    }
+}
+
+/// out[i] = k(a_{from+i}, x) for the last atoms of a view (fewer than a block), dimension by
+/// dimension, with the same operations per atom as `gaussian_block`.
+#[inline(always)]
+pub(crate) fn gaussian_tail(
+    x: &[f64],
+    atoms: AtomColumns<'_>,
+    precisions: &[f64],
+    from: usize,
+    out: &mut [f64],
+) {
+    out.fill(0.0);
+    for (i, (&xi, &p)) in x.iter().zip(precisions).enumerate() {
+        let col = &atoms.column(i)[from..];
+        let h = -0.5 * p;
+        for (o, &a) in out.iter_mut().zip(col) {
+            let d = a - xi;
+            *o = (d * d).mul_add(h, *o);
+        }
+    }
+    for o in out.iter_mut() {
+        *o = exp_nonpos(*o);
+    }
 }
 
 #[track_caller]

@@ -71,6 +71,7 @@ mod expansion;
 pub mod file;
 mod gram;
 mod kernel;
+mod scan;
 mod simd;
 mod sparse;
 

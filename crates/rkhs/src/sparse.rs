@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::expansion::Expansion;
 use crate::gram::GramInverse;
 use crate::kernel::{Gaussian, Kernel};
+use crate::scan;
 
 /// Schur complements below this (relative to k(x, x) = 1) trigger a refresh after an append.
 const SMALL_SCHUR: f64 = 1e-6;
@@ -539,24 +540,12 @@ impl<K: Kernel> SparseExpansion<K> {
         let s = self.schur(x, sims);
         let c_new = norm_sq(w) * s;
         // The cheapest old atom, with its diagonal of V as it would be after the append.
-        let mut best_old = f64::INFINITY;
-        for j in 0..n {
-            let uj = self.u[j];
-            let vjj = self.inv.diag(j) + uj * uj / s;
-            let c = norm_sq(self.f.weight(j)) / vjj;
-            if c < best_old {
-                best_old = c;
-            }
-        }
+        let best_old =
+            scan::cheapest_after_append(self.f.weights(), m, self.inv.diagonal(), &self.u[..n], s);
         if c_new <= eps && c_new < best_old {
             // Drop the new atom at once: project it onto the old ones, w_i += u_i w. V is
             // unchanged, so this path only read it.
-            let weights = self.f.weights_mut();
-            for (wi, &ui) in weights.chunks_exact_mut(m).zip(&self.u[..n]) {
-                for (a, &b) in wi.iter_mut().zip(w) {
-                    *a += ui * b;
-                }
-            }
+            scan::add_projection(self.f.weights_mut(), m, &self.u[..n], w);
             self.removed.push(new_id);
             let mut report = self.prune_from(c_new, eps, None);
             report.removed += 1;
@@ -606,15 +595,7 @@ impl<K: Kernel> SparseExpansion<K> {
         self.scratch.resize(self.scratch.len().max(n + 1), 0.0);
         let diag = &mut self.scratch[..n];
         self.inv.appended_diag_into(&self.u[..n], s, diag);
-        let mut best = 0;
-        let mut best_c = f64::INFINITY;
-        for (j, &d) in diag.iter().enumerate() {
-            let c = norm_sq(self.f.weight(j)) / d;
-            if c < best_c {
-                best_c = c;
-                best = j;
-            }
-        }
+        let (best, best_c) = scan::cheapest(self.f.weights(), m, diag);
         let c_new = norm_sq(w) / (1.0 / s);
         if c_new < best_c {
             return None;
@@ -670,15 +651,7 @@ impl<K: Kernel> SparseExpansion<K> {
             if n == 0 {
                 break;
             }
-            let mut best = 0;
-            let mut best_c = f64::INFINITY;
-            for j in 0..n {
-                let c = self.removal_cost(j);
-                if c < best_c {
-                    best_c = c;
-                    best = j;
-                }
-            }
+            let (best, best_c) = scan::cheapest(self.f.weights(), m, self.inv.diagonal());
             // Negated so that a NaN budget or cost stops pruning.
             #[allow(clippy::neg_cmp_op_on_partial_ord)]
             if !(report.error_sq + best_c <= eps) {

@@ -47,11 +47,45 @@ fn evaluation_matches_the_naive_sum_for_several_sizes() {
             let mut via = vec![0.0; m];
             f.eval_from_similarities(&sims, &mut via);
             for (a, b) in out.iter().zip(&via) {
-                assert!((a - b).abs() <= 1e-13 * (1.0 + n as f64));
+                assert_eq!(a.to_bits(), b.to_bits(), "n={n}: {a} vs {b}");
             }
             // The scalar kernel agrees with the batched one.
             for (i, (atom, _)) in f.iter().enumerate().take(5) {
                 assert_eq!(f.kernel().similarity(&x, atom), sims[i]);
+            }
+        }
+    }
+}
+
+/// `eval_into` takes one fused pass for the Gaussian kernel (kernel values summed block by
+/// block as they are computed); it must give exactly the bits of the two passes, kernel values
+/// then weighted sum, at every block boundary and for every M that has lanes (and one that
+/// has not).
+#[test]
+fn fused_evaluation_has_the_bits_of_the_two_passes() {
+    let sizes = [
+        0, 1, 3, 4, 5, 15, 16, 17, 31, 63, 64, 65, 79, 80, 81, 127, 128, 129, 130, 191, 255, 256,
+        257, 383, 1000, 1003,
+    ];
+    for m in 1..=9 {
+        for (k, &n) in sizes.iter().enumerate() {
+            let d = 1 + (k + m) % 6;
+            let f = random_expansion((100 * m + k) as u64, n, d, m, 0.9, 2.0);
+            let mut r = rng(7 + k as u64);
+            let mut out = vec![0.0; m];
+            let mut via = vec![0.0; m];
+            let mut sims = vec![0.0; n];
+            for _ in 0..4 {
+                let x: Vec<f64> = (0..d).map(|_| r.random_range(-2.5..2.5)).collect();
+                f.eval_into(&x, &mut out);
+                f.similarities_into(&x, &mut sims);
+                f.eval_from_similarities(&sims, &mut via);
+                let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&out),
+                    bits(&via),
+                    "n={n} d={d} m={m}: {out:?} vs {via:?}"
+                );
             }
         }
     }
