@@ -173,14 +173,10 @@ multiversion! {
     }
 }
 
+/// [`projection_any`] with M a constant, which lets the compiler unroll the inner loop.
 #[inline(always)]
 fn projection_m<const M: usize>(weights: &mut [f64], u: &[f64], w: &[f64]) {
-    let w: &[f64; M] = w.try_into().expect("M weights");
-    for (wj, &uj) in weights.chunks_exact_mut(M).zip(u) {
-        for (a, &b) in wj.iter_mut().zip(w) {
-            *a += uj * b;
-        }
-    }
+    projection_any(M, weights, u, &w[..M]);
 }
 
 #[inline(always)]
@@ -199,15 +195,16 @@ mod tests {
 
     use super::*;
 
+    /// ||w||^2 as `SparseExpansion` summed it before.
+    fn norm_in_order(w: &[f64]) -> f64 {
+        w.iter().map(|v| v * v).sum()
+    }
+
     /// The one-atom-at-a-time scans these replace.
     fn cheapest_in_order(weights: &[f64], m: usize, diag: &[f64]) -> (usize, f64) {
         let (mut best, mut best_c) = (0, f64::INFINITY);
         for (j, &d) in diag.iter().enumerate() {
-            let c = weights[j * m..(j + 1) * m]
-                .iter()
-                .map(|v| v * v)
-                .sum::<f64>()
-                / d;
+            let c = norm_in_order(&weights[j * m..(j + 1) * m]) / d;
             if c < best_c {
                 best_c = c;
                 best = j;
@@ -220,11 +217,7 @@ mod tests {
         let mut best = f64::INFINITY;
         for j in 0..diag.len() {
             let vjj = diag[j] + u[j] * u[j] / s;
-            let c = weights[j * m..(j + 1) * m]
-                .iter()
-                .map(|v| v * v)
-                .sum::<f64>()
-                / vjj;
+            let c = norm_in_order(&weights[j * m..(j + 1) * m]) / vjj;
             if c < best {
                 best = c;
             }
