@@ -54,7 +54,8 @@ impl<K: Kernel> SparseExpansion<K> {
     /// # Errors
     /// [`Error::InvalidParameter`] for invalid `params`, a negative, NaN or infinite `ridge`,
     /// a negative or NaN `eps`, or `atoms` and `targets` of different lengths;
-    /// [`Error::DimensionMismatch`] / [`Error::InvalidOutputs`] from building the expansion;
+    /// [`Error::DimensionMismatch`], [`Error::ZeroDimension`] or [`Error::InvalidParameter`]
+    /// (`outputs`) from building the expansion;
     /// [`Error::NotPositiveDefinite`] when K + ridge I or K + jitter I is not numerically
     /// positive definite.
     pub fn interpolate(

@@ -320,7 +320,7 @@ impl<K: Kernel> Expansion<K> {
         // `eval_from_similarities` on all similarities at once.
         let m = self.outputs;
         if m <= LANES_MAX_M
-            && let Some(gaussian) = self.kernel.as_gaussian()
+            && let Some(gaussian) = self.kernel.as_gaussian(crate::kernel::sealed::Token)
         {
             // One pass: each block of kernel values goes into the sums while it is in
             // registers, so the sums' dependent chain overlaps the next block's exps.

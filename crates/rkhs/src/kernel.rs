@@ -40,11 +40,12 @@ pub trait Kernel: Clone + Send + Sync + std::fmt::Debug {
 
     /// The Gaussian kernel this kernel is, if it is one; `None` by default.
     ///
-    /// Not for implementors to override: it lets [`Expansion::eval_into`](crate::Expansion::eval_into)
-    /// take a loop that computes the Gaussian's kernel values and sums them with the weights in
-    /// one pass (the same bits as the two-pass path any kernel takes).
+    /// It lets [`Expansion::eval_into`](crate::Expansion::eval_into) take a loop that
+    /// computes the Gaussian's kernel values and sums them with the weights in one pass (the
+    /// same bits as the two-pass path any kernel takes). Implementors outside this crate cannot
+    /// override it: its argument's type cannot be named there.
     #[doc(hidden)]
-    fn as_gaussian(&self) -> Option<&Gaussian> {
+    fn as_gaussian(&self, _: sealed::Token) -> Option<&Gaussian> {
         None
     }
 
@@ -59,6 +60,12 @@ pub trait Kernel: Clone + Send + Sync + std::fmt::Debug {
             *o = self.similarity(x, &atom);
         }
     }
+}
+
+pub(crate) mod sealed {
+    /// Public but unnameable outside the crate, which seals [`super::Kernel::as_gaussian`].
+    #[derive(Debug, Clone, Copy)]
+    pub struct Token;
 }
 
 /// A borrowed set of atoms stored column by column (structure of arrays):
@@ -225,7 +232,7 @@ impl Kernel for Gaussian {
         1.0
     }
 
-    fn as_gaussian(&self) -> Option<&Gaussian> {
+    fn as_gaussian(&self, _: sealed::Token) -> Option<&Gaussian> {
         Some(self)
     }
 
