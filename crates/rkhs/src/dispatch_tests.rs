@@ -151,6 +151,42 @@ fn evaluation_is_bit_identical() {
 
 /// u = V k and the rank-one updates of the inverse Gram matrix, at orders around the blocks
 /// of four of `symv_lower`.
+/// The one-pass Gaussian evaluation of every build against the two passes (kernel values, then
+/// the weighted sum) of the same build, at the block boundaries of every build (16 and 64
+/// atoms) and for every M that has lanes; and the builds against each other.
+#[test]
+fn fused_evaluation_matches_the_two_passes_in_every_build() {
+    use crate::kernel::sealed::Token;
+    let sizes = [3, 15, 16, 17, 63, 64, 65, 80, 127, 128, 129, 200];
+    let cases: Vec<(Expansion, Vec<f64>)> = (1..=8)
+        .flat_map(|m| sizes.iter().map(move |&n| (m, n)))
+        .map(|(m, n)| {
+            let d = 1 + (n + m) % 5;
+            let f = random_expansion((1000 * m + n) as u64, n, d, m, 2.0);
+            let x = (0..d).map(|i| 0.3 * i as f64 - 0.5).collect();
+            (f, x)
+        })
+        .collect();
+    // The fused path is the one `eval_into` takes for these expansions.
+    assert!(cases[0].0.kernel().as_gaussian(Token).is_some());
+    let run = || {
+        let mut all = Vec::new();
+        for (f, x) in &cases {
+            let (n, m) = (f.len(), f.outputs());
+            let fused = f.eval(x);
+            let mut sims = vec![0.0; n];
+            f.similarities_into(x, &mut sims);
+            let mut two = vec![0.0; m];
+            f.eval_from_similarities(&sims, &mut two);
+            assert_same_bits(&format!("fused eval n={n} m={m}"), &fused, &two);
+            all.extend(fused);
+        }
+        all
+    };
+    let levels = compare_builds("fused eval", run);
+    report("fused eval", &levels);
+}
+
 #[test]
 fn gram_inverse_updates_are_bit_identical() {
     for n in [0, 1, 3, 4, 5, 8, 13, 64, 101, 258] {

@@ -315,9 +315,6 @@ impl<K: Kernel> Expansion<K> {
     pub fn eval_into(&self, x: &[f64], out: &mut [f64]) {
         assert_eq!(out.len(), self.outputs, "output has the wrong length");
         assert_eq!(x.len(), self.dim(), "query has the wrong dimension");
-        // Chunks of similarities stay in L1 between the kernel and the weighted sum; the
-        // chunk length is a multiple of 4, so the sum has the same bits as
-        // `eval_from_similarities` on all similarities at once.
         let m = self.outputs;
         if m <= LANES_MAX_M
             && let Some(gaussian) = self.kernel.as_gaussian(crate::kernel::sealed::Token)
@@ -337,6 +334,9 @@ impl<K: Kernel> Expansion<K> {
             p.finish(out);
             return;
         }
+        // Other kernels, or more outputs: chunks of similarities stay in L1 between the kernel
+        // and the weighted sum; the chunk length is a multiple of 4, so the sum has the same
+        // bits as `eval_from_similarities` on all similarities at once.
         let mut partial = (m <= LANES_MAX_M).then(|| Partial::new(m));
         if partial.is_none() {
             out.fill(0.0);

@@ -2,7 +2,7 @@
 //! and removed, in O(N^2) per change.
 //!
 //! Storage: an N x N symmetric matrix of which only the lower triangle (j <= i) is kept, rows
-//! contiguous with a stride equal to the capacity. Every operation reads or writes only that
+//! contiguous with a stride equal to the capacity (a multiple of 8, rows on 64-byte lines). Every operation reads or writes only that
 //! triangle, so a step touches N^2 / 2 numbers. The diagonal is also kept in a contiguous copy:
 //! the removal costs read all of it on every step, and in the triangle each diagonal entry is
 //! on a cache line (and, past 512 atoms, a page) of its own.
@@ -28,11 +28,27 @@ struct Lines(Vec<Line>);
 #[repr(C, align(64))]
 struct Line([f64; 8]);
 
+const _: () = assert!(std::mem::size_of::<Line>() == 64 && std::mem::align_of::<Line>() == 64);
+
 impl Lines {
-    /// `len` zeros; `len` a multiple of 8.
+    /// `len` zeros; `len` a multiple of 8. Zeroed by the allocator, as `vec![0.0; len]` is, so
+    /// that pages never written (the upper triangle, the rows past N) cost no memory.
     fn zeros(len: usize) -> Self {
         debug_assert!(len.is_multiple_of(8));
-        Lines(vec![Line([0.0; 8]); len / 8])
+        let lines = len / 8;
+        if lines == 0 {
+            return Lines(Vec::new());
+        }
+        let layout = std::alloc::Layout::array::<Line>(lines).expect("the matrix fits in memory");
+        // SAFETY: the layout's size is not zero (lines > 0 and a Line is 64 bytes).
+        let ptr = unsafe { std::alloc::alloc_zeroed(layout) }.cast::<Line>();
+        if ptr.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        // SAFETY: `ptr` comes from the global allocator with the layout `Vec<Line>` uses for a
+        // capacity of `lines`, and all `lines` Lines are initialised: all-zero bits are eight
+        // f64 zeros.
+        Lines(unsafe { Vec::from_raw_parts(ptr, lines, lines) })
     }
 }
 

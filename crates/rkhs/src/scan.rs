@@ -1,9 +1,10 @@
 //! The O(N M) scans of a KOMP step: removal costs ||w_j||^2 / V_jj and their minimum, and the
-//! projection of a dropped atom's weights. Each is dispatched like the kernel loops and
-//! written eight atoms at a time with one running minimum per lane, so that the compiler
-//! vectorises the divisions and comparisons; per atom the IEEE operations are those of the
-//! one-atom-at-a-time loop, and the minimum is the same value (and, for [`cheapest`], the
-//! same first index) whatever the vector width.
+//! projection of a dropped atom's weights. Each is dispatched like the kernel loops, with M a
+//! constant for M <= 4. The two minima are taken eight atoms at a time with one running
+//! minimum per lane, so that the compiler vectorises the divisions and comparisons. Per atom
+//! the IEEE operations are those of the one-atom-at-a-time loops; [`cheapest`] returns the
+//! same first index and the same bits as the in-order scan, and [`cheapest_after_append`] the
+//! same value up to the sign of a zero minimum (it is only compared with `<`).
 
 use crate::simd::multiversion;
 
