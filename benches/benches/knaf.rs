@@ -14,7 +14,9 @@
 //!   exploration noise, the `sim2d` step, the KNAF update with its KOMP append-and-prune, the
 //!   density update).
 //! - `knaf_step/nosim/order=N`: the same model fed a recorded stream of the simulator's
-//!   transitions: `Knaf::act_into` then `Knaf::update` per step, nothing else.
+//!   transitions: `Knaf::act_into` then `Knaf::update` per step, nothing else. Beside
+//!   criterion's estimate it prints the time per step of one fixed replay of the stream's first
+//!   `FIXED_REPLAY` steps, comparable between runs where a few O(N^3) refreshes dominate.
 //!
 //! `RKHS_FORCE_BUILD=baseline|avx2|avx512` picks the build of rkhs's loops; the bench prints the
 //! one that ran. `KNAF_BENCH_ORDERS=250,1000` measures only those orders (and grows no further).
@@ -34,6 +36,8 @@ const GROW_EPS: f64 = 1e-4;
 const ORDERS: [usize; 5] = [100, 250, 500, 1000, 2000];
 /// Transitions recorded for the simulator-free bench (replayed cyclically).
 const RECORDED: usize = 4096;
+/// Steps of the one fixed replay per order whose time is printed beside criterion's.
+const FIXED_REPLAY: u64 = 2000;
 /// Steps of the recorded stream per candidate budget when calibrating the holding budget.
 const CALIBRATION_STEPS: u64 = 2000;
 
@@ -249,6 +253,23 @@ fn bench_steps(c: &mut Criterion) {
                 e
             })
         });
+        // Criterion's samples replay different lengths of the same stream, so at orders where
+        // a few steps refresh V in O(N^3) their times depend on which refresh steps a length
+        // covers. One fixed replay of the same steps gives a figure comparable between runs.
+        {
+            let mut model = base.model().clone();
+            let before = model.expansion().refreshes();
+            let start = Instant::now();
+            replay(&mut model, &stream, &cfg, 0, FIXED_REPLAY, eps_hold);
+            let e = start.elapsed();
+            let after = model.expansion().refreshes();
+            eprintln!(
+                "knaf_step/nosim/order={target}: fixed replay of the first {FIXED_REPLAY} steps: \
+                 {:.2} us per step, {} refreshes after a near-duplicate atom",
+                e.as_secs_f64() * 1e6 / FIXED_REPLAY as f64,
+                after.near_duplicate - before.near_duplicate
+            );
+        }
         // The O(N^3) refreshes of V (rkhs::Refreshes) over every measured and warm-up step.
         eprintln!(
             "knaf_step/nosim/order={target}: model order {lo}..={hi} measured, {:.1}% of {steps} \
