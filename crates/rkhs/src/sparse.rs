@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::expansion::Expansion;
 use crate::gram::GramInverse;
 use crate::kernel::{Gaussian, Kernel};
-use crate::scan;
+use crate::scan::{self, norm_sq};
 
 /// Schur complements below this (relative to k(x, x) = 1) trigger a refresh after an append.
 const SMALL_SCHUR: f64 = 1e-6;
@@ -726,11 +726,6 @@ pub(crate) fn without_fusion<R>(f: impl FnOnce() -> R) -> R {
     }
     let _reset = Reset(FUSED.with(|c| c.replace(false)));
     f()
-}
-
-#[inline]
-fn norm_sq(w: &[f64]) -> f64 {
-    w.iter().map(|v| v * v).sum()
 }
 
 #[derive(Deserialize)]
