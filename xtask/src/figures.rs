@@ -13,10 +13,10 @@ use crate::train::worlds_dir;
 #[derive(Debug, Args)]
 pub struct FiguresArgs {
     /// Seeds, >= 1 (the paper: 10).
-    #[arg(long, default_value_t = 10, value_parser = crate::domain::at_least_one, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 10, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
     pub seeds: u64,
     /// Steps per run, >= 1 (the paper: 100K).
-    #[arg(long, default_value_t = 100_000, value_parser = crate::domain::at_least_one, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 100_000, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
     pub steps: u64,
     /// Output directory.
     #[arg(long, default_value = "runs/figures")]

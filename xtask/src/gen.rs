@@ -16,7 +16,7 @@ pub struct GenWorldArgs {
     #[arg(long)]
     pub family: String,
     /// The seed.
-    #[arg(long, value_parser = crate::domain::any_u64, allow_hyphen_values = true)]
+    #[arg(long, value_parser = lab::domain::any_u64, allow_hyphen_values = true)]
     pub seed: u64,
     /// Where to write the world file (TOML).
     #[arg(long)]

@@ -8,7 +8,6 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod compose;
-mod domain;
 mod figures;
 mod r#gen;
 mod heldout;
@@ -129,10 +128,10 @@ fn run(cli: Cli) -> Result<()> {
 #[derive(Debug, clap::Args)]
 struct ReproduceArgs {
     /// Independently trained policy sets (>= 1).
-    #[arg(long, default_value_t = 1, value_parser = domain::at_least_one, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
     seeds: u64,
     /// Step cap of each training run, >= 1 (default: the config's, 700K).
-    #[arg(long, value_parser = domain::at_least_one, allow_hyphen_values = true)]
+    #[arg(long, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
     max_steps: Option<u64>,
     /// Output directory.
     #[arg(long, default_value = "runs")]

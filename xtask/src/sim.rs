@@ -23,7 +23,7 @@ pub struct RenderArgs {
     #[arg(long, default_value = "paper", value_parser = parse_profile)]
     pub profile: SensorProfile,
     /// Pixels per metre (a finite number > 0).
-    #[arg(long, default_value_t = 80.0, value_parser = crate::domain::positive_f64, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 80.0, value_parser = lab::domain::positive_f64, allow_hyphen_values = true)]
     pub scale: f64,
     /// A title line (default: the world's name and source file).
     #[arg(long)]
@@ -33,7 +33,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub policy: Option<PathBuf>,
     /// Test steps for `--policy` (>= 1).
-    #[arg(long, default_value_t = 1000, value_parser = crate::domain::at_least_one, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1000, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
     pub steps: u64,
 }
 

@@ -4,13 +4,15 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use knaf::{Checkpoint, EpisodeRecord, Observer, PolicyFile, Progress, TrainConfig};
-use lab::{RunDir, RunLayout, RunOutput, Start, TrainJob};
+use lab::select::Selected;
+use lab::{Overrides, RunDir, RunLayout, RunOutput, TrainJob};
 
-use crate::{domain, repo_root};
+use crate::repo_root;
+use lab::domain;
 
 /// Arguments of `cargo xtask train`.
 #[derive(Debug, Args)]
@@ -43,7 +45,7 @@ pub struct TrainArgs {
     pub allow_changes: bool,
     /// Start from an existing policy (a composite included) or a checkpoint's model instead
     /// of zero.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub init: Option<PathBuf>,
 }
 
@@ -90,37 +92,13 @@ pub fn worlds_dir() -> PathBuf {
     repo_root().join("worlds")
 }
 
-/// The config `train-all` uses for one of the paper's worlds: the default (written out in
-/// configs/default.toml) for all four.
-fn world_config(_world: &str) -> lab::Result<TrainConfig> {
-    Ok(TrainConfig::default())
-}
-
-/// Draws a test drive (`knaf::evaluate`'s trajectory and crashes) on its world.
-pub fn write_test_drive(
-    world: &Path,
-    r: &knaf::TestResult,
-    title: &str,
-    path: &Path,
-) -> Result<()> {
-    let w = sim2d::World::load(world)?;
-    let poses: Vec<sim2d::Pose> = r
-        .trajectory
-        .iter()
-        .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
-        .collect();
-    sim2d::Picture::new(&w)
-        .title(title)
-        .trajectory(&poses)
-        .crashes(&r.crash_indices)
-        .breaks(&r.breaks)
-        .write(path)?;
-    Ok(())
-}
+/// Progress bars for runs trained side by side, each run's files written when it finishes.
+#[derive(Debug, Default)]
+pub struct Bars(MultiProgress);
 
 /// A progress bar per run; it also times each episode (for metrics.csv's steps per second, so
 /// that the policy files themselves stay deterministic).
-pub(crate) struct BarObserver {
+pub struct BarObserver {
     bar: ProgressBar,
     start: Instant,
     start_step: u64,
@@ -128,36 +106,49 @@ pub(crate) struct BarObserver {
     last: (u64, Instant),
 }
 
-impl BarObserver {
-    fn new(bars: &MultiProgress, p: &lab::Prepared) -> Self {
-        let (job, t) = (p.job(), p.trainer());
-        let mut o = bar(
-            bars,
-            &format!("{}/{}", job.name, t.config().seed),
-            t.config().max_steps,
-        );
-        o.start_step = t.step();
-        o.last.0 = t.step();
-        o
-    }
-}
+impl lab::Reporter for Bars {
+    type Run = BarObserver;
 
-/// A progress bar for a run of `total` steps, labelled `prefix`.
-pub(crate) fn bar(bars: &MultiProgress, prefix: &str, total: u64) -> BarObserver {
-    let bar = bars.add(ProgressBar::new(total));
-    bar.set_style(
-        ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos:>7}/{len:7} {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(prefix.to_string());
-    let start = Instant::now();
-    BarObserver {
-        bar,
-        start,
-        start_step: 0,
-        rates: HashMap::new(),
-        last: (0, start),
+    fn start(&self, label: &str, step: u64, total: u64) -> BarObserver {
+        let bar = self.0.add(ProgressBar::new(total));
+        bar.set_style(
+            ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos:>7}/{len:7} {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(label.to_string());
+        let start = Instant::now();
+        BarObserver {
+            bar,
+            start,
+            start_step: step,
+            rates: HashMap::new(),
+            last: (step, start),
+        }
+    }
+
+    fn finish(
+        &self,
+        out: &RunOutput,
+        obs: BarObserver,
+        selected: Option<&Selected>,
+    ) -> lab::Result<()> {
+        let s = &out.summary;
+        let best = selected.map_or(String::new(), |b| {
+            format!(
+                ", best at {} ({} of {} driven)",
+                b.step, b.score.driven, b.score.tests
+            )
+        });
+        obs.bar.finish_with_message(format!(
+            "{:?} at {} steps, order {}, test {:.0}, {:.1} s{best}",
+            s.finish, s.steps, s.model_order, s.test_reward, s.wall_s
+        ));
+        out.write_files(&obs.rates)
+    }
+
+    fn note(&self, line: &str) {
+        self.0.suspend(|| eprintln!("{line}"));
     }
 }
 
@@ -191,74 +182,14 @@ impl Observer for BarObserver {
     }
 }
 
-/// Trains `jobs` side by side with a progress bar each, then writes each run's metrics, tests,
-/// curves and final test drive into its directory.
+/// Trains `jobs` side by side with a progress bar each, writing each run's files.
 pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
-    Ok(
-        run_jobs_selecting(&MultiProgress::new(), jobs, &HashMap::new())?
-            .into_iter()
-            .map(|(o, _)| o)
-            .collect(),
-    )
-}
-
-/// [`run_jobs`], where the run in each directory that `selections` names keeps its best
-/// checkpoint by that selection's tests (in the run's `best.knaf`), which comes back with it.
-/// The progress bars join `bars`.
-pub fn run_jobs_selecting(
-    bars: &MultiProgress,
-    jobs: Vec<TrainJob>,
-    selections: &HashMap<PathBuf, lab::select::Selection>,
-) -> Result<Vec<(RunOutput, Option<lab::select::Selected>)>> {
-    let mut outs = Vec::new();
-    for r in lab::train_many(jobs, |p| {
-        for f in p.lock().removed() {
-            bars.suspend(|| eprintln!("removed a stale temporary file {}", f.display()));
-        }
-        let job = p.job();
-        lab::select::Selecting::new(
-            BarObserver::new(bars, p),
-            selections.get(job.dir.dir()),
-            &job.dir.best(),
-            &job.world.display().to_string(),
-        )
-    }) {
-        let (out, obs) = r.map_err(with_hint)?;
-        let (obs, selected) = obs.into_parts();
-        let s = &out.summary;
-        let best = selected.as_ref().map_or(String::new(), |b| {
-            format!(
-                ", best at {} ({} of {} driven)",
-                b.step, b.score.driven, b.score.tests
-            )
-        });
-        obs.bar.finish_with_message(format!(
-            "{:?} at {} steps, order {}, test {:.0}, {:.1} s{best}",
-            s.finish, s.steps, s.model_order, s.test_reward, s.wall_s
-        ));
-        let dir = &out.job.dir;
-        sim2d::write_atomic(
-            dir.metrics(),
-            lab::report::metrics_csv(&out.episodes, &obs.rates).as_bytes(),
-        )?;
-        sim2d::write_atomic(dir.tests(), lab::report::tests_csv(&out.tests).as_bytes())?;
-        let curves = lab::plot::curves_svg(&out.job.name, &[(&out.episodes, &out.tests)]);
-        sim2d::write_atomic(dir.curves(), curves.as_bytes())?;
-        let title = format!(
-            "{}: final {}-step test, reward {:.0}, {} crashes",
-            out.job.name,
-            thousands(out.final_test.steps),
-            out.final_test.reward,
-            out.final_test.crashes
-        );
-        write_test_drive(&out.job.world, &out.final_test, &title, &dir.trajectory())?;
-        outs.push((out, selected));
-    }
-    Ok(outs)
+    let outs = lab::train_jobs(jobs, &HashMap::new(), &Bars::default()).map_err(with_hint)?;
+    Ok(outs.into_iter().map(|(o, _)| o).collect())
 }
 
 /// A divergence says how to continue from the run's last good checkpoint.
-fn with_hint(e: lab::Error) -> anyhow::Error {
+pub fn with_hint(e: lab::Error) -> anyhow::Error {
     let hint = match &e {
         lab::Error::Training {
             world,
@@ -284,53 +215,17 @@ fn with_hint(e: lab::Error) -> anyhow::Error {
     }
 }
 
-/// 1000 as "1,000".
-fn thousands(n: u64) -> String {
-    let s = n.to_string();
-    let mut out = String::new();
-    for (i, c) in s.chars().enumerate() {
-        if i > 0 && (s.len() - i).is_multiple_of(3) {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
-}
-
 pub fn train(args: TrainArgs) -> Result<()> {
-    let loaded = match &args.config {
-        Some(p) => Some(TrainConfig::load(p)?),
-        None => None,
+    let config = args.config.as_deref().map(TrainConfig::load).transpose()?;
+    let init = args.init.as_deref().map(knaf::load_model).transpose()?;
+    let overrides = Overrides {
+        seed: args.seed,
+        max_steps: args.max_steps,
+        resume: args.resume,
+        allow_changes: args.allow_changes,
+        init: init.map(Box::new),
     };
-    let mut config = loaded.clone().unwrap_or_default();
-    if let Some(s) = args.seed {
-        config.seed = s;
-    }
-    if let Some(m) = args.max_steps {
-        config.max_steps = m;
-    }
-    let start = match (&args.init, args.resume) {
-        (Some(_), true) => bail!("--init and --resume exclude each other"),
-        (Some(p), false) => Start::Init(Box::new(knaf::load_model(p)?)),
-        (None, true) => Start::Resume(lab::Resume {
-            max_steps: args.max_steps,
-            config: loaded,
-            seed: args.seed,
-            allow_changes: args.allow_changes,
-        }),
-        (None, false) => Start::Fresh,
-    };
-    let name = args
-        .world
-        .file_stem()
-        .map_or("world".into(), |s| s.to_string_lossy().into_owned());
-    let job = TrainJob {
-        world: args.world.clone(),
-        name,
-        config,
-        dir: RunDir::new(&args.out),
-        start,
-    };
+    let job = TrainJob::for_world(&args.world, RunDir::new(&args.out), config, overrides)?;
     let out = run_jobs(vec![job])?.remove(0);
     let s = &out.summary;
     println!(
@@ -349,7 +244,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
 
 pub fn train_all(args: TrainAllArgs) -> Result<()> {
     let layout = RunLayout::new(&args.out, args.seeds);
-    let mut jobs = lab::paper_jobs(&worlds_dir(), world_config, &layout)?;
+    let mut jobs = lab::paper_jobs(&worlds_dir(), |_| Ok(TrainConfig::default()), &layout)?;
     if let Some(m) = args.max_steps {
         for j in &mut jobs {
             j.config.max_steps = m;
@@ -372,46 +267,30 @@ pub fn train_all(args: TrainAllArgs) -> Result<()> {
 
 pub fn eval(args: EvalArgs) -> Result<()> {
     let policy = PolicyFile::load(&args.policy)?;
-    let sim = policy.sim_settings();
     let protocol = lab::Protocol {
         steps: args.steps,
         seed: args.seed,
     };
-    let context = || {
+    let shield = args.shield.then(sim2d::ShieldParams::default);
+    let e = lab::eval(
+        &policy.model,
+        &args.world,
+        policy.sim_settings(),
+        protocol,
+        shield.as_ref(),
+    )
+    .with_context(|| {
         format!(
             "testing {} in {}",
             args.policy.display(),
             args.world.display()
         )
-    };
-    let (r, replaced) = if args.shield {
-        let shield = lab::heldout::default_shield(sim)?;
-        let spawn = sim2d::World::load(&args.world)?.spawn();
-        let (r, replaced) = lab::heldout::test_shielded_from(
-            &policy.model,
-            &args.world,
-            spawn,
-            sim,
-            // The policy's own noise, as the unshielded test has it.
-            &lab::heldout::Condition {
-                name: "eval",
-                range_noise: sim.range_noise,
-                turn_noise: 0.0,
-            },
-            protocol,
-            Some(&shield),
-        )
-        .with_context(context)?;
-        (r, Some(replaced))
-    } else {
-        let r = lab::crossval::test_in(&policy.model, &args.world, sim, protocol)
-            .with_context(context)?;
-        (r, None)
-    };
+    })?;
+    let r = &e.result;
     if args.json {
         let mut j =
             serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps });
-        if let Some(n) = replaced {
+        if let Some(n) = e.shield_replaced {
             j["shield_replaced"] = n.into();
         }
         println!("{j}");
@@ -420,7 +299,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             "reward {:.0}, crashes {}, over {} steps",
             r.reward, r.crashes, r.steps
         );
-        match replaced {
+        match e.shield_replaced {
             Some(n) => println!("; the shield replaced {n} commands"),
             None => println!(),
         }

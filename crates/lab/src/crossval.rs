@@ -1,14 +1,17 @@
 //! Cross-validation (Table II): every non-empty subset of a policy set, combined into one
 //! controller, tested in every world of the set.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use compose::{ComposeOptions, Method, Resolution, Shares};
-use knaf::{Controller, Knaf, PolicyFile, Provenance, SimSettings};
+
+pub use crate::policies::composite_provenance;
+use knaf::{Controller, Knaf, PolicyFile, SimSettings};
 use rayon::prelude::*;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::layout::RunLayout;
 use crate::paper::{self, Protocol};
 
 /// How the policies of a subset become one controller.
@@ -92,6 +95,8 @@ pub struct SetResult {
     pub rows: Vec<Row>,
     /// The composites, by subset, `None` for singles and run-time controllers.
     pub composites: Vec<Option<Knaf>>,
+    /// The full set's tests, one per world (with their trajectories, for pictures).
+    pub full: Vec<knaf::TestResult>,
 }
 
 /// Tests `c` in `world` with `protocol`.
@@ -115,7 +120,10 @@ pub fn crossval_set(
     combine: &Combine,
     protocol: Protocol,
 ) -> Result<SetResult> {
-    let sim = policies[0].sim_settings();
+    let labels: Vec<String> = (1..=policies.len())
+        .map(|i| format!("policy {i}"))
+        .collect();
+    let sim = crate::policies::set_sim(policies, &labels)?;
     let subsets = subsets(policies.len());
     let mut composites = Vec::with_capacity(subsets.len());
     let mut times = Vec::with_capacity(subsets.len());
@@ -152,36 +160,26 @@ pub fn crossval_set(
                     order = models[0].model_order();
                 }
             }
-            let rewards = worlds
+            let drives = worlds
                 .iter()
-                .map(|w| Ok(test_in(controller, w, sim, protocol)?.reward))
-                .collect::<Result<Vec<f64>>>()?;
-            Ok(Row {
+                .map(|w| test_in(controller, w, sim, protocol))
+                .collect::<Result<Vec<knaf::TestResult>>>()?;
+            let row = Row {
                 subset: s.clone(),
-                rewards,
+                rewards: drives.iter().map(|d| d.reward).collect(),
                 order,
                 compose_ms,
-            })
+            };
+            Ok((row, (s.len() == policies.len()).then_some(drives)))
         })
-        .collect::<Result<Vec<Row>>>()?;
-    Ok(SetResult { rows, composites })
-}
-
-/// The provenance of a composite of `label` made from `policies` (its seed: Algorithm 2's
-/// visiting order, 0 for the methods that visit none).
-pub fn composite_provenance(
-    label: &str,
-    policies: &[PolicyFile],
-    opts: &ComposeOptions,
-) -> Provenance {
-    Provenance::composite(
-        format!("composite {label}"),
-        match opts.method {
-            Method::Sequential { seed, .. } => seed,
-            Method::Blend(_) | Method::LeastSquares => 0,
-        },
-        policies[0].sim_settings().clone(),
-    )
+        .collect::<Result<Vec<_>>>()?;
+    let (rows, mut drives): (Vec<Row>, Vec<_>) = rows.into_iter().unzip();
+    let full = drives.pop().flatten().unwrap_or_default();
+    Ok(SetResult {
+        rows,
+        composites,
+        full,
+    })
 }
 
 /// Table II: the cross-validation of one or more policy sets, all run with one protocol.
@@ -251,4 +249,111 @@ impl Table2 {
             })
             .count()
     }
+}
+
+/// Table II of the policy sets in `layout` (`<world>/policy.knaf`, or
+/// `<world>/seed<k>/policy.knaf` with several seeds), trained in the paper's worlds under
+/// `worlds_dir`, each combined as `combine` says and tested with the protocol of the first
+/// set's config. Writes every merged composite as a policy file, the first set's pictures
+/// (its full set's test drive in every world and, merged, its atoms and shares), and the tables
+/// (Markdown, CSV, and every set's cells when there are several); returns the Markdown table.
+///
+/// # Errors
+/// A set's policy that does not load (named), or what [`crossval_set`] and writing return.
+pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Result<String> {
+    let worlds: Vec<PathBuf> = paper::WORLDS
+        .iter()
+        .map(|w| paper::world_file(worlds_dir, w))
+        .collect();
+    let mut sets = Vec::new();
+    let mut protocol = Protocol::default();
+    for k in 0..layout.seeds() {
+        let policies: Vec<PolicyFile> = paper::WORLDS
+            .iter()
+            .map(|w| {
+                let path = layout.run(w, k).policy();
+                PolicyFile::load(&path).map_err(|e| Error::Missing {
+                    path: path.clone(),
+                    problem: format!(
+                        "crossval needs trained policies (`cargo xtask train-all --out {}` \
+                         writes them): {e}",
+                        layout.root().display()
+                    ),
+                })
+            })
+            .collect::<Result<_>>()?;
+        protocol = policies[0].config().map_or(protocol, Protocol::of);
+        let set = crossval_set(&policies, &worlds, combine, protocol)?;
+        for (row, c) in set.rows.iter().zip(&set.composites) {
+            if let (Some(c), Combine::Merge(opts)) = (c, combine) {
+                let label = label(&row.subset);
+                let path = layout.composite(k, &label);
+                create_parent(&path)?;
+                PolicyFile {
+                    model: c.clone(),
+                    provenance: composite_provenance(&label, &policies, opts)?,
+                }
+                .save(&path)?;
+            }
+        }
+        if k == 0 {
+            draw(&layout.pictures(), &policies, &set, combine, &worlds)?;
+        }
+        sets.push(set.rows);
+    }
+    let (md, csv, per_set) = crate::report::table2(&Table2 { sets, protocol });
+    let (md_path, csv_path, sets_path) = layout.crossval();
+    sim2d::write_atomic(&csv_path, csv.as_bytes())?;
+    if let Some(per) = per_set {
+        sim2d::write_atomic(&sets_path, per.as_bytes())?;
+    }
+    sim2d::write_atomic(&md_path, md.as_bytes())?;
+    Ok(md)
+}
+
+/// Creates the directory `path` lies in.
+pub(crate) fn create_parent(path: &Path) -> Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => {
+            std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+                path: dir.to_path_buf(),
+                source,
+            })
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The full set's controller: its test drive in every world (the set's own tests), and for a
+/// merged composite its atoms in a 2-D projection and who speaks where in it.
+fn draw(
+    pics: &Path,
+    policies: &[PolicyFile],
+    set: &SetResult,
+    combine: &Combine,
+    worlds: &[PathBuf],
+) -> Result<()> {
+    create_parent(&pics.join("x"))?;
+    let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
+    let composite = set.composites.last().and_then(Option::as_ref);
+    let label = label(&(0..policies.len()).collect::<Vec<_>>());
+    let what = combine.name();
+    for ((name, world), r) in paper::WORLDS.iter().zip(worlds).zip(&set.full) {
+        let title = format!(
+            "{what} {label} in {name}: reward {:.0}, {} crashes",
+            r.reward, r.crashes
+        );
+        let file = format!("{what}-{}-{name}.svg", label.replace('/', "-"));
+        let svg = crate::report::test_drive_svg(&sim2d::World::load(world)?, r, &title);
+        sim2d::write_atomic(pics.join(file), svg.as_bytes())?;
+    }
+    if let (Combine::Merge(opts), Some(c)) = (combine, composite) {
+        let atoms = crate::atoms::atoms_svg(&models, c)?;
+        sim2d::write_atomic(pics.join("atoms-1-2-3-4.svg"), atoms.as_bytes())?;
+        if let Method::Blend(shares) = &opts.method {
+            let shares = crate::atoms::shares_svg(&models, shares)?;
+            sim2d::write_atomic(pics.join("shares-1-2-3-4.svg"), shares.as_bytes())?;
+        }
+    }
+    Ok(())
 }

@@ -73,6 +73,20 @@ pub enum Error {
         /// Each field that differs: (field, the run's value, the new value).
         differences: Vec<(String, String, String)>,
     },
+    /// The policies of a set disagree on simulator settings, which the set's composite,
+    /// run-time controller or shield needs one of.
+    #[error(
+        "the policies of a set must share their simulator settings, but {other} differs from \
+         {first}: {fields}"
+    )]
+    SimMismatch {
+        /// The set's first policy.
+        first: String,
+        /// The first policy that differs from it.
+        other: String,
+        /// The `[sim]` keys that differ, with both values.
+        fields: String,
+    },
     /// A run record (`run.toml`) or a checkpoint does not match its run.
     #[error("{}: {message}", path.display())]
     BadRunRecord {

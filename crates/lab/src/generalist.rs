@@ -2,19 +2,23 @@
 //! one composite, beside the usual baseline of one policy trained on all of them (a world drawn
 //! per episode).
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use compose::ComposeOptions;
-use knaf::{Knaf, Observer, PolicyFile, Provenance, TrainConfig, Trainer};
+use knaf::{Controller, Knaf, Observer, PolicyFile, Provenance, TrainConfig, Trainer};
 
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::heldout::{Benchmark, Entry};
 use crate::layout::{RunDir, RunLayout};
 use crate::multiworld::MultiWorld;
 use crate::ownership::RunLock;
 use crate::paper;
+use crate::policies::MethodName;
 use crate::select::{Selected, Selecting, Selection};
-use crate::train::{RunSummary, Start, TrainJob};
+use crate::train::{Reporter, RunSummary, Start, TrainJob};
 
 /// Where a generalist experiment's files live, under one root (`runs/generalist/` by default).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -138,7 +142,7 @@ pub fn compose_specialists(
     let label = format!("of the specialists {}", names.join(" + "));
     PolicyFile {
         model: composite.clone(),
-        provenance: crate::crossval::composite_provenance(&label, specialists, &plan.compose),
+        provenance: crate::policies::composite_provenance(&label, specialists, &plan.compose)?,
     }
     .save(&layout.composite())?;
     Ok((composite, secs))
@@ -207,4 +211,266 @@ pub fn train_randomized(
         .save(&layout.randomized())?,
     }
     Ok((summary, selected))
+}
+
+/// What [`run`] does.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// The plan: the specialists' training worlds (never the held-out suite), config,
+    /// composition and checkpoint selection.
+    pub plan: Plan,
+    /// The benchmark every controller is tested on.
+    pub benchmark: Benchmark,
+    /// The paper's worlds directory (its four policies are trained as `train-all` does).
+    pub paper_worlds: PathBuf,
+    /// Where everything goes.
+    pub layout: GeneralistLayout,
+    /// Also train and test the domain-randomised baseline (most of the experiment's time).
+    pub baseline: bool,
+}
+
+impl Plan {
+    /// The plan of the training worlds of the manifest at `manifest` (files beside it) with
+    /// `config`, the default composition, and `select_starts` random starts per selection.
+    ///
+    /// # Errors
+    /// A manifest that does not load.
+    pub fn from_manifest(
+        manifest: &Path,
+        config: TrainConfig,
+        select_starts: usize,
+    ) -> Result<Plan> {
+        let m = crate::suite::Manifest::load(manifest)?;
+        let dir = manifest.parent().unwrap_or(Path::new("."));
+        Ok(Plan {
+            worlds: m
+                .world
+                .iter()
+                .map(|e| (e.name.clone(), dir.join(format!("{}.toml", e.name))))
+                .collect(),
+            config,
+            compose: ComposeOptions::default(),
+            select_starts,
+        })
+    }
+}
+
+/// The paper's four policies' names in the tables.
+const PAPER_NAMES: [&str; 4] = ["paper-1", "paper-2", "paper-3", "paper-4"];
+
+/// The generalist experiment: trains a specialist in each of the plan's worlds (each keeping
+/// its best checkpoint by tests in its own world) and the paper's four policies side by side,
+/// composes the specialists, and tests on the benchmark the composite (alone and behind the
+/// default scan shield), the paper's composite and policies, the specialists, their run-time
+/// switching and mixture, and the domain-randomised baseline, which trains on its own thread
+/// on the specialists' total step budget meanwhile (it is tested last and reported second).
+/// Writes the policies, `heldout.md`, `heldout.csv` and the worst cases' pictures where the
+/// layout says; returns the Markdown. The results do not depend on the thread count.
+///
+/// # Errors
+/// The first failure of any run or test; the baseline then stops.
+pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
+    let (plan, layout) = (&options.plan, &options.layout);
+    let mut jobs = specialist_jobs(plan, layout);
+    let k = jobs.len();
+    let mut selections = HashMap::new();
+    for (job, (_, world)) in jobs.iter().zip(&plan.worlds) {
+        if let Some(s) = plan.specialist_selection(world)? {
+            selections.insert(job.dir.dir().to_path_buf(), s);
+        }
+    }
+    jobs.extend(crate::train::paper_jobs(
+        &options.paper_worlds,
+        |_| Ok(TrainConfig::default()),
+        &layout.paper(),
+    )?);
+    let budget = plan.config.max_steps.saturating_mul(k as u64);
+    // Set when the rest fails, so that the baseline stops instead of training on.
+    let cancel = AtomicBool::new(false);
+    std::thread::scope(|scope| -> Result<String> {
+        let baseline = options.baseline.then(|| {
+            scope.spawn(|| {
+                let mut obs = Cancellable {
+                    inner: reporter.start("randomized", 0, budget),
+                    cancel: &cancel,
+                };
+                train_randomized(plan, budget, layout, &mut obs)
+            })
+        });
+        let rest = || -> Result<String> {
+            let outs = crate::train::train_jobs(jobs, &selections, reporter)?;
+            let mut specialists = Vec::new();
+            for (o, selected) in &outs[..k] {
+                let from = match selected {
+                    Some(s) => {
+                        reporter.note(&format!(
+                            "{}: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                            o.job.name,
+                            s.step,
+                            s.score.driven,
+                            s.score.tests,
+                            s.score.mean,
+                            s.model.model_order()
+                        ));
+                        o.job.dir.best()
+                    }
+                    None => o.job.dir.policy(),
+                };
+                let p = PolicyFile::load(&from)?;
+                let path = layout.specialist(&o.job.name);
+                crate::crossval::create_parent(&path)?;
+                p.save(&path)?;
+                specialists.push(p);
+            }
+            let paper_files: Vec<PolicyFile> = outs[k..]
+                .iter()
+                .map(|(o, _)| PolicyFile::load(&o.job.dir.policy()))
+                .collect::<knaf::Result<_>>()?;
+            let (composite, secs) = compose_specialists(plan, &specialists, layout)?;
+            reporter.note(&format!(
+                "composed {k} specialists ({} atoms) into {} atoms in {secs:.2} s",
+                specialists
+                    .iter()
+                    .map(|p| p.model.model_order())
+                    .sum::<usize>(),
+                composite.model_order()
+            ));
+            let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
+            let paper_composite = compose::compose(&paper_models, &ComposeOptions::default())?;
+            let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
+            let runtime = crate::heldout::runtime_controllers(
+                &[MethodName::Switching, MethodName::Mixture],
+                &spec_models,
+            )?;
+            let spec_names: Vec<String> = plan
+                .worlds
+                .iter()
+                .map(|(n, _)| format!("specialist-{n}"))
+                .collect();
+            let spec_sim = crate::policies::set_sim(&specialists, &spec_names)?;
+            let paper_labels = PAPER_NAMES.map(String::from);
+            let paper_sim = crate::policies::set_sim(&paper_files, &paper_labels)?;
+            let shield = crate::heldout::default_shield(spec_sim)?;
+            let mut entries = vec![
+                Entry {
+                    name: "composite",
+                    controller: &composite,
+                    sim: spec_sim,
+                    shield: None,
+                },
+                // The composite behind a scan shield. (The shield alone and the baseline
+                // behind it: `cargo xtask heldout --shield`, which takes as long again.)
+                Entry {
+                    name: "composite+shield",
+                    controller: &composite,
+                    sim: spec_sim,
+                    shield: Some(&shield),
+                },
+                Entry {
+                    name: "paper-1/2/3/4",
+                    controller: &paper_composite,
+                    sim: paper_sim,
+                    shield: None,
+                },
+            ];
+            for (name, m) in PAPER_NAMES.iter().zip(&paper_models) {
+                entries.push(Entry {
+                    name,
+                    controller: *m as &(dyn Controller + Sync),
+                    sim: paper_sim,
+                    shield: None,
+                });
+            }
+            for (name, m) in spec_names.iter().zip(&spec_models) {
+                entries.push(Entry {
+                    name,
+                    controller: *m as &(dyn Controller + Sync),
+                    sim: spec_sim,
+                    shield: None,
+                });
+            }
+            for (name, c) in &runtime {
+                entries.push(Entry {
+                    name,
+                    controller: c.as_ref(),
+                    sim: spec_sim,
+                    shield: None,
+                });
+            }
+            let bench = &options.benchmark;
+            let mut outcome = bench.run(&entries)?;
+            if let Some(handle) = baseline {
+                let (dr, selected) = handle.join().map_err(|_| Error::Invalid {
+                    what: "baseline",
+                    message: "the domain-randomised baseline's training panicked".into(),
+                })??;
+                reporter.note(&format!(
+                    "domain randomisation: {} steps, model order {}",
+                    dr.steps, dr.model_order
+                ));
+                if let Some(s) = selected {
+                    reporter.note(&format!(
+                        "domain randomisation: best checkpoint at step {} ({} of {} selection tests driven, mean {:.0}, order {})",
+                        s.step,
+                        s.score.driven,
+                        s.score.tests,
+                        s.score.mean,
+                        s.model.model_order()
+                    ));
+                }
+                let randomized = PolicyFile::load(&layout.randomized())?;
+                let entry = Entry {
+                    name: "randomized",
+                    controller: &randomized.model,
+                    sim: spec_sim,
+                    shield: None,
+                };
+                outcome.insert(1, bench.run(&[entry])?)?;
+            }
+            let (md, csv) = layout.heldout();
+            outcome.write(&md, &csv, &layout.pictures())
+        };
+        // The baseline is the longest job: while it trains on its thread, everything else
+        // shares the other cores, so that it keeps one to itself (results do not depend on the
+        // thread count).
+        let result = if options.baseline {
+            let others = std::thread::available_parallelism()
+                .map_or(1, |n| n.get().saturating_sub(1).max(1));
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(others)
+                .build()
+                .map_err(|e| Error::Invalid {
+                    what: "threads",
+                    message: format!("starting the worker threads: {e}"),
+                })?
+                .install(rest)
+        } else {
+            rest()
+        };
+        if result.is_err() {
+            cancel.store(true, Ordering::Relaxed);
+        }
+        result
+    })
+}
+
+/// Forwards to `inner` and stops the run once `cancel` is set.
+struct Cancellable<'a, O> {
+    inner: O,
+    cancel: &'a AtomicBool,
+}
+
+impl<O: Observer> Observer for Cancellable<'_, O> {
+    fn progress(&mut self, p: &knaf::Progress) -> bool {
+        self.inner.progress(p) && !self.cancel.load(Ordering::Relaxed)
+    }
+    fn episode(&mut self, e: &knaf::EpisodeRecord) {
+        self.inner.episode(e);
+    }
+    fn test(&mut self, t: &knaf::TestRecord) {
+        self.inner.test(t);
+    }
+    fn checkpoint(&mut self, c: &knaf::Checkpoint) -> knaf::Result<()> {
+        self.inner.checkpoint(c)
+    }
 }

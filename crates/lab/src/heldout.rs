@@ -36,6 +36,63 @@ pub struct SuiteWorld {
     pub starts: Vec<Pose>,
 }
 
+impl SuiteWorld {
+    /// Whether the world is one of the paper's, the benchmark's control (family `paper`),
+    /// rather than a held-out world.
+    pub fn is_control(&self) -> bool {
+        self.family == "paper"
+    }
+}
+
+/// Start poses per world besides the spawn.
+pub const RANDOM_STARTS: usize = 4;
+
+/// The held-out benchmark: the worlds with their start poses, the conditions and the protocol
+/// every controller is tested with.
+#[derive(Debug, Clone)]
+pub struct Benchmark {
+    /// The worlds: the suite's, then the control's.
+    pub worlds: Vec<SuiteWorld>,
+    /// The conditions ([`CONDITIONS`]).
+    pub conditions: Vec<Condition>,
+    /// The protocol of every test.
+    pub protocol: Protocol,
+}
+
+impl Benchmark {
+    /// The suite of the manifest at `suite` (its worlds lie beside it), each world from its
+    /// spawn and [`RANDOM_STARTS`] poses of its viability kernel; with `control` (the paper's
+    /// worlds directory), the paper's four worlds after them as the control, their starts
+    /// drawn with the suite's start seed. Under [`CONDITIONS`] with the paper's protocol.
+    ///
+    /// # Errors
+    /// A manifest or world that does not load, or a world without enough viable starts.
+    pub fn load(suite: &Path, control: Option<&Path>) -> Result<Self> {
+        let manifest = crate::suite::Manifest::load(suite)?;
+        let mut worlds = crate::suite::load(suite, RANDOM_STARTS)?;
+        if let Some(dir) = control {
+            worlds.extend(crate::suite::paper_worlds(
+                dir,
+                RANDOM_STARTS,
+                manifest.start_seed,
+            )?);
+        }
+        Ok(Benchmark {
+            worlds,
+            conditions: CONDITIONS.to_vec(),
+            protocol: Protocol::default(),
+        })
+    }
+
+    /// Tests every entry on every world from every start under every condition ([`run`]).
+    ///
+    /// # Errors
+    /// As [`run`].
+    pub fn run(&self, entries: &[Entry<'_>]) -> Result<Outcome> {
+        run(&self.worlds, entries, &self.conditions, self.protocol)
+    }
+}
+
 /// A test condition: the simulator's settings plus optional turn-rate actuation noise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Condition {
@@ -325,6 +382,33 @@ pub fn default_shield(sim: &SimSettings) -> Result<Shield> {
     )?)
 }
 
+/// The run-time controllers over `models` named `names` (switching or mixture, with their
+/// default settings), by name.
+///
+/// # Errors
+/// [`Error::Invalid`] for a method that merges instead, or what building one returns.
+pub fn runtime_controllers<'a>(
+    names: &[crate::policies::MethodName],
+    models: &[&'a knaf::Knaf],
+) -> Result<Vec<(String, Box<dyn Controller + Send + Sync + 'a>)>> {
+    names
+        .iter()
+        .map(|&method| {
+            let spec = crate::policies::CombineSpec {
+                method,
+                ..Default::default()
+            };
+            match spec.combine().runtime(models)? {
+                Some(c) => Ok((method.name().to_string(), c)),
+                None => Err(Error::Invalid {
+                    what: "runtime",
+                    message: format!("{method} merges policies; switching or mixture run them"),
+                }),
+            }
+        })
+        .collect()
+}
+
 /// A controller that always commands the same action: with a [`Shield`], the shield alone.
 #[derive(Debug, Clone)]
 pub struct Constant {
@@ -344,6 +428,11 @@ impl Controller for Constant {
     fn act(&self, _s: &[f64], out: &mut [f64]) {
         out.copy_from_slice(&self.action);
     }
+}
+
+/// The file name of the picture of `name`'s worst case.
+fn worst_picture_name(name: &str) -> String {
+    format!("worst-{}.svg", name.replace(['/', '\\'], "-"))
 }
 
 /// `world`'s file with its spawn moved to `start`, as a world.
@@ -498,6 +587,19 @@ pub struct Outcome {
     pub cells: Vec<Cell>,
     /// The protocol of every test.
     pub protocol: Protocol,
+    /// Each controller's worst test of the first condition over the held-out worlds (not the
+    /// control), with its trajectory: the cell of [`Outcome::summary`]'s worst.
+    pub worst: Vec<Option<Worst>>,
+}
+
+/// A controller's worst held-out test, kept whole so that it can be drawn without testing
+/// again.
+#[derive(Debug, Clone)]
+pub struct Worst {
+    /// The cell.
+    pub cell: Cell,
+    /// The test, with its trajectory.
+    pub result: TestResult,
 }
 
 impl Outcome {
@@ -543,7 +645,74 @@ impl Outcome {
         self.cells
             .sort_by_key(|c| (c.controller, c.condition, c.world, c.start));
         self.names.splice(at..at, other.names);
+        let worst = other.worst.into_iter().map(|w| {
+            w.map(|mut w| {
+                w.cell.controller += at;
+                w
+            })
+        });
+        for w in self.worst.iter_mut().flatten() {
+            if w.cell.controller >= at {
+                w.cell.controller += k;
+            }
+        }
+        self.worst.splice(at..at, worst);
         Ok(())
+    }
+
+    /// Each controller's worst held-out case (clean) as an SVG picture of its test drive, with
+    /// the picture's file name (`worst-NAME.svg`).
+    ///
+    /// # Errors
+    /// A world that no longer loads.
+    pub fn worst_pictures(&self) -> Result<Vec<(String, String)>> {
+        let mut out = Vec::new();
+        for (name, w) in self.names.iter().zip(&self.worst) {
+            let Some(w) = w else { continue };
+            let world = &self.worlds[w.cell.world];
+            let start = world.starts[w.cell.start];
+            let title = format!(
+                "{name}: worst held-out case, {} from start {}: reward {:.0}, {} crashes",
+                world.name, w.cell.start, w.result.reward, w.result.crashes
+            );
+            let svg =
+                crate::report::test_drive_svg(&world_from(&world.path, start)?, &w.result, &title);
+            out.push((worst_picture_name(name), svg));
+        }
+        Ok(out)
+    }
+
+    /// Writes the tables (`md`, `csv`) and the worst cases' pictures into `pictures`,
+    /// removing the worst-case pictures of controllers an earlier run into that directory
+    /// tested and this one did not (they would be mistaken for this run's); returns the
+    /// Markdown.
+    ///
+    /// # Errors
+    /// A file that could not be written or removed.
+    pub fn write(&self, md: &Path, csv: &Path, pictures: &Path) -> Result<String> {
+        let (md_text, csv_text) = crate::report::heldout(self);
+        let pics = self.worst_pictures()?;
+        crate::crossval::create_parent(&pictures.join("x"))?;
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| Error::Io { path, source }
+        };
+        let ours: Vec<String> = self.names.iter().map(|n| worst_picture_name(n)).collect();
+        for old in std::fs::read_dir(pictures).map_err(io(pictures))? {
+            let old = old.map_err(io(pictures))?.file_name();
+            let old = old.to_string_lossy();
+            if old.starts_with("worst-") && old.ends_with(".svg") && !ours.iter().any(|o| *o == old)
+            {
+                let path = pictures.join(&*old);
+                std::fs::remove_file(&path).map_err(io(&path))?;
+            }
+        }
+        sim2d::write_atomic(csv, csv_text.as_bytes())?;
+        sim2d::write_atomic(md, md_text.as_bytes())?;
+        for (file, svg) in pics {
+            sim2d::write_atomic(pictures.join(file), svg.as_bytes())?;
+        }
+        Ok(md_text)
     }
 
     /// The figures of `controller` under `condition`, over the worlds for which `keep` is true.
@@ -594,9 +763,17 @@ pub fn run(
             }
         }
     }
+    // Each controller's worst held-out test of the first condition so far: the job's index
+    // (the order of the cells, so that ties go to the first, as `Outcome::summary` has them)
+    // and the test. Only these trajectories are kept.
+    let worst: Vec<std::sync::Mutex<Option<(usize, Worst)>>> = entries
+        .iter()
+        .map(|_| std::sync::Mutex::new(None))
+        .collect();
     let cells = jobs
         .par_iter()
-        .map(|&(controller, condition, world, start)| {
+        .enumerate()
+        .map(|(index, &(controller, condition, world, start))| {
             let w = &worlds[world];
             let e = &entries[controller];
             let (r, overridden) = test_shielded_from(
@@ -608,7 +785,7 @@ pub fn run(
                 protocol,
                 e.shield,
             )?;
-            Ok(Cell {
+            let cell = Cell {
                 controller,
                 condition,
                 world,
@@ -616,7 +793,22 @@ pub fn run(
                 reward: r.reward,
                 crashes: r.crashes,
                 overridden,
-            })
+            };
+            if condition == 0 && !w.is_control() {
+                let mut slot = worst[controller]
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                let better = slot.as_ref().is_none_or(|(i, old)| {
+                    cell.reward
+                        .total_cmp(&old.cell.reward)
+                        .then(index.cmp(i))
+                        .is_lt()
+                });
+                if better {
+                    *slot = Some((index, Worst { cell, result: r }));
+                }
+            }
+            Ok(cell)
         })
         .collect::<Result<Vec<Cell>>>()?;
     Ok(Outcome {
@@ -625,5 +817,13 @@ pub fn run(
         worlds: worlds.to_vec(),
         cells,
         protocol,
+        worst: worst
+            .into_iter()
+            .map(|m| {
+                m.into_inner()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .map(|(_, w)| w)
+            })
+            .collect(),
     })
 }

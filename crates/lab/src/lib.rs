@@ -19,7 +19,9 @@
 
 pub mod atoms;
 pub mod crossval;
+pub mod domain;
 mod error;
+pub mod eval;
 pub mod figures;
 pub mod generalist;
 pub mod heldout;
@@ -28,6 +30,7 @@ pub mod multiworld;
 mod ownership;
 pub mod paper;
 pub mod plot;
+pub mod policies;
 pub mod report;
 pub mod select;
 pub mod suite;
@@ -35,10 +38,12 @@ pub mod train;
 
 pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};
 pub use error::{Error, Result};
+pub use eval::{Evaluation, eval};
 pub use layout::{RunDir, RunLayout};
 pub use ownership::{RUN_RECORD_VERSION, RunLock, RunRecord, config_differences, content_hash};
 pub use paper::Protocol;
+pub use policies::{CombineSpec, MethodName, ResolutionName, compose_files, compose_policies};
 pub use train::{
-    Prepared, Resume, RunOutput, RunSummary, Start, TrainJob, paper_jobs, prepare, train,
-    train_many,
+    Overrides, Prepared, Reporter, Resume, RunOutput, RunSummary, Start, TrainJob, paper_jobs,
+    prepare, train, train_jobs, train_many,
 };

@@ -10,6 +10,35 @@ use crate::crossval::{Table2, label};
 use crate::paper;
 use crate::train::RunSummary;
 
+/// 1000 as "1,000".
+pub fn thousands(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// A test drive (`knaf::evaluate`'s trajectory, crashes and resets) on its world, titled, as
+/// SVG.
+pub fn test_drive_svg(world: &sim2d::World, r: &knaf::TestResult, title: &str) -> String {
+    let poses: Vec<sim2d::Pose> = r
+        .trajectory
+        .iter()
+        .map(|&(x, y)| sim2d::Pose { x, y, yaw: 0.0 })
+        .collect();
+    sim2d::Picture::new(world)
+        .title(title)
+        .trajectory(&poses)
+        .crashes(&r.crash_indices)
+        .breaks(&r.breaks)
+        .to_svg()
+}
+
 /// `metrics.csv`: one row per episode; `rates` holds the steps per second of wall time of
 /// episodes timed by the caller (by the step at which each ended), blank for the others.
 pub fn metrics_csv(episodes: &[EpisodeRecord], rates: &HashMap<u64, f64>) -> String {
@@ -189,8 +218,8 @@ pub fn table2(t: &Table2) -> (String, String, Option<String>) {
 /// (clean). The CSV has one row per test.
 pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
     use crate::heldout::driven_threshold;
-    let held = |w: &crate::heldout::SuiteWorld| w.family != "paper";
-    let paper = |w: &crate::heldout::SuiteWorld| w.family == "paper";
+    let held = |w: &crate::heldout::SuiteWorld| !w.is_control();
+    let paper = |w: &crate::heldout::SuiteWorld| w.is_control();
     let n_held = out.worlds.iter().filter(|w| held(w)).count();
     let starts = out.worlds.first().map_or(0, |w| w.starts.len());
     let mut md = String::from("# Held-out benchmark\n\n");

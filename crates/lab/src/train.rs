@@ -1,6 +1,7 @@
 //! Training runs: one ([`train`]) or many side by side ([`train_many`]), each writing its policy
 //! and checkpoints into its [`RunDir`] and reporting to an observer.
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -15,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::layout::{RunDir, RunLayout};
 use crate::ownership::{RunLock, RunRecord, config_differences, content_hash};
 use crate::paper;
+use crate::select::{Selected, Selecting, Selection};
 
 /// How a run starts.
 // One value per run: its size does not matter, and an unboxed `Resume` reads better.
@@ -60,6 +62,77 @@ pub struct TrainJob {
     pub dir: RunDir,
     /// How it starts.
     pub start: Start,
+}
+
+/// What a caller changes of a run's config, and how the run starts: the flags `cargo xtask
+/// train` and Python's `train` share.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// The seed (overrides the config's).
+    pub seed: Option<u64>,
+    /// The step cap (overrides the config's; on resume, continues a run that reached its
+    /// old cap).
+    pub max_steps: Option<u64>,
+    /// Continue the run in the directory from its latest healthy checkpoint.
+    pub resume: bool,
+    /// With `resume`: continue with the world, config and seed given where they differ from
+    /// the run's (recorded in the policy's provenance).
+    pub allow_changes: bool,
+    /// Start from this model (a trained policy or a composite) instead of zero.
+    pub init: Option<Box<Knaf>>,
+}
+
+impl TrainJob {
+    /// The run of `world` into `dir` with `config` (`None`: [`TrainConfig::default`], which
+    /// `train-all` uses; on resume, the run's own) as `overrides` change it; the job's name is
+    /// the world file's stem.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if `overrides` asks for both `init` and `resume`, or `allow_changes`
+    /// without `resume`.
+    pub fn for_world(
+        world: impl Into<PathBuf>,
+        dir: RunDir,
+        config: Option<TrainConfig>,
+        overrides: Overrides,
+    ) -> Result<TrainJob> {
+        let world = world.into();
+        let invalid = |message: &str| Error::Invalid {
+            what: "overrides",
+            message: message.into(),
+        };
+        let mut c = config.clone().unwrap_or_default();
+        if let Some(s) = overrides.seed {
+            c.seed = s;
+        }
+        if let Some(m) = overrides.max_steps {
+            c.max_steps = m;
+        }
+        let start = match (overrides.init, overrides.resume) {
+            (Some(_), true) => return Err(invalid("init and resume exclude each other")),
+            (Some(m), false) => Start::Init(m),
+            (None, true) => Start::Resume(Resume {
+                max_steps: overrides.max_steps,
+                config,
+                seed: overrides.seed,
+                allow_changes: overrides.allow_changes,
+            }),
+            (None, false) if overrides.allow_changes => {
+                return Err(invalid("allow_changes needs resume"));
+            }
+            (None, false) => Start::Fresh,
+        };
+        let name = world
+            .file_stem()
+            .map_or("world".into(), |s| s.to_string_lossy().into_owned());
+        Ok(TrainJob {
+            world,
+            name,
+            config: c,
+            dir,
+            start,
+        })
+    }
 }
 
 /// What a finished run produced.
@@ -372,6 +445,89 @@ where
             Ok((out, o))
         })
         .collect()
+}
+
+/// How a caller follows runs trained side by side by [`train_jobs`]: an observer per run (a
+/// progress bar, say), what to do with each finished run (write its files), and news.
+pub trait Reporter: Sync {
+    /// The observer of one run.
+    type Run: Observer + Send;
+    /// The observer of the run labelled `label` (`world/seed`), at `step` of `total`.
+    fn start(&self, label: &str, step: u64, total: u64) -> Self::Run;
+    /// A run finished: its output, its observer, and the checkpoint it selected.
+    ///
+    /// # Errors
+    /// The caller's (a file it could not write, say): it ends [`train_jobs`].
+    fn finish(&self, out: &RunOutput, run: Self::Run, selected: Option<&Selected>) -> Result<()>;
+    /// A line of news (a stale temporary file removed, a checkpoint selected).
+    fn note(&self, line: &str);
+}
+
+/// Trains `jobs` side by side ([`train_many`]), each reporting to `reporter`; the run in each
+/// directory that `selections` names keeps its best checkpoint by that selection's tests (in
+/// the run's `best.knaf`), which comes back with it. Finished runs are handed to
+/// [`Reporter::finish`] in job order.
+///
+/// # Errors
+/// The first run that failed, or the first error of [`Reporter::finish`].
+pub fn train_jobs<R: Reporter>(
+    jobs: Vec<TrainJob>,
+    selections: &HashMap<PathBuf, Selection>,
+    reporter: &R,
+) -> Result<Vec<(RunOutput, Option<Selected>)>> {
+    let mut outs = Vec::new();
+    for r in train_many(jobs, |p| {
+        for f in p.lock().removed() {
+            reporter.note(&format!("removed a stale temporary file {}", f.display()));
+        }
+        let (job, t) = (p.job(), p.trainer());
+        let label = format!("{}/{}", job.name, t.config().seed);
+        Selecting::new(
+            reporter.start(&label, t.step(), t.config().max_steps),
+            selections.get(job.dir.dir()),
+            &job.dir.best(),
+            &job.world.display().to_string(),
+        )
+    }) {
+        let (out, obs) = r?;
+        let (obs, selected) = obs.into_parts();
+        reporter.finish(&out, obs, selected.as_ref())?;
+        outs.push((out, selected));
+    }
+    Ok(outs)
+}
+
+impl RunOutput {
+    /// Writes the run's metrics (`rates`: steps per second by episode end step, as the
+    /// caller timed them, so that the policy files stay deterministic), tests, curves and
+    /// final test drive into its directory.
+    ///
+    /// # Errors
+    /// A file that could not be written, or the world that could not be drawn.
+    pub fn write_files(&self, rates: &HashMap<u64, f64>) -> Result<()> {
+        let dir = &self.job.dir;
+        let write = |path: PathBuf, text: String| sim2d::write_atomic(path, text.as_bytes());
+        write(
+            dir.metrics(),
+            crate::report::metrics_csv(&self.episodes, rates),
+        )?;
+        write(dir.tests(), crate::report::tests_csv(&self.tests))?;
+        let curves = crate::plot::curves_svg(&self.job.name, &[(&self.episodes, &self.tests)]);
+        write(dir.curves(), curves)?;
+        let title = format!(
+            "{}: final {}-step test, reward {:.0}, {} crashes",
+            self.job.name,
+            crate::report::thousands(self.final_test.steps),
+            self.final_test.reward,
+            self.final_test.crashes
+        );
+        let world = sim2d::World::load(&self.job.world)?;
+        write(
+            dir.trajectory(),
+            crate::report::test_drive_svg(&world, &self.final_test, &title),
+        )?;
+        Ok(())
+    }
 }
 
 /// The paper's training: every world of [`paper::WORLDS`] for seeds `0..layout.seeds()`, each

@@ -164,6 +164,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
             steps: 1000,
             seed: 0,
         },
+        worst: vec![None, None],
     };
     let a = out.summary(0, 0, |_| true).unwrap();
     assert_eq!((a.driven, a.pairs), (2, 4));
@@ -173,7 +174,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
         (1, 1, -203.0)
     );
     assert_eq!(a.share(), 0.5);
-    let held_out = out.summary(0, 0, |w| w.family != "paper").unwrap();
+    let held_out = out.summary(0, 0, |w| !w.is_control()).unwrap();
     assert_eq!((held_out.driven, held_out.pairs), (2, 2));
     assert_eq!(out.summary(1, 0, |_| true).unwrap().driven, 4);
     assert!(out.summary(0, 1, |_| true).is_none());
@@ -225,6 +226,13 @@ fn outcomes_tested_apart_and_inserted_equal_one_run_over_all() {
     parts.insert(1, middle.clone()).unwrap();
     assert_eq!(parts.names, all.names);
     assert_eq!(parts.cells, all.cells);
+    let worst = |o: &Outcome| -> Vec<_> {
+        o.worst
+            .iter()
+            .map(|w| w.as_ref().map(|w| (w.cell, w.result.trajectory.clone())))
+            .collect()
+    };
+    assert_eq!(worst(&parts), worst(&all));
     // Driving straight crashes, circling does not: the inserted controller's cells moved too.
     assert!(
         parts.summary(1, 0, |_| true).unwrap().driven
@@ -352,5 +360,59 @@ fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
             .to_string();
         assert!(e.contains("range_noise"), "{e}");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The worst case an outcome keeps is its summary's worst cell, and its trajectory is that
+/// test's: drawing it needs no second test.
+#[test]
+fn the_worst_case_kept_is_the_summarys_with_its_own_trajectory() {
+    let dir = tmp("worst");
+    let worlds = suite(&dir);
+    let sim = SimSettings::default();
+    // Left circles drive; a slight right turn crashes from one start sooner than the other.
+    let (circle, drift) = (Constant(0.3), Constant(-0.05));
+    let p = Protocol::default();
+    let out = heldout::run(
+        &worlds,
+        &[entry("circle", &circle, &sim), entry("drift", &drift, &sim)],
+        &CONDITIONS,
+        p,
+    )
+    .unwrap();
+    assert_eq!(out.worst.len(), 2);
+    for (c, controller) in [&circle, &drift].into_iter().enumerate() {
+        let s = out.summary(c, 0, |w| !w.is_control()).unwrap();
+        let w = out.worst[c].as_ref().unwrap();
+        assert_eq!(w.cell, s.worst, "controller {c}");
+        let again = heldout::test_from(
+            controller,
+            &worlds[0].path,
+            worlds[0].starts[s.worst.start],
+            &sim,
+            &CONDITIONS[0],
+            p,
+        )
+        .unwrap();
+        assert_eq!(w.result.reward, again.reward);
+        assert_eq!(w.result.trajectory, again.trajectory);
+    }
+    let pictures = out.worst_pictures().unwrap();
+    let names: Vec<&str> = pictures.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["worst-circle.svg", "worst-drift.svg"]);
+    assert!(pictures[1].1.contains("drift: worst held-out case"));
+    // Control worlds keep no worst case.
+    let control = vec![SuiteWorld {
+        family: "paper".into(),
+        ..worlds[0].clone()
+    }];
+    let out = heldout::run(
+        &control,
+        &[entry("circle", &circle, &sim)],
+        &CONDITIONS[..1],
+        p,
+    )
+    .unwrap();
+    assert!(out.worst[0].is_none());
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -204,43 +204,17 @@ impl Policy {
             None => self.file.sim_settings().clone(),
         };
         let protocol = lab::Protocol { steps, seed };
+        let shield = shield_arg(shield)?;
         let model = &self.file.model;
+        let e = py
+            .detach(|| lab::eval(model, &world, &settings, protocol, shield.as_ref()))
+            .py()?;
         let d = PyDict::new(py);
-        match shield_arg(shield)? {
-            None => {
-                let r = py
-                    .detach(|| lab::crossval::test_in(model, &world, &settings, protocol))
-                    .py()?;
-                d.set_item("reward", r.reward)?;
-                d.set_item("crashes", r.crashes)?;
-                d.set_item("steps", r.steps)?;
-            }
-            Some(p) => {
-                let shield = crate::shield::build(&p, &settings.params(seed).py()?)?;
-                let condition = lab::heldout::Condition {
-                    name: "evaluate",
-                    range_noise: settings.range_noise,
-                    turn_noise: 0.0,
-                };
-                let (r, replaced) = py
-                    .detach(|| {
-                        let spawn = sim2d::World::load(&world)?.spawn();
-                        lab::heldout::test_shielded_from(
-                            model,
-                            &world,
-                            spawn,
-                            &settings,
-                            &condition,
-                            protocol,
-                            Some(&shield),
-                        )
-                    })
-                    .py()?;
-                d.set_item("reward", r.reward)?;
-                d.set_item("crashes", r.crashes)?;
-                d.set_item("steps", r.steps)?;
-                d.set_item("shield_replaced", replaced)?;
-            }
+        d.set_item("reward", e.result.reward)?;
+        d.set_item("crashes", e.result.crashes)?;
+        d.set_item("steps", e.result.steps)?;
+        if let Some(n) = e.shield_replaced {
+            d.set_item("shield_replaced", n)?;
         }
         Ok(d)
     }
@@ -318,13 +292,7 @@ pub fn train(
     init: Option<&Policy>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Policy> {
-    let mut config = train_config(config)?;
-    if let Some(s) = seed {
-        config.seed = s;
-    }
-    if let Some(m) = max_steps {
-        config.max_steps = m;
-    }
+    let config = train_config(config)?;
     let tmp;
     let dir: &Path = match &out {
         Some(d) => d,
@@ -333,19 +301,14 @@ pub fn train(
             tmp.path()
         }
     };
-    let name = world
-        .file_stem()
-        .map_or("world".into(), |s| s.to_string_lossy().into_owned());
-    let job = lab::TrainJob {
-        world,
-        name,
-        config,
-        dir: lab::RunDir::new(dir),
-        start: match init {
-            Some(p) => lab::Start::Init(Box::new(p.file.model.clone())),
-            None => lab::Start::Fresh,
-        },
+    let overrides = lab::Overrides {
+        seed,
+        max_steps,
+        init: init.map(|p| Box::new(p.file.model.clone())),
+        ..lab::Overrides::default()
     };
+    let job =
+        lab::TrainJob::for_world(world, lab::RunDir::new(dir), Some(config), overrides).py()?;
     let policy_path = job.dir.policy();
     let mut observer = PyObserver {
         callback: progress,
@@ -390,50 +353,29 @@ pub fn compose(
     ridge: Option<f64>,
     seed: u64,
 ) -> PyResult<Policy> {
-    use ::compose::{ComposeOptions, Method, Resolution};
     if policies.is_empty() {
         return Err(value_error("compose needs at least one policy"));
     }
-    let sequential = |refine| Method::Sequential {
-        resolution: Resolution::Dictionary,
+    let spec = lab::CombineSpec {
+        method: method.parse().py()?,
         seed,
-        refine,
+        ..lab::CombineSpec::default()
     };
-    let m = match method {
-        "blend" => Method::default(),
-        "sequential" => sequential(true),
-        "single-pass" => sequential(false),
-        "least-squares" => Method::LeastSquares,
-        other => {
-            return Err(value_error(format!(
-                "unknown compose method {other:?}; expected blend, sequential, single-pass or least-squares"
-            )));
-        }
-    };
-    let mut opts = ComposeOptions::default().method(m);
+    let mut opts = spec.merge().py()?;
     if let Some(e) = eps {
         opts = opts.eps(e);
     }
     if let Some(r) = ridge {
         opts = opts.ridge(r);
     }
-    let models: Vec<&knaf::Knaf> = policies.iter().map(|p| &p.file.model).collect();
-    let composite = py.detach(|| ::compose::compose(&models, &opts)).py()?;
-    let source = policies
-        .iter()
-        .map(|p| p.label.as_str())
-        .collect::<Vec<_>>()
-        .join(" + ");
-    let provenance = Provenance {
-        source: source.clone(),
-        ..lab::crossval::composite_provenance("", std::slice::from_ref(&policies[0].file), &opts)
-    };
+    let files: Vec<PolicyFile> = policies.iter().map(|p| p.file.clone()).collect();
+    let labels: Vec<String> = policies.iter().map(|p| p.label.clone()).collect();
+    let file = py
+        .detach(|| lab::compose_policies(&files, &labels, &opts))
+        .py()?;
     Ok(Policy {
-        file: PolicyFile {
-            model: composite,
-            provenance,
-        },
-        label: format!("composite of {source}"),
+        label: format!("composite of {}", labels.join(" + ")),
+        file,
         summary: None,
     })
 }

@@ -1,7 +1,8 @@
-//! The domains of numeric flags: one `clap` value parser per domain, so every flag states its
-//! domain once and a value outside it is reported as such (not replaced, and not mistaken for
-//! a flag: each numeric flag also sets `allow_hyphen_values`, so `--scale -80` reaches the
-//! parser and gets "must be > 0").
+//! The domains of numeric flags and fields given as text: one parser per domain (the CLI uses
+//! each as a `clap` value parser), so every flag states its domain once and a value outside it
+//! is reported as such (not replaced, and not mistaken for a flag: each numeric flag of the CLI
+//! also sets `allow_hyphen_values`, so `--scale -80` reaches the parser and gets "must be >
+//! 0").
 
 /// A finite number > 0 (`--scale`).
 pub fn positive_f64(s: &str) -> Result<f64, String> {
