@@ -5,11 +5,11 @@ use parry2d::math::Vector;
 
 use crate::error::{Item, WorldProblem};
 
-fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 }
 
-fn signed_area(pts: &[[f64; 2]]) -> f64 {
+pub(crate) fn signed_area(pts: &[[f64; 2]]) -> f64 {
     let n = pts.len();
     0.5 * (0..n)
         .map(|i| {

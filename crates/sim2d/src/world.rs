@@ -728,7 +728,7 @@ fn positive(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldPr
 }
 
 /// The four corners (counter-clockwise) of a rectangle.
-fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<[f64; 2]> {
+pub(crate) fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<[f64; 2]> {
     let (s, c) = yaw.sin_cos();
     [(-hl, -ht), (hl, -ht), (hl, ht), (-hl, ht)]
         .iter()
