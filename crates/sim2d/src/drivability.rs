@@ -7,9 +7,9 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 
-use crate::env::RobotParams;
-use crate::error::{ParamProblem, Result};
+use crate::error::{ParamProblem, Result, positive};
 use crate::pose::{Pose, wrap_angle};
+use crate::robot::RobotParams;
 use crate::world::{DEFAULT_CRASH_DISTANCE, World};
 
 /// The lattice of [`Drivability::check`]: the robot, the crash distance and the resolution.
@@ -51,15 +51,6 @@ impl Default for LatticeParams {
 
 impl LatticeParams {
     fn validate(&self) -> Result<(), ParamProblem> {
-        let positive = |name, value: f64| {
-            if !value.is_finite() {
-                Err(ParamProblem::NonFinite { name, value })
-            } else if value <= 0.0 {
-                Err(ParamProblem::NonPositive { name, value })
-            } else {
-                Ok(())
-            }
-        };
         positive("robot.speed", self.robot.speed)?;
         positive("robot.max_turn_rate", self.robot.max_turn_rate)?;
         positive("robot.dt", self.robot.dt)?;
@@ -81,6 +72,15 @@ impl LatticeParams {
         range("steps", self.steps as f64, 1.0, 100.0)?;
         range("extra_margin", self.extra_margin, 0.0, 1.0)?;
         Ok(())
+    }
+
+    /// The lattice's turn rate for `fraction` (one of `RATES`) of the turn limit, rounded
+    /// toward zero to a whole number `dk` of yaw bins per transition: `(dk, rate)`.
+    fn lattice_rate(&self, fraction: f64) -> (i32, f64) {
+        let duration = self.steps as f64 * self.robot.dt;
+        let bin = TAU / self.yaw_bins as f64;
+        let dk = (fraction * self.robot.max_turn_rate * duration / bin).trunc();
+        (dk as i32, dk * bin / duration)
     }
 
     /// The clearance margin added to the crash distance on every lattice arc, metres:
@@ -211,12 +211,11 @@ impl Drivability {
             .map(|k| {
                 let yaw = wrap_angle(k as f64 * bin);
                 RATES.map(|r| {
-                    let dk = (r * robot.max_turn_rate * duration / bin).trunc() as i32;
-                    let w = f64::from(dk) * bin / duration;
+                    let (dk, w) = params.lattice_rate(r);
                     let mut p = Pose::new(0.0, 0.0, yaw);
                     let mut points = vec![(0, 0)];
                     for _ in 0..params.steps {
-                        p = p.advance(robot.speed, w, robot.dt);
+                        p = robot.step(p, w);
                         points.push(((p.x / hf).round() as i32, (p.y / hf).round() as i32));
                     }
                     points.dedup();
@@ -399,16 +398,11 @@ impl Drivability {
         if s & ALIVE == 0 {
             return Vec::new();
         }
-        let bin = TAU / self.params.yaw_bins as f64;
-        let duration = self.params.steps as f64 * self.params.robot.dt;
         RATES
             .iter()
             .enumerate()
             .filter(|&(a, _)| s & (1 << a) != 0)
-            .map(|(_, r)| {
-                let dk = (r * self.params.robot.max_turn_rate * duration / bin).trunc();
-                dk * bin / duration
-            })
+            .map(|(_, &r)| self.params.lattice_rate(r).1)
             .collect()
     }
 

@@ -8,35 +8,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, ParamProblem, Result, WorldProblem};
+use crate::error::{Error, ParamProblem, Result, WorldProblem, finite, positive};
 use crate::lidar::{Lidar, LidarParams, SensorProfile};
 use crate::pose::Pose;
+use crate::robot::RobotParams;
 use crate::world::{SPAWN_REGION_TRIES, World};
-
-/// The robot: a unicycle with constant forward speed.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RobotParams {
-    /// Forward speed, m/s (default 0.15).
-    pub speed: f64,
-    /// Turn-rate actions are clipped to `[-max_turn_rate, max_turn_rate]`, rad/s (default 0.3).
-    pub max_turn_rate: f64,
-    /// Simulated seconds per step (default 0.1: one 10 Hz scan).
-    pub dt: f64,
-    /// Body radius, metres (default 0.178, the Kobuki base); used for drawing. The crash test
-    /// uses [`CrashRule`]'s distance.
-    pub radius: f64,
-}
-
-impl Default for RobotParams {
-    fn default() -> Self {
-        Self {
-            speed: 0.15,
-            max_turn_rate: 0.3,
-            dt: 0.1,
-            radius: 0.178,
-        }
-    }
-}
 
 /// When a step counts as a crash.
 ///
@@ -248,31 +224,34 @@ impl Default for EnvParamsBuilder {
     }
 }
 
+/// One builder setter per [`RobotParams`] field, each setting that field alone.
+macro_rules! robot_setters {
+    ($( #[doc = $doc:literal] $field:ident, )*) => {
+        $(
+            #[doc = $doc]
+            pub fn $field(mut self, value: f64) -> Self {
+                self.robot.$field = value;
+                self
+            }
+        )*
+    };
+}
+
 impl EnvParamsBuilder {
     /// All robot parameters at once.
     pub fn robot(mut self, robot: RobotParams) -> Self {
         self.robot = robot;
         self
     }
-    /// Forward speed, m/s.
-    pub fn speed(mut self, v: f64) -> Self {
-        self.robot.speed = v;
-        self
-    }
-    /// Turn-rate clip, rad/s.
-    pub fn max_turn_rate(mut self, w: f64) -> Self {
-        self.robot.max_turn_rate = w;
-        self
-    }
-    /// Seconds per step.
-    pub fn dt(mut self, dt: f64) -> Self {
-        self.robot.dt = dt;
-        self
-    }
-    /// Body radius, metres.
-    pub fn radius(mut self, r: f64) -> Self {
-        self.robot.radius = r;
-        self
+    robot_setters! {
+        /// Forward speed, m/s.
+        speed,
+        /// Turn-rate clip, rad/s.
+        max_turn_rate,
+        /// Seconds per step.
+        dt,
+        /// Body radius, metres.
+        radius,
     }
     /// Use a sensor profile (replaces any lidar settings made so far).
     pub fn profile(mut self, profile: SensorProfile) -> Self {
@@ -327,33 +306,7 @@ impl EnvParamsBuilder {
     /// # Errors
     /// [`Error::InvalidParam`] naming the first bad parameter.
     pub fn build(self) -> Result<EnvParams> {
-        let positive = |name: &'static str, value: f64| -> Result<(), ParamProblem> {
-            if !value.is_finite() {
-                Err(ParamProblem::NonFinite { name, value })
-            } else if value <= 0.0 {
-                Err(ParamProblem::NonPositive { name, value })
-            } else {
-                Ok(())
-            }
-        };
-        let finite = |name: &'static str, value: f64| -> Result<(), ParamProblem> {
-            if value.is_finite() {
-                Ok(())
-            } else {
-                Err(ParamProblem::NonFinite { name, value })
-            }
-        };
-        finite("speed", self.robot.speed)?;
-        if self.robot.speed < 0.0 {
-            return Err(ParamProblem::Negative {
-                name: "speed",
-                value: self.robot.speed,
-            }
-            .into());
-        }
-        positive("max_turn_rate", self.robot.max_turn_rate)?;
-        positive("dt", self.robot.dt)?;
-        positive("radius", self.robot.radius)?;
+        self.robot.validate()?;
         positive("crash distance", self.crash.distance())?;
         finite("step reward", self.step_reward)?;
         finite("crash reward", self.crash_reward)?;
@@ -705,10 +658,9 @@ impl Env {
         );
         assert!(!action.is_nan(), "Env::step: action is NaN");
         let robot = &self.params.robot;
-        let w = action.clamp(-robot.max_turn_rate, robot.max_turn_rate);
-        self.pose = self.pose.advance(robot.speed, w, robot.dt);
+        self.pose = robot.step(self.pose, robot.clip(action));
         // The arc is at least as long as the displacement.
-        self.clearance_lb -= robot.speed * robot.dt;
+        self.clearance_lb -= robot.step_length();
         self.update_scan();
         self.observe_into(obs);
         self.steps += 1;

@@ -375,6 +375,35 @@ pub enum ParamProblem {
     },
 }
 
+/// `value` if it is finite, else [`ParamProblem::NonFinite`] naming `name`.
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ParamProblem::NonFinite { name, value })
+    }
+}
+
+/// `value` if it is finite and `> 0`: else [`ParamProblem::NonFinite`] or
+/// [`ParamProblem::NonPositive`] naming `name`. The one finite-positive check of the crate.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if finite(name, value)? > 0.0 {
+        Ok(value)
+    } else {
+        Err(ParamProblem::NonPositive { name, value })
+    }
+}
+
+/// `value` if it is finite and `>= 0`: else [`ParamProblem::NonFinite`] or
+/// [`ParamProblem::Negative`] naming `name`.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if finite(name, value)? >= 0.0 {
+        Ok(value)
+    } else {
+        Err(ParamProblem::Negative { name, value })
+    }
+}
+
 /// What went wrong generating a world ([`crate::generate`]).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]

@@ -118,14 +118,13 @@ mod generate;
 mod lidar;
 mod polygon;
 mod pose;
+mod robot;
 mod shield;
 mod svg;
 mod world;
 
 pub use drivability::{Drivability, LatticeParams, Report, ViableSampler};
-pub use env::{
-    Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, RobotParams, Step, StepOutcome,
-};
+pub use env::{Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, Step, StepOutcome};
 pub use error::{
     Error, GenProblem, Item, ObstacleId, ObstacleKind, ParamProblem, Result, WorldProblem,
 };
@@ -137,6 +136,7 @@ pub use generate::{
 };
 pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
 pub use pose::{Pose, sinc, wrap_angle};
+pub use robot::RobotParams;
 pub use shield::{
     MAX_CANDIDATES, RECOVERY_STEPS, RECOVERY_TIE, Shield, ShieldParams, ShieldState, Verdict,
 };

@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ParamProblem, Result};
+use crate::error::{ParamProblem, Result, finite, non_negative, positive};
 use crate::pose::Pose;
 use crate::world::World;
 
@@ -239,14 +239,6 @@ impl Default for Lidar {
     }
 }
 
-fn check_finite(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(ParamProblem::NonFinite { name, value })
-    }
-}
-
 impl Lidar {
     /// Validates `params`.
     ///
@@ -269,24 +261,12 @@ impl Lidar {
             return Err(ParamProblem::Empty { name: "ray_angles" });
         }
         for &a in &params.ray_angles {
-            check_finite("ray_angles", a)?;
+            finite("ray_angles", a)?;
         }
-        check_finite("max_range", params.max_range)?;
-        if params.max_range <= 0.0 {
-            return Err(ParamProblem::NonPositive {
-                name: "max_range",
-                value: params.max_range,
-            });
-        }
-        check_finite("noise_std", params.noise_std)?;
-        if params.noise_std < 0.0 {
-            return Err(ParamProblem::Negative {
-                name: "noise_std",
-                value: params.noise_std,
-            });
-        }
-        check_finite("inf_value", params.inf_value)?;
-        check_finite("nan_value", params.nan_value)?;
+        positive("max_range", params.max_range)?;
+        non_negative("noise_std", params.noise_std)?;
+        finite("inf_value", params.inf_value)?;
+        finite("nan_value", params.nan_value)?;
         if params.observation.is_empty() {
             return Err(ParamProblem::Empty {
                 name: "observation",

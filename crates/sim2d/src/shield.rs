@@ -46,10 +46,10 @@
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 
-use crate::env::RobotParams;
-use crate::error::{Error, ParamProblem, Result};
+use crate::error::{Error, ParamProblem, Result, non_negative, positive};
 use crate::lidar::{Lidar, LidarParams};
 use crate::pose::Pose;
+use crate::robot::RobotParams;
 
 /// The filter's settings.
 #[derive(Clone, Debug, PartialEq)]
@@ -239,30 +239,10 @@ impl Shield {
                 max: MAX_HORIZON as f64,
             });
         }
-        for (name, value) in [
-            ("shield cell", params.cell),
-            ("shield max_range", params.max_range),
-            ("crash distance", crash_distance),
-        ] {
-            if !value.is_finite() {
-                return bad(ParamProblem::NonFinite { name, value });
-            }
-            if value <= 0.0 {
-                return bad(ParamProblem::NonPositive { name, value });
-            }
-        }
-        if !params.margin.is_finite() {
-            return bad(ParamProblem::NonFinite {
-                name: "shield margin",
-                value: params.margin,
-            });
-        }
-        if params.margin < 0.0 {
-            return bad(ParamProblem::Negative {
-                name: "shield margin",
-                value: params.margin,
-            });
-        }
+        positive("shield cell", params.cell)?;
+        positive("shield max_range", params.max_range)?;
+        positive("crash distance", crash_distance)?;
+        non_negative("shield margin", params.margin)?;
         let w = robot.max_turn_rate;
         let n = params.candidates;
         let nl = LEVELS_PER_CANDIDATE * (n - 1) + 1;
@@ -348,13 +328,13 @@ impl Shield {
         let cell_of = |x: f64, y: f64| grid_cell(x, y, h, half).map_or(u32::MAX, |c| c as u32);
         let mut cells = Vec::with_capacity(nl * rates.len() * horizon);
         for &first in &levels {
-            let start = Pose::default().advance(robot.speed, first, robot.dt);
+            let start = robot.step(Pose::default(), first);
             for &(j, hold, then) in &rates {
                 let mut p = start;
                 cells.push(cell_of(p.x, p.y));
                 for k in 1..horizon {
                     let rate = if k <= hold { candidate(j) } else { then };
-                    p = p.advance(robot.speed, rate, robot.dt);
+                    p = robot.step(p, rate);
                     cells.push(cell_of(p.x, p.y));
                 }
             }
@@ -469,7 +449,7 @@ impl Shield {
             *seen = r(i + n - 1).min(r(i)).min(r(i + 1)) - self.crash_distance;
         }
         let w = self.robot.max_turn_rate;
-        let action = action.clamp(-w, w);
+        let action = self.robot.clip(action);
         let horizon = self.params.horizon;
         let nl = self.levels.len();
         let level = (((action + w) / (2.0 * w) * (nl - 1) as f64).round() as usize).min(nl - 1);
@@ -571,7 +551,7 @@ impl Shield {
             let mut p = Pose::default();
             let mut least = far * far;
             for _ in 0..RECOVERY_STEPS {
-                p = p.advance(speed, u, dt);
+                p = self.robot.step(p, u);
                 for &(x, y) in &state.near {
                     least = least.min((x - p.x).powi(2) + (y - p.y).powi(2));
                 }
@@ -614,7 +594,7 @@ impl Shield {
         let mut p = Pose::default();
         for k in 0..self.params.horizon {
             let u = plan.get(k).copied().unwrap_or(last);
-            p = p.advance(self.robot.speed, u, self.robot.dt);
+            p = self.robot.step(p, u);
             if self.cell(p.x, p.y).is_none_or(|c| state.grid[c] >= narrow) {
                 return k;
             }
