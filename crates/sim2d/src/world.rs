@@ -445,6 +445,37 @@ impl World {
         self.spawn
     }
 
+    /// This world with its spawn pose moved to `pose`: the world its file would give with
+    /// `pose` as its `[spawn]` table, validated as that table is ([`World::from_spec`]: finite
+    /// coordinates within [`MAX_COORDINATE`], a heading within [`MAX_ANGLE`], at least
+    /// [`DEFAULT_CRASH_DISTANCE`] from every obstacle; the spawn region is checked again with
+    /// it). The name, source, origin, obstacles and geometry are this world's.
+    ///
+    /// # Errors
+    /// [`Error::InvalidWorld`] naming this world's origin, with the same problem rebuilding
+    /// the file with that `[spawn]` would report ([`WorldProblem::NonFinite`],
+    /// [`WorldProblem::OutOfRange`], [`WorldProblem::SpawnTooClose`]).
+    pub fn with_spawn(&self, pose: Pose) -> Result<World> {
+        let invalid = |problem| Error::InvalidWorld {
+            path: self.origin.clone(),
+            problem,
+        };
+        let spawn = spawn_pose(PoseSpec {
+            x: pose.x,
+            y: pose.y,
+            yaw: pose.yaw,
+        })
+        .map_err(invalid)?;
+        let world = World {
+            spawn,
+            ..self.clone()
+        };
+        world
+            .check_clearance(DEFAULT_CRASH_DISTANCE)
+            .map_err(invalid)?;
+        Ok(world)
+    }
+
     /// The spawn region, if the file has one.
     #[must_use]
     pub fn spawn_region(&self) -> Option<&SpawnRegion> {
@@ -736,15 +767,18 @@ pub(crate) fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<
         .collect()
 }
 
+/// A `[spawn]` table's pose: finite coordinates within [`MAX_COORDINATE`], a finite heading
+/// within [`MAX_ANGLE`].
+fn spawn_pose(p: PoseSpec) -> Result<Pose, WorldProblem> {
+    Ok(Pose::new(
+        coordinate(&Item::Spawn, "x", p.x)?,
+        coordinate(&Item::Spawn, "y", p.y)?,
+        angle(&Item::Spawn, "yaw", p.yaw)?,
+    ))
+}
+
 fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
-    let spawn = match spec.spawn {
-        None => Pose::default(),
-        Some(p) => Pose::new(
-            coordinate(&Item::Spawn, "x", p.x)?,
-            coordinate(&Item::Spawn, "y", p.y)?,
-            angle(&Item::Spawn, "yaw", p.yaw)?,
-        ),
-    };
+    let spawn = spec.spawn.map_or(Ok(Pose::default()), spawn_pose)?;
     let spawn_region = spec.spawn_region.map(spawn_region).transpose()?;
 
     let mut obstacles = Vec::new();
