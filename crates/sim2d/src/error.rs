@@ -361,6 +361,20 @@ pub enum ParamProblem {
     /// The step limit is zero.
     #[error("max_steps must be >= 1 when set")]
     ZeroStepLimit,
+    /// A shield built for one robot or crash distance is used with another's environment.
+    #[error(
+        "the shield was built for {field} = {}, but the environment has {field} = {}",
+        num(.shield), num(.env)
+    )]
+    ShieldMismatch {
+        /// The setting that differs: `speed`, `max_turn_rate`, `dt`, `radius` or
+        /// `crash distance`.
+        field: &'static str,
+        /// The shield's value.
+        shield: f64,
+        /// The environment's value.
+        env: f64,
+    },
     /// Settings that would need more memory than allowed (a table or grid of `size` entries).
     #[error("{what} would have {size} entries, more than the {max} allowed; {hint}")]
     TooLarge {

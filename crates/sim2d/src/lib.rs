@@ -138,7 +138,8 @@ pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
 pub use pose::{Pose, sinc, wrap_angle};
 pub use robot::RobotParams;
 pub use shield::{
-    MAX_CANDIDATES, RECOVERY_STEPS, RECOVERY_TIE, Shield, ShieldParams, ShieldState, Verdict,
+    MAX_CANDIDATES, RECOVERY_STEPS, RECOVERY_TIE, Shield, ShieldParams, ShieldScan, ShieldState,
+    Verdict,
 };
 pub use svg::{Picture, contact_sheet};
 pub use world::{

@@ -46,55 +46,19 @@
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 
-use crate::error::{Error, ParamProblem, Result, non_negative, positive};
+use crate::env::EnvParams;
+use crate::error::{Error, ParamProblem, Result, positive};
 use crate::lidar::{Lidar, LidarParams};
 use crate::pose::Pose;
 use crate::robot::RobotParams;
 
-/// The filter's settings.
-#[derive(Clone, Debug, PartialEq)]
-#[non_exhaustive]
-pub struct ShieldParams {
-    /// Rays of the filter's own scan, spread evenly over the full circle (default 360: one a
-    /// degree, as a 2D lidar on a mobile base reports).
-    pub rays: usize,
-    /// Longest range of that scan, metres (default 20; the filter's lidar stops at the look-ahead
-    /// distance plus the margins when that is shorter, which decides the same).
-    pub max_range: f64,
-    /// Look-ahead, in steps: a command passes when some manoeuvre from the pose it leads to
-    /// stays clear this long (default 200: 20 s, nearly a whole circle at the default turn
-    /// limit, 21 s).
-    pub horizon: usize,
-    /// Added to the crash distance, metres (default 0.03).
-    pub margin: f64,
-    /// Turn rates the filter may command instead, spread evenly over the turn limit (default
-    /// 9, both limits and straight ahead among them; at most [`MAX_CANDIDATES`]).
-    pub candidates: usize,
-    /// Cell size of the obstacle grid, metres (default 0.03). New manoeuvres keep about 4.2
-    /// cells more than the crash distance plus margin from every hit (0.36 m in all by
-    /// default), the one under way about 1.4 cells more (0.27 m), so smaller cells are less
-    /// cautious.
-    pub cell: f64,
-    /// `false` (the default): a new manoeuvre must also stay where the scan sees free space,
-    /// the crash distance short of the nearest hit along each of its three nearest rays, so
-    /// that nothing hidden behind an obstacle can block it later. `true`: space no ray
-    /// reached counts as free.
-    pub unseen_is_free: bool,
-}
+mod params;
+mod scan;
+#[cfg(test)]
+mod tests;
 
-impl Default for ShieldParams {
-    fn default() -> Self {
-        Self {
-            rays: 360,
-            max_range: 20.0,
-            horizon: 200,
-            margin: 0.03,
-            candidates: 9,
-            cell: 0.03,
-            unseen_is_free: false,
-        }
-    }
-}
+pub use params::ShieldParams;
+pub use scan::ShieldScan;
 
 /// What the filter decided for one command.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -209,40 +173,10 @@ impl Shield {
     /// [`Error::InvalidParam`] naming the setting: no rays, no candidate, a horizon under 2
     /// steps, a non-positive or non-finite cell, range or crash distance, a negative margin.
     pub fn new(params: &ShieldParams, robot: &RobotParams, crash_distance: f64) -> Result<Self> {
-        let bad = |p: ParamProblem| Err(Error::InvalidParam(p));
-        if params.rays == 0 {
-            return bad(ParamProblem::Empty {
-                name: "shield rays",
-            });
-        }
-        if params.rays > usize::from(u16::MAX) {
-            return bad(ParamProblem::OutOfRange {
-                name: "shield rays",
-                value: params.rays as f64,
-                min: 1.0,
-                max: f64::from(u16::MAX),
-            });
-        }
-        if !(2..=MAX_CANDIDATES).contains(&params.candidates) {
-            return bad(ParamProblem::OutOfRange {
-                name: "shield candidates",
-                value: params.candidates as f64,
-                min: 2.0,
-                max: MAX_CANDIDATES as f64,
-            });
-        }
-        if !(2..=MAX_HORIZON).contains(&params.horizon) {
-            return bad(ParamProblem::OutOfRange {
-                name: "shield horizon",
-                value: params.horizon as f64,
-                min: 2.0,
-                max: MAX_HORIZON as f64,
-            });
-        }
-        positive("shield cell", params.cell)?;
-        positive("shield max_range", params.max_range)?;
+        params.validate()?;
+        robot.validate()?;
         positive("crash distance", crash_distance)?;
-        non_negative("shield margin", params.margin)?;
+        let bad = |p: ParamProblem| Err(Error::InvalidParam(p));
         let w = robot.max_turn_rate;
         let n = params.candidates;
         let nl = LEVELS_PER_CANDIDATE * (n - 1) + 1;
@@ -365,6 +299,42 @@ impl Shield {
             ray_dirs,
             cell_rays,
         })
+    }
+
+    /// A filter of `params` for the robot and crash distance of `env`: the shield
+    /// [`Shield::check_env`] accepts for `env`.
+    ///
+    /// # Errors
+    /// As [`Shield::new`].
+    pub fn for_env(params: &ShieldParams, env: &EnvParams) -> Result<Self> {
+        Self::new(params, env.robot(), env.crash().distance())
+    }
+
+    /// Checks that this filter was built for the robot and crash distance of `env` (a filter
+    /// for another robot would check manoeuvres that robot cannot drive).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParam`] with [`ParamProblem::ShieldMismatch`] naming the first
+    /// setting that differs (`speed`, `max_turn_rate`, `dt`, `radius` or `crash distance`)
+    /// and both values.
+    pub fn check_env(&self, env: &EnvParams) -> Result<()> {
+        let (mine, theirs) = (self.robot, env.robot());
+        for (field, shield, env) in [
+            ("speed", mine.speed, theirs.speed),
+            ("max_turn_rate", mine.max_turn_rate, theirs.max_turn_rate),
+            ("dt", mine.dt, theirs.dt),
+            ("radius", mine.radius, theirs.radius),
+            (
+                "crash distance",
+                self.crash_distance,
+                env.crash().distance(),
+            ),
+        ] {
+            if shield != env {
+                return Err(ParamProblem::ShieldMismatch { field, shield, env }.into());
+            }
+        }
+        Ok(())
     }
 
     /// The robot it was built for.
@@ -746,206 +716,5 @@ impl Shield {
             }
         }
         best
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::world::World;
-
-    fn shield() -> Shield {
-        Shield::new(&ShieldParams::default(), &RobotParams::default(), 0.2).unwrap()
-    }
-
-    fn boxed(spawn: (f64, f64, f64), extra: &str) -> World {
-        let mut text = format!(
-            "name = \"box\"\nspawn = {{ x = {}, y = {}, yaw = {} }}\n",
-            spawn.0, spawn.1, spawn.2
-        );
-        // Walls 0.2 m thick, their inner faces 2.9 m from the centre.
-        for (cx, cy, length, thickness) in [
-            (0.0, 3.0, 6.2, 0.2),
-            (0.0, -3.0, 6.2, 0.2),
-            (3.0, 0.0, 0.2, 6.2),
-            (-3.0, 0.0, 0.2, 6.2),
-        ] {
-            text += &format!(
-                "[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n"
-            );
-        }
-        text += extra;
-        World::from_toml_str(&text, "test").unwrap()
-    }
-
-    #[test]
-    fn open_space_passes_the_command() {
-        let s = shield();
-        let w = boxed((-2.0, 0.0, 0.0), "");
-        let scan = s.lidar().scan(&w, w.spawn());
-        let v = s.filter(&scan, 0.1, &mut s.state());
-        assert_eq!(
-            v,
-            Verdict {
-                action: 0.1,
-                overridden: false,
-                survival: 200
-            }
-        );
-    }
-
-    #[test]
-    fn a_wall_ahead_is_turned_away_from_in_time() {
-        let s = shield();
-        let robot = RobotParams::default();
-        // 1 m from the east wall's face, facing it: straight ahead crashes within 6 s.
-        let w = boxed((1.9, 0.0, 0.0), "");
-        let mut state = s.state();
-        let mut pose = w.spawn();
-        let mut first = None;
-        for k in 0..200 {
-            let scan = s.lidar().scan(&w, pose);
-            let v = s.filter(&scan, 0.0, &mut state);
-            if v.overridden && first.is_none() {
-                first = Some((k, v));
-            }
-            pose = pose.advance(robot.speed, v.action, robot.dt);
-            assert!(
-                !w.is_within(pose.x, pose.y, 0.2),
-                "crashed at step {k}: {pose:?}"
-            );
-        }
-        let (k, v) = first.expect("overridden");
-        // Not at once (a turn later still clears the wall), and to a turn that clears it for the
-        // whole horizon.
-        assert!(k > 5, "{k} {v:?}");
-        assert!(v.action.abs() > 0.05 && v.survival == 200, "{v:?}");
-    }
-
-    #[test]
-    fn straight_ahead_with_the_filter_never_crashes_in_a_furnished_box() {
-        let s = shield();
-        let w = boxed(
-            (-2.0, -2.0, 0.7),
-            "[[box]]\ncx = -0.05\ncy = -0.15\nlength = 0.9\nthickness = 0.9\n\
-             [[circle]]\ncx = 1.5\ncy = 1.6\nr = 0.3\n",
-        );
-        let robot = RobotParams::default();
-        let mut state = s.state();
-        let mut pose = w.spawn();
-        let mut overridden = 0;
-        for _ in 0..3000 {
-            let scan = s.lidar().scan(&w, pose);
-            let v = s.filter(&scan, 0.0, &mut state);
-            overridden += usize::from(v.overridden);
-            pose = pose.advance(robot.speed, v.action, robot.dt);
-            assert!(!w.is_within(pose.x, pose.y, 0.2), "crashed at {pose:?}");
-        }
-        assert!(overridden > 0);
-        // Without the filter the same command crashes.
-        let mut pose = w.spawn();
-        let crashed = (0..3000).any(|_| {
-            pose = pose.advance(robot.speed, 0.0, robot.dt);
-            w.is_within(pose.x, pose.y, 0.2)
-        });
-        assert!(crashed);
-    }
-
-    #[test]
-    fn inside_the_narrow_margin_a_turn_towards_the_wall_is_replaced() {
-        let s = shield();
-        // 0.25 m from the east wall's face and heading north along it: the next pose is
-        // inside every hit's narrow disc, so no manoeuvre clears the grid.
-        let w = boxed((2.65, 0.0, std::f64::consts::FRAC_PI_2), "");
-        let scan = s.lidar().scan(&w, w.spawn());
-        // Turning right, towards the wall, is replaced by the nearest turn rate that does not
-        // bring the robot nearer it: straight ahead.
-        let v = s.filter(&scan, -0.3, &mut s.state());
-        assert!(v.overridden && v.action == 0.0 && v.survival == 0, "{v:?}");
-        // A turn away already is kept.
-        let v = s.filter(&scan, 0.3, &mut s.state());
-        assert!(!v.overridden && v.action == 0.3, "{v:?}");
-    }
-
-    #[test]
-    fn bad_settings_are_named() {
-        let robot = RobotParams::default();
-        for (p, name) in [
-            (
-                ShieldParams {
-                    rays: 0,
-                    ..ShieldParams::default()
-                },
-                "shield rays",
-            ),
-            (
-                ShieldParams {
-                    horizon: 1,
-                    ..ShieldParams::default()
-                },
-                "shield horizon",
-            ),
-            (
-                ShieldParams {
-                    cell: 0.0,
-                    ..ShieldParams::default()
-                },
-                "shield cell",
-            ),
-            (
-                ShieldParams {
-                    margin: -0.1,
-                    ..ShieldParams::default()
-                },
-                "shield margin",
-            ),
-            // Settings whose tables would not fit in memory are refused before anything of
-            // their size is allocated.
-            (
-                ShieldParams {
-                    rays: 1_000_000_000,
-                    ..ShieldParams::default()
-                },
-                "shield rays",
-            ),
-            (
-                ShieldParams {
-                    horizon: 1_000_000,
-                    ..ShieldParams::default()
-                },
-                "shield horizon",
-            ),
-            (
-                ShieldParams {
-                    cell: 1e-300,
-                    ..ShieldParams::default()
-                },
-                "obstacle grid",
-            ),
-            (
-                ShieldParams {
-                    margin: 1e300,
-                    ..ShieldParams::default()
-                },
-                "obstacle grid",
-            ),
-            (
-                ShieldParams {
-                    horizon: 5000,
-                    candidates: 64,
-                    cell: 0.5,
-                    ..ShieldParams::default()
-                },
-                "manoeuvre table",
-            ),
-        ] {
-            let e = Shield::new(&p, &robot, 0.2).unwrap_err().to_string();
-            assert!(e.contains(name), "{e}");
-        }
-        // A huge crash distance too.
-        let e = Shield::new(&ShieldParams::default(), &robot, 1e300)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("obstacle grid"), "{e}");
     }
 }

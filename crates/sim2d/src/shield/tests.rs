@@ -1,0 +1,198 @@
+//! Unit tests of the filter's decisions in a walled box, and of its settings' errors.
+
+use super::*;
+use crate::world::World;
+
+fn shield() -> Shield {
+    Shield::new(&ShieldParams::default(), &RobotParams::default(), 0.2).unwrap()
+}
+
+fn boxed(spawn: (f64, f64, f64), extra: &str) -> World {
+    let mut text = format!(
+        "name = \"box\"\nspawn = {{ x = {}, y = {}, yaw = {} }}\n",
+        spawn.0, spawn.1, spawn.2
+    );
+    // Walls 0.2 m thick, their inner faces 2.9 m from the centre.
+    for (cx, cy, length, thickness) in [
+        (0.0, 3.0, 6.2, 0.2),
+        (0.0, -3.0, 6.2, 0.2),
+        (3.0, 0.0, 0.2, 6.2),
+        (-3.0, 0.0, 0.2, 6.2),
+    ] {
+        text +=
+            &format!("[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n");
+    }
+    text += extra;
+    World::from_toml_str(&text, "test").unwrap()
+}
+
+#[test]
+fn open_space_passes_the_command() {
+    let s = shield();
+    let w = boxed((-2.0, 0.0, 0.0), "");
+    let scan = s.lidar().scan(&w, w.spawn());
+    let v = s.filter(&scan, 0.1, &mut s.state());
+    assert_eq!(
+        v,
+        Verdict {
+            action: 0.1,
+            overridden: false,
+            survival: 200
+        }
+    );
+}
+
+#[test]
+fn a_wall_ahead_is_turned_away_from_in_time() {
+    let s = shield();
+    let robot = RobotParams::default();
+    // 1 m from the east wall's face, facing it: straight ahead crashes within 6 s.
+    let w = boxed((1.9, 0.0, 0.0), "");
+    let mut state = s.state();
+    let mut pose = w.spawn();
+    let mut first = None;
+    for k in 0..200 {
+        let scan = s.lidar().scan(&w, pose);
+        let v = s.filter(&scan, 0.0, &mut state);
+        if v.overridden && first.is_none() {
+            first = Some((k, v));
+        }
+        pose = pose.advance(robot.speed, v.action, robot.dt);
+        assert!(
+            !w.is_within(pose.x, pose.y, 0.2),
+            "crashed at step {k}: {pose:?}"
+        );
+    }
+    let (k, v) = first.expect("overridden");
+    // Not at once (a turn later still clears the wall), and to a turn that clears it for the
+    // whole horizon.
+    assert!(k > 5, "{k} {v:?}");
+    assert!(v.action.abs() > 0.05 && v.survival == 200, "{v:?}");
+}
+
+#[test]
+fn straight_ahead_with_the_filter_never_crashes_in_a_furnished_box() {
+    let s = shield();
+    let w = boxed(
+        (-2.0, -2.0, 0.7),
+        "[[box]]\ncx = -0.05\ncy = -0.15\nlength = 0.9\nthickness = 0.9\n\
+         [[circle]]\ncx = 1.5\ncy = 1.6\nr = 0.3\n",
+    );
+    let robot = RobotParams::default();
+    let mut state = s.state();
+    let mut pose = w.spawn();
+    let mut overridden = 0;
+    for _ in 0..3000 {
+        let scan = s.lidar().scan(&w, pose);
+        let v = s.filter(&scan, 0.0, &mut state);
+        overridden += usize::from(v.overridden);
+        pose = pose.advance(robot.speed, v.action, robot.dt);
+        assert!(!w.is_within(pose.x, pose.y, 0.2), "crashed at {pose:?}");
+    }
+    assert!(overridden > 0);
+    // Without the filter the same command crashes.
+    let mut pose = w.spawn();
+    let crashed = (0..3000).any(|_| {
+        pose = pose.advance(robot.speed, 0.0, robot.dt);
+        w.is_within(pose.x, pose.y, 0.2)
+    });
+    assert!(crashed);
+}
+
+#[test]
+fn inside_the_narrow_margin_a_turn_towards_the_wall_is_replaced() {
+    let s = shield();
+    // 0.25 m from the east wall's face and heading north along it: the next pose is
+    // inside every hit's narrow disc, so no manoeuvre clears the grid.
+    let w = boxed((2.65, 0.0, std::f64::consts::FRAC_PI_2), "");
+    let scan = s.lidar().scan(&w, w.spawn());
+    // Turning right, towards the wall, is replaced by the nearest turn rate that does not
+    // bring the robot nearer it: straight ahead.
+    let v = s.filter(&scan, -0.3, &mut s.state());
+    assert!(v.overridden && v.action == 0.0 && v.survival == 0, "{v:?}");
+    // A turn away already is kept.
+    let v = s.filter(&scan, 0.3, &mut s.state());
+    assert!(!v.overridden && v.action == 0.3, "{v:?}");
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let robot = RobotParams::default();
+    for (p, name) in [
+        (
+            ShieldParams {
+                rays: 0,
+                ..ShieldParams::default()
+            },
+            "shield rays",
+        ),
+        (
+            ShieldParams {
+                horizon: 1,
+                ..ShieldParams::default()
+            },
+            "shield horizon",
+        ),
+        (
+            ShieldParams {
+                cell: 0.0,
+                ..ShieldParams::default()
+            },
+            "shield cell",
+        ),
+        (
+            ShieldParams {
+                margin: -0.1,
+                ..ShieldParams::default()
+            },
+            "shield margin",
+        ),
+        // Settings whose tables would not fit in memory are refused before anything of
+        // their size is allocated.
+        (
+            ShieldParams {
+                rays: 1_000_000_000,
+                ..ShieldParams::default()
+            },
+            "shield rays",
+        ),
+        (
+            ShieldParams {
+                horizon: 1_000_000,
+                ..ShieldParams::default()
+            },
+            "shield horizon",
+        ),
+        (
+            ShieldParams {
+                cell: 1e-300,
+                ..ShieldParams::default()
+            },
+            "obstacle grid",
+        ),
+        (
+            ShieldParams {
+                margin: 1e300,
+                ..ShieldParams::default()
+            },
+            "obstacle grid",
+        ),
+        (
+            ShieldParams {
+                horizon: 5000,
+                candidates: 64,
+                cell: 0.5,
+                ..ShieldParams::default()
+            },
+            "manoeuvre table",
+        ),
+    ] {
+        let e = Shield::new(&p, &robot, 0.2).unwrap_err().to_string();
+        assert!(e.contains(name), "{e}");
+    }
+    // A huge crash distance too.
+    let e = Shield::new(&ShieldParams::default(), &robot, 1e300)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("obstacle grid"), "{e}");
+}
