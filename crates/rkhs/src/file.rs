@@ -207,6 +207,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+// The same steps as `sim2d::fsio::write_atomic` (the layering keeps the two crates apart). The
+// `atomic-write-file` crate (0.3.1) would serve both but leaves its temporary file behind when
+// the rename fails (its `commit` marks the file finished first), which `tests/files.rs` checks
+// this does not.
 fn write_atomic_io(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path
         .parent()

@@ -2,7 +2,10 @@
 //! flushed, renamed over the target, then the directory flushed.
 //!
 //! The same steps as `rkhs::file::write_atomic` (the layering keeps sim2d free of rkhs, so
-//! both call `tempfile` the same way).
+//! both call `tempfile` the same way). The `atomic-write-file` crate (0.3.1) would do for
+//! both but for one promise: its `commit` marks the file finished before the rename, so a
+//! rename that fails leaves the temporary file behind (`tests/fsio.rs` checks that ours
+//! does not).
 
 use std::io::Write;
 use std::path::Path;
