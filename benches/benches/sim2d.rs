@@ -1,6 +1,6 @@
 //! sim2d throughput: environment steps per second in the paper's Maze with 5 and 100 beams and
 //! the gym-gazebo profile, and a world of 10 walls against one of 1,000 (the BVH should make
-//! them cost about the same), plus the two primitive queries.
+//! them cost about the same), plus the two primitive queries and the shield's filter.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -10,7 +10,8 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use sim2d::{
-    BoxSpec, CircleSpec, Env, EnvParams, LidarParams, PoseSpec, SensorProfile, World, WorldSpec,
+    BoxSpec, CircleSpec, Env, EnvParams, LidarParams, PoseSpec, SensorProfile, Shield,
+    ShieldParams, World, WorldSpec,
 };
 
 /// Steps per timed iteration: one criterion "element" is one env step.
@@ -191,5 +192,52 @@ fn queries(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, env_steps, queries);
+/// `Shield::filter` of the default shield (360 rays, a 200-step horizon, 9 candidates) on the
+/// scans of a fixed drive through the paper's Maze: `SCANS` scans taken outside the timed loop
+/// along the shielded path of a controller that commands straight ahead except for a seeded
+/// wobble, so the timed loop sees passes, replacements and the manoeuvre under way as a run
+/// does. One element is one filter call.
+fn filter(c: &mut Criterion) {
+    const SCANS: usize = 500;
+    let world = world_file("maze");
+    let env = EnvParams::default();
+    let shield = Shield::for_env(&ShieldParams::default(), &env).expect("default shield");
+    let robot = *env.robot();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut state = shield.state();
+    let mut pose = world.spawn();
+    let mut inputs = Vec::with_capacity(SCANS);
+    for _ in 0..SCANS {
+        let scan = shield.lidar().scan(&world, pose);
+        let command = if rng.random_bool(0.2) {
+            rng.random_range(-0.3..0.3)
+        } else {
+            0.0
+        };
+        let v = shield.filter(&scan, command, &mut state);
+        inputs.push((scan, command));
+        pose = robot.step(pose, v.action);
+    }
+    let mut g = c.benchmark_group("shield");
+    g.throughput(Throughput::Elements(SCANS as u64));
+    let p = shield.params();
+    g.bench_function(
+        format!(
+            "filter/maze/rays={}/horizon={}/candidates={}",
+            p.rays, p.horizon, p.candidates
+        ),
+        |b| {
+            b.iter(|| {
+                state.reset();
+                inputs
+                    .iter()
+                    .map(|(scan, command)| shield.filter(scan, *command, &mut state).survival)
+                    .sum::<usize>()
+            })
+        },
+    );
+    g.finish();
+}
+
+criterion_group!(benches, env_steps, queries, filter);
 criterion_main!(benches);
