@@ -418,7 +418,7 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64, ParamP
     }
 }
 
-/// What went wrong generating a world ([`crate::generate`]).
+/// What went wrong generating a world ([`crate::generate()`]).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum GenProblem {

@@ -27,7 +27,7 @@
 //! - [`Lidar`] and [`LidarParams`]: ray layouts, interpolation, noise, observation.
 //! - [`Picture`]: SVG drawings of a world, a trajectory and the lidar rays;
 //!   [`contact_sheet`] puts many in one grid.
-//! - [`generate`] with a [`Family`] and its [`FamilyParams`]: procedural worlds, validated
+//! - [`generate()`] with a [`Family`] and its [`FamilyParams`]: procedural worlds, validated
 //!   closed and drivable before they are returned ([`Generated`]).
 //! - [`Drivability`]: the viability kernel of a world on a state lattice ([`LatticeParams`]),
 //!   its [`Report`], and start poses drawn from it.
@@ -107,21 +107,55 @@
 //!
 //! Everything is deterministic given the seeds (`rand_chacha`'s ChaCha8); [`Env`] is `Send`
 //! and `Sync`. The crate has no kernel code and never prints.
+//!
+//! Each concept has a public module ([`world`], [`env`](mod@env), [`lidar`], [`robot`], [`pose`],
+//! [`shield`], [`generate`](mod@generate), [`drivability`], [`svg`], [`error`], [`fsio`]);
+//! [`prelude`] re-exports the names most programs start from:
+//!
+//! ```
+//! use sim2d::prelude::*;
+//!
+//! let world = World::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../worlds/maze.toml"))?;
+//! let params = EnvParams::builder().profile(SensorProfile::Paper).build()?;
+//! let shield = Shield::for_env(&ShieldParams::default(), &params)?;
+//! let mut scan = ShieldScan::new(&shield, 0.0, 0)?;
+//! let mut env = Env::new(world, params)?;
+//! env.reset(Some(0));
+//! for _ in 0..100 {
+//!     let v = scan.filter(&shield, env.world(), env.pose(), 0.0);
+//!     assert!(!env.step(v.action).terminated);
+//! }
+//! Ok::<(), Error>(())
+//! ```
 
 #![warn(missing_docs)]
 
-mod drivability;
-mod env;
-mod error;
-mod fsio;
-mod generate;
-mod lidar;
+pub mod drivability;
+pub mod env;
+pub mod error;
+pub mod fsio;
+pub mod generate;
+pub mod lidar;
 mod polygon;
-mod pose;
-mod robot;
-mod shield;
-mod svg;
-mod world;
+pub mod pose;
+pub mod robot;
+pub mod shield;
+pub mod svg;
+pub mod world;
+
+/// The names most programs need: `use sim2d::prelude::*;` brings the world, the environment
+/// and its parameters, the lidar, the pose, the robot, the shield, pictures and the error
+/// type into scope.
+pub mod prelude {
+    pub use crate::env::{CrashRule, Env, EnvParams, ResetMode, Step, StepOutcome};
+    pub use crate::error::{Error, Result};
+    pub use crate::lidar::{Lidar, LidarParams, SensorProfile};
+    pub use crate::pose::Pose;
+    pub use crate::robot::RobotParams;
+    pub use crate::shield::{Shield, ShieldParams, ShieldScan, Verdict};
+    pub use crate::svg::Picture;
+    pub use crate::world::World;
+}
 
 pub use drivability::{Drivability, LatticeParams, Report, ViableSampler};
 pub use env::{Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, Step, StepOutcome};

@@ -58,7 +58,7 @@ mod scan;
 mod tests;
 
 pub use params::ShieldParams;
-pub use scan::ShieldScan;
+pub use scan::{NOISE_SEED_MIX, ShieldScan};
 
 /// What the filter decided for one command.
 #[derive(Clone, Copy, Debug, PartialEq)]
