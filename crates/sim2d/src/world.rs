@@ -784,15 +784,18 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
     let mut obstacles = Vec::new();
     let mut parts: Vec<Part> = Vec::new();
     let mut part_owner = Vec::new();
-    let id = |kind, index: usize, name: &Option<String>| ObstacleId {
-        kind,
-        index: index + 1,
-        name: name.clone(),
+    // The `index`-th (0-based) obstacle of a kind: its id, and the id as an error's item.
+    let id = |kind, index: usize, name: &Option<String>| {
+        let oid = ObstacleId {
+            kind,
+            index: index + 1,
+            name: name.clone(),
+        };
+        (oid.clone(), Item::Obstacle(oid))
     };
 
     for (i, b) in spec.boxes.iter().enumerate() {
-        let oid = id(ObstacleKind::Box, i, &b.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Box, i, &b.name);
         let cx = coordinate(&item, "cx", b.cx)?;
         let cy = coordinate(&item, "cy", b.cy)?;
         let yaw = angle(&item, "yaw", b.yaw)?;
@@ -807,8 +810,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         );
     }
     for (i, s) in spec.segments.iter().enumerate() {
-        let oid = id(ObstacleKind::Segment, i, &s.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Segment, i, &s.name);
         let x0 = coordinate(&item, "x0", s.x0)?;
         let y0 = coordinate(&item, "y0", s.y0)?;
         let x1 = coordinate(&item, "x1", s.x1)?;
@@ -825,8 +827,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         );
     }
     for (i, c) in spec.circles.iter().enumerate() {
-        let oid = id(ObstacleKind::Circle, i, &c.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Circle, i, &c.name);
         let cx = coordinate(&item, "cx", c.cx)?;
         let cy = coordinate(&item, "cy", c.cy)?;
         let r = positive(&item, "r", c.r)?;
@@ -844,8 +845,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         });
     }
     for (i, p) in spec.polygons.iter().enumerate() {
-        let oid = id(ObstacleKind::Polygon, i, &p.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Polygon, i, &p.name);
         if p.points.len() > MAX_POLYGON_POINTS {
             return Err(WorldProblem::TooManyPoints {
                 item,

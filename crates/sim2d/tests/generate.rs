@@ -224,47 +224,17 @@ yaw = 1.5707963267948966
 /// the far end).
 fn dead_end_room(length: f64, width: f64) -> World {
     let (hw, t) = (0.5 * width, 0.15);
-    let text = format!(
-        r#"
-name = "dead-end"
-[spawn]
-x = 1.0
-y = 0.0
-yaw = 0.0
-[[segment]]
-x0 = {x0}
-y0 = {ys}
-x1 = {x1}
-y1 = {ys}
-thickness = {t}
-[[segment]]
-x0 = {x0}
-y0 = {yn}
-x1 = {x1}
-y1 = {yn}
-thickness = {t}
-[[segment]]
-x0 = {xw}
-y0 = {y0}
-x1 = {xw}
-y1 = {y1}
-thickness = {t}
-[[segment]]
-x0 = {xe}
-y0 = {y0}
-x1 = {xe}
-y1 = {y1}
-thickness = {t}
-"#,
-        x0 = -t,
-        x1 = length + t,
-        ys = -hw - 0.5 * t,
-        yn = hw + 0.5 * t,
-        xw = -0.5 * t,
-        xe = length + 0.5 * t,
-        y0 = -hw - t,
-        y1 = hw + t,
-    );
+    let mut text = String::from("name = \"dead-end\"\n[spawn]\nx = 1.0\ny = 0.0\nyaw = 0.0\n");
+    // South, north, west, east: centre lines from (x0, y0) to (x1, y1).
+    for (x0, y0, x1, y1) in [
+        (-t, -hw - 0.5 * t, length + t, -hw - 0.5 * t),
+        (-t, hw + 0.5 * t, length + t, hw + 0.5 * t),
+        (-0.5 * t, -hw - t, -0.5 * t, hw + t),
+        (length + 0.5 * t, -hw - t, length + 0.5 * t, hw + t),
+    ] {
+        text +=
+            &format!("[[segment]]\nx0 = {x0}\ny0 = {y0}\nx1 = {x1}\ny1 = {y1}\nthickness = {t}\n");
+    }
     World::from_toml_str(&text, "dead-end.toml").unwrap()
 }
 

@@ -268,22 +268,11 @@ pub(super) fn lane_shape_ok(centre: &[P], lane: f64, lo: f64, hi: f64, straight:
 /// box grown by `wall`: a grid on every rectangle edge, blocked cells merged into row runs,
 /// equal runs of consecutive rows merged into one box.
 pub(super) fn walls_around(free: &[Rect], wall: f64) -> Vec<BoxSpec> {
-    let bb = free.iter().fold(
-        [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ],
-        |b, r| {
-            [
-                b[0].min(r[0]),
-                b[1].min(r[1]),
-                b[2].max(r[2]),
-                b[3].max(r[3]),
-            ]
-        },
-    );
+    let corners: Vec<P> = free
+        .iter()
+        .flat_map(|r| [[r[0], r[1]], [r[2], r[3]]])
+        .collect();
+    let bb = bounds_of(&corners);
     let outer = [bb[0] - wall, bb[1] - wall, bb[2] + wall, bb[3] + wall];
     let mut xs: Vec<f64> = free.iter().flat_map(|r| [r[0], r[2]]).collect();
     let mut ys: Vec<f64> = free.iter().flat_map(|r| [r[1], r[3]]).collect();

@@ -118,72 +118,28 @@ fn inside_the_narrow_margin_a_turn_towards_the_wall_is_replaced() {
 #[test]
 fn bad_settings_are_named() {
     let robot = RobotParams::default();
+    let with = |change: fn(&mut ShieldParams)| {
+        let mut p = ShieldParams::default();
+        change(&mut p);
+        p
+    };
     for (p, name) in [
-        (
-            ShieldParams {
-                rays: 0,
-                ..ShieldParams::default()
-            },
-            "shield rays",
-        ),
-        (
-            ShieldParams {
-                horizon: 1,
-                ..ShieldParams::default()
-            },
-            "shield horizon",
-        ),
-        (
-            ShieldParams {
-                cell: 0.0,
-                ..ShieldParams::default()
-            },
-            "shield cell",
-        ),
-        (
-            ShieldParams {
-                margin: -0.1,
-                ..ShieldParams::default()
-            },
-            "shield margin",
-        ),
+        (with(|p| p.rays = 0), "shield rays"),
+        (with(|p| p.horizon = 1), "shield horizon"),
+        (with(|p| p.cell = 0.0), "shield cell"),
+        (with(|p| p.margin = -0.1), "shield margin"),
         // Settings whose tables would not fit in memory are refused before anything of
         // their size is allocated.
+        (with(|p| p.rays = 1_000_000_000), "shield rays"),
+        (with(|p| p.horizon = 1_000_000), "shield horizon"),
+        (with(|p| p.cell = 1e-300), "obstacle grid"),
+        (with(|p| p.margin = 1e300), "obstacle grid"),
         (
-            ShieldParams {
-                rays: 1_000_000_000,
-                ..ShieldParams::default()
-            },
-            "shield rays",
-        ),
-        (
-            ShieldParams {
-                horizon: 1_000_000,
-                ..ShieldParams::default()
-            },
-            "shield horizon",
-        ),
-        (
-            ShieldParams {
-                cell: 1e-300,
-                ..ShieldParams::default()
-            },
-            "obstacle grid",
-        ),
-        (
-            ShieldParams {
-                margin: 1e300,
-                ..ShieldParams::default()
-            },
-            "obstacle grid",
-        ),
-        (
-            ShieldParams {
-                horizon: 5000,
-                candidates: 64,
-                cell: 0.5,
-                ..ShieldParams::default()
-            },
+            with(|p| {
+                p.horizon = 5000;
+                p.candidates = 64;
+                p.cell = 0.5;
+            }),
             "manoeuvre table",
         ),
     ] {
