@@ -8,7 +8,10 @@
 //! the crash distance plus the margin (plus about 1.4 cells for the grid), which the manoeuvre
 //! under way must clear, and a wide one about 2.8 cells larger, which a new manoeuvre must
 //! clear, so that what passes at one step still passes at the next, where the grid lies
-//! differently. A new manoeuvre must also stay where the scan sees free space (unless
+//! differently, as long as the next scan shows nothing new (`tests/shield_invariant.rs`
+//! checks this in rooms where nothing can hide; among obstacles that hide others, as in the
+//! paper's Maze, about one passing step in a hundred is followed by a shorter manoeuvre). A
+//! new manoeuvre must also stay where the scan sees free space (unless
 //! [`ShieldParams::unseen_is_free`]). A manoeuvre is one turn rate held for a while and then
 //! another (a circle at the turn limit is the longest-lived escape), all at the robot's
 //! constant speed. When the robot is inside the narrow margin already (range noise can show a
