@@ -361,6 +361,20 @@ pub enum ParamProblem {
     /// The step limit is zero.
     #[error("max_steps must be >= 1 when set")]
     ZeroStepLimit,
+    /// A shield built for one robot or crash distance is used with another's environment.
+    #[error(
+        "the shield was built for {field} = {}, but the environment has {field} = {}",
+        num(.shield), num(.env)
+    )]
+    ShieldMismatch {
+        /// The setting that differs: `speed`, `max_turn_rate`, `dt`, `radius` or
+        /// `crash distance`.
+        field: &'static str,
+        /// The shield's value.
+        shield: f64,
+        /// The environment's value.
+        env: f64,
+    },
     /// Settings that would need more memory than allowed (a table or grid of `size` entries).
     #[error("{what} would have {size} entries, more than the {max} allowed; {hint}")]
     TooLarge {
@@ -375,7 +389,36 @@ pub enum ParamProblem {
     },
 }
 
-/// What went wrong generating a world ([`crate::generate`]).
+/// `value` if it is finite, else [`ParamProblem::NonFinite`] naming `name`.
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ParamProblem::NonFinite { name, value })
+    }
+}
+
+/// `value` if it is finite and `> 0`: else [`ParamProblem::NonFinite`] or
+/// [`ParamProblem::NonPositive`] naming `name`. The one finite-positive check of the crate.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if finite(name, value)? > 0.0 {
+        Ok(value)
+    } else {
+        Err(ParamProblem::NonPositive { name, value })
+    }
+}
+
+/// `value` if it is finite and `>= 0`: else [`ParamProblem::NonFinite`] or
+/// [`ParamProblem::Negative`] naming `name`.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64, ParamProblem> {
+    if finite(name, value)? >= 0.0 {
+        Ok(value)
+    } else {
+        Err(ParamProblem::Negative { name, value })
+    }
+}
+
+/// What went wrong generating a world ([`crate::generate()`]).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum GenProblem {

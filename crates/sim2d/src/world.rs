@@ -445,6 +445,37 @@ impl World {
         self.spawn
     }
 
+    /// This world with its spawn pose moved to `pose`: the world its file would give with
+    /// `pose` as its `[spawn]` table, validated as that table is ([`World::from_spec`]: finite
+    /// coordinates within [`MAX_COORDINATE`], a heading within [`MAX_ANGLE`], at least
+    /// [`DEFAULT_CRASH_DISTANCE`] from every obstacle; the spawn region is checked again with
+    /// it). The name, source, origin, obstacles and geometry are this world's.
+    ///
+    /// # Errors
+    /// [`Error::InvalidWorld`] naming this world's origin, with the same problem rebuilding
+    /// the file with that `[spawn]` would report ([`WorldProblem::NonFinite`],
+    /// [`WorldProblem::OutOfRange`], [`WorldProblem::SpawnTooClose`]).
+    pub fn with_spawn(&self, pose: Pose) -> Result<World> {
+        let invalid = |problem| Error::InvalidWorld {
+            path: self.origin.clone(),
+            problem,
+        };
+        let spawn = spawn_pose(PoseSpec {
+            x: pose.x,
+            y: pose.y,
+            yaw: pose.yaw,
+        })
+        .map_err(invalid)?;
+        let world = World {
+            spawn,
+            ..self.clone()
+        };
+        world
+            .check_clearance(DEFAULT_CRASH_DISTANCE)
+            .map_err(invalid)?;
+        Ok(world)
+    }
+
     /// The spawn region, if the file has one.
     #[must_use]
     pub fn spawn_region(&self) -> Option<&SpawnRegion> {
@@ -728,7 +759,7 @@ fn positive(item: &Item, field: &'static str, value: f64) -> Result<f64, WorldPr
 }
 
 /// The four corners (counter-clockwise) of a rectangle.
-fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<[f64; 2]> {
+pub(crate) fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<[f64; 2]> {
     let (s, c) = yaw.sin_cos();
     [(-hl, -ht), (hl, -ht), (hl, ht), (-hl, ht)]
         .iter()
@@ -736,29 +767,35 @@ fn rect_corners(cx: f64, cy: f64, hl: f64, ht: f64, yaw: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// A `[spawn]` table's pose: finite coordinates within [`MAX_COORDINATE`], a finite heading
+/// within [`MAX_ANGLE`].
+fn spawn_pose(p: PoseSpec) -> Result<Pose, WorldProblem> {
+    Ok(Pose::new(
+        coordinate(&Item::Spawn, "x", p.x)?,
+        coordinate(&Item::Spawn, "y", p.y)?,
+        angle(&Item::Spawn, "yaw", p.yaw)?,
+    ))
+}
+
 fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
-    let spawn = match spec.spawn {
-        None => Pose::default(),
-        Some(p) => Pose::new(
-            coordinate(&Item::Spawn, "x", p.x)?,
-            coordinate(&Item::Spawn, "y", p.y)?,
-            angle(&Item::Spawn, "yaw", p.yaw)?,
-        ),
-    };
+    let spawn = spec.spawn.map_or(Ok(Pose::default()), spawn_pose)?;
     let spawn_region = spec.spawn_region.map(spawn_region).transpose()?;
 
     let mut obstacles = Vec::new();
     let mut parts: Vec<Part> = Vec::new();
     let mut part_owner = Vec::new();
-    let id = |kind, index: usize, name: &Option<String>| ObstacleId {
-        kind,
-        index: index + 1,
-        name: name.clone(),
+    // The `index`-th (0-based) obstacle of a kind: its id, and the id as an error's item.
+    let id = |kind, index: usize, name: &Option<String>| {
+        let oid = ObstacleId {
+            kind,
+            index: index + 1,
+            name: name.clone(),
+        };
+        (oid.clone(), Item::Obstacle(oid))
     };
 
     for (i, b) in spec.boxes.iter().enumerate() {
-        let oid = id(ObstacleKind::Box, i, &b.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Box, i, &b.name);
         let cx = coordinate(&item, "cx", b.cx)?;
         let cy = coordinate(&item, "cy", b.cy)?;
         let yaw = angle(&item, "yaw", b.yaw)?;
@@ -773,8 +810,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         );
     }
     for (i, s) in spec.segments.iter().enumerate() {
-        let oid = id(ObstacleKind::Segment, i, &s.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Segment, i, &s.name);
         let x0 = coordinate(&item, "x0", s.x0)?;
         let y0 = coordinate(&item, "y0", s.y0)?;
         let x1 = coordinate(&item, "x1", s.x1)?;
@@ -791,8 +827,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         );
     }
     for (i, c) in spec.circles.iter().enumerate() {
-        let oid = id(ObstacleKind::Circle, i, &c.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Circle, i, &c.name);
         let cx = coordinate(&item, "cx", c.cx)?;
         let cy = coordinate(&item, "cy", c.cy)?;
         let r = positive(&item, "r", c.r)?;
@@ -810,8 +845,7 @@ fn build(spec: WorldSpec, crash_distance: f64) -> Result<World, WorldProblem> {
         });
     }
     for (i, p) in spec.polygons.iter().enumerate() {
-        let oid = id(ObstacleKind::Polygon, i, &p.name);
-        let item = Item::Obstacle(oid.clone());
+        let (oid, item) = id(ObstacleKind::Polygon, i, &p.name);
         if p.points.len() > MAX_POLYGON_POINTS {
             return Err(WorldProblem::TooManyPoints {
                 item,
