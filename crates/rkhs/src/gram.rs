@@ -274,7 +274,7 @@ fn symv_lower(data: &[f64], stride: usize, k: &[f64], u: &mut [f64]) {
         match SimdLevel::active() {
             // The AVX-512 build reuses the 256-bit kernel: its four partial sums per dot product
             // are one 256-bit register, and a 512-bit update of u measured slower
-            // (docs/PERFORMANCE.md).
+            // (docs/performance-log.md).
             SimdLevel::Avx512 | SimdLevel::Avx2 => {
                 #[cfg(test)]
                 crate::simd::note_ran(SimdLevel::active());

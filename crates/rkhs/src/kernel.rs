@@ -292,7 +292,7 @@ multiversion! {
     /// the d dimensions (one pass over memory instead of d), then exponentiated together, which
     /// gives the CPU several independent exp chains to overlap. Per atom the operations and
     /// their order are those of `Gaussian::exponent`, so both give the same bits, whatever the
-    /// block size. The block sizes were measured (docs/PERFORMANCE.md): 16 atoms (four 256-bit
+    /// block size. The block sizes were measured (docs/performance-log.md): 16 atoms (four 256-bit
     /// registers) is best for AVX2, whose 16 vector registers a block of 32 or 64 spills; 64
     /// atoms (eight 512-bit registers of the 32) for AVX-512, 1.5x faster than 16 there.
     fn gaussian_chunk<const BLOCK: usize = [16, 16, 64]>(
