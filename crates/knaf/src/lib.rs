@@ -39,6 +39,7 @@ mod schedule;
 mod sim;
 mod train;
 mod trajectory;
+mod wrap;
 
 pub use config::{BANDWIDTH_RANGE, MAX_BELLMAN_WINDOW, MAX_TEST_STEPS, TrainConfig};
 pub use density::Density;
@@ -56,3 +57,4 @@ pub use train::{
     Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState, evaluate,
 };
 pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
+pub use wrap::{ActuationNoise, Robot, Shielded};

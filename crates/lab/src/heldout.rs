@@ -7,12 +7,9 @@
 
 use std::path::{Path, PathBuf};
 
-use knaf::{Controller, Environment, SimSettings, TestResult, Transition};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use knaf::{ActuationNoise, Controller, Robot, Shielded, SimSettings, TestResult};
 use rayon::prelude::*;
-use sim2d::{Pose, PoseSpec, Shield, ShieldState, Verdict, World, WorldSpec};
+use sim2d::{Pose, Shield, World};
 
 use crate::error::{Error, Result};
 use crate::paper::Protocol;
@@ -125,260 +122,14 @@ pub const CONDITIONS: [Condition; 3] = [
     },
 ];
 
-/// An environment whose actions get Gaussian noise before they are applied.
-#[derive(Debug, Clone)]
-pub struct ActuationNoise<E> {
-    inner: E,
-    normal: Normal<f64>,
-    rng: ChaCha8Rng,
-    noisy: Vec<f64>,
-}
-
-impl<E> ActuationNoise<E> {
-    /// Wraps `inner`, adding N(0, `sigma`^2) to every action component; `seed` seeds the noise.
-    pub fn new(inner: E, sigma: f64, seed: u64) -> Result<Self> {
-        let normal = Normal::new(0.0, sigma).map_err(|e| Error::Invalid {
-            what: "turn_noise",
-            message: format!("must be a finite standard deviation >= 0, got {sigma}: {e}"),
-        })?;
-        Ok(ActuationNoise {
-            inner,
-            normal,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            noisy: Vec::new(),
-        })
-    }
-}
-
-impl<E: Environment> Environment for ActuationNoise<E> {
-    fn observation_dim(&self) -> usize {
-        self.inner.observation_dim()
-    }
-    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.inner.action_bounds()
-    }
-    fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
-        self.inner.reset(seed, obs);
-    }
-    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {
-        self.noisy.clear();
-        for a in action {
-            self.noisy.push(a + self.normal.sample(&mut self.rng));
-        }
-        self.inner.step(&self.noisy, obs)
-    }
-    fn position(&self) -> Option<(f64, f64)> {
-        self.inner.position()
-    }
-}
-
-/// An environment with a robot in a world: what [`Shielded`] scans.
-pub trait Robot: Environment {
-    /// The world.
-    fn world(&self) -> &World;
-    /// The robot's pose.
-    fn pose(&self) -> Pose;
-}
-
-impl Robot for sim2d::Env {
-    fn world(&self) -> &World {
-        sim2d::Env::world(self)
-    }
-    fn pose(&self) -> Pose {
-        sim2d::Env::pose(self)
-    }
-}
-
-impl<E: Robot> Robot for ActuationNoise<E> {
-    fn world(&self) -> &World {
-        self.inner.world()
-    }
-    fn pose(&self) -> Pose {
-        self.inner.pose()
-    }
-}
-
-/// What a shield keeps between the steps of an episode beside the filter's own state: its
-/// scan's buffers and, when the scan is noisy, the noisy lidar and the noise's generator.
-/// Owned, so that an environment that is not a [`Robot`] (the Python binding's) can filter
-/// exactly as [`Shielded`] does.
-#[derive(Debug, Clone)]
-pub struct ShieldScan {
-    state: ShieldState,
-    scan: Vec<f64>,
-    rays: Vec<f64>,
-    /// The shield's lidar with the range noise, and the noise's generator.
-    noise: Option<(sim2d::Lidar, ChaCha8Rng)>,
-}
-
-/// The noise stream of a shield's scan for `seed`: apart from the robot's range noise.
-fn shield_noise_rng(seed: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(seed ^ 0x5348_4945_4c44)
-}
-
-impl ShieldScan {
-    /// Buffers for `shield` (pass the same shield to [`ShieldScan::filter`]); `range_noise`
-    /// (m, 0 for none) and `seed` set the noise of its scan.
-    ///
-    /// # Errors
-    /// [`Error::Invalid`] if `range_noise` is negative or not finite.
-    pub fn new(shield: &Shield, range_noise: f64, seed: u64) -> Result<Self> {
-        if !(range_noise.is_finite() && range_noise >= 0.0) {
-            return Err(Error::Invalid {
-                what: "range_noise",
-                message: format!(
-                    "the shield's scan noise must be finite and >= 0, got {range_noise}"
-                ),
-            });
-        }
-        let noise = if range_noise > 0.0 {
-            let params = shield.lidar().params().clone().noise(range_noise, 0);
-            Some((sim2d::Lidar::new(params)?, shield_noise_rng(seed)))
-        } else {
-            None
-        };
-        Ok(Self {
-            state: shield.state(),
-            scan: vec![0.0; shield.lidar().scan_len()],
-            rays: vec![0.0; shield.lidar().scratch_len()],
-            noise,
-        })
-    }
-
-    /// Restarts the scan's noise stream as [`ShieldScan::new`] with `seed` would.
-    pub fn reseed(&mut self, seed: u64) {
-        if let Some((_, rng)) = &mut self.noise {
-            *rng = shield_noise_rng(seed);
-        }
-    }
-
-    /// Forgets the manoeuvre under way (a new episode).
-    pub fn reset(&mut self) {
-        self.state.reset();
-    }
-
-    /// Scans `world` from `pose` with the shield's lidar (and the noise) and filters
-    /// `action`.
-    ///
-    /// # Panics
-    /// If `shield` is not the one the buffers were made for (its scan has another length).
-    pub fn filter(&mut self, shield: &Shield, world: &World, pose: Pose, action: f64) -> Verdict {
-        shield
-            .lidar()
-            .scan_into(world, pose, &mut self.rays, &mut self.scan);
-        if let Some((noisy, rng)) = &mut self.noise {
-            noisy.add_noise(rng, &mut self.scan);
-        }
-        shield.filter(&self.scan, action, &mut self.state)
-    }
-}
-
-/// Checks that `shield` was built for the robot and crash distance of `env`.
-///
-/// # Errors
-/// [`Error::Invalid`] naming both when it was not.
-pub fn check_shield(shield: &Shield, env: &sim2d::EnvParams) -> Result<()> {
-    if shield.robot() != env.robot() || shield.crash_distance() != env.crash().distance() {
-        return Err(Error::Invalid {
-            what: "shield",
-            message: format!(
-                "built for {:?} and crash distance {} m, but the environment has {:?} and {} m",
-                shield.robot(),
-                shield.crash_distance(),
-                env.robot(),
-                env.crash().distance()
-            ),
-        });
-    }
-    Ok(())
-}
-
-/// An environment whose commands pass a [`Shield`] first: before each step the shield's own
-/// lidar scans the world at the robot's pose (with the same range noise as the robot's, when
-/// there is any) and the filter may replace the command.
-#[derive(Debug, Clone)]
-pub struct Shielded<'s, E> {
-    inner: E,
-    shield: &'s Shield,
-    scan: ShieldScan,
-    overridden: u64,
-    steps: u64,
-}
-
-impl<'s, E: Robot> Shielded<'s, E> {
-    /// Wraps `inner`, built with `env`, in `shield`; `range_noise` (m) and `seed` set the
-    /// noise of the shield's scan.
-    ///
-    /// # Errors
-    /// [`Error::Invalid`] if the shield was built for another robot or crash distance.
-    pub fn new(
-        inner: E,
-        shield: &'s Shield,
-        env: &sim2d::EnvParams,
-        range_noise: f64,
-        seed: u64,
-    ) -> Result<Self> {
-        check_shield(shield, env)?;
-        Ok(Shielded {
-            inner,
-            scan: ShieldScan::new(shield, range_noise, seed)?,
-            shield,
-            overridden: 0,
-            steps: 0,
-        })
-    }
-
-    /// Steps whose command the shield replaced, and steps in all.
-    pub fn overrides(&self) -> (u64, u64) {
-        (self.overridden, self.steps)
-    }
-}
-
-impl<E: Robot> Environment for Shielded<'_, E> {
-    fn observation_dim(&self) -> usize {
-        self.inner.observation_dim()
-    }
-    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.inner.action_bounds()
-    }
-    fn reset(&mut self, seed: Option<u64>, obs: &mut [f64]) {
-        self.scan.reset();
-        if let Some(s) = seed {
-            // As the robot's own noise: a seeded reset restarts the stream.
-            self.scan.reseed(s);
-        }
-        self.inner.reset(seed, obs);
-    }
-    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Transition {
-        let v = self.scan.filter(
-            self.shield,
-            self.inner.world(),
-            self.inner.pose(),
-            action[0],
-        );
-        self.overridden += u64::from(v.overridden);
-        self.steps += 1;
-        let t = self.inner.step(&[v.action], obs);
-        if t.terminated || t.truncated {
-            self.scan.reset();
-        }
-        t
-    }
-    fn position(&self) -> Option<(f64, f64)> {
-        self.inner.position()
-    }
-}
-
 /// A [`Shield`] of the default settings for the robot and crash distance of `sim`.
 ///
 /// # Errors
 /// If `sim` does not describe a valid environment.
 pub fn default_shield(sim: &SimSettings) -> Result<Shield> {
-    let env = sim.params(0)?;
-    Ok(Shield::new(
+    Ok(Shield::for_env(
         &sim2d::ShieldParams::default(),
-        env.robot(),
-        env.crash().distance(),
+        &sim.params(0)?,
     )?)
 }
 
@@ -436,21 +187,11 @@ fn worst_picture_name(name: &str) -> String {
 }
 
 /// `world`'s file with its spawn moved to `start`, as a world.
+///
+/// # Errors
+/// A world file that does not load, or a start that is not a valid spawn in it.
 pub fn world_from(path: &Path, start: Pose) -> Result<World> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut spec: WorldSpec = toml::from_str(&text).map_err(|e| Error::Invalid {
-        what: "world file",
-        message: format!("{}: {e}", path.display()),
-    })?;
-    spec.spawn = Some(PoseSpec {
-        x: start.x,
-        y: start.y,
-        yaw: start.yaw,
-    });
-    Ok(World::from_spec(spec, &path.display().to_string())?)
+    Ok(World::load(path)?.with_spawn(start)?)
 }
 
 /// Tests `c` in `world` from `start` under `condition`, with `sim` for everything else.

@@ -338,7 +338,7 @@ fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
     let drive = |built: u64| {
         let w = heldout::world_from(&worlds[0].path, worlds[0].starts[0]).unwrap();
         let env = sim2d::Env::new(w, params.clone()).unwrap();
-        let mut env = heldout::Shielded::new(env, &shield, &params, 0.05, built).unwrap();
+        let mut env = knaf::Shielded::new(env, &shield, &params, 0.05, built).unwrap();
         let mut obs = vec![0.0; env.observation_dim()];
         env.reset(Some(7), &mut obs);
         let mut trace = Vec::new();
@@ -355,7 +355,7 @@ fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
     assert!(a.1.0 > 0, "the shield stepped in");
     assert_eq!(a, b);
     for bad in [-0.01, f64::NAN] {
-        let e = heldout::ShieldScan::new(&shield, bad, 0)
+        let e = sim2d::ShieldScan::new(&shield, bad, 0)
             .unwrap_err()
             .to_string();
         assert!(e.contains("range_noise"), "{e}");

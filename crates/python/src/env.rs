@@ -90,8 +90,8 @@ pub struct Sim {
     action: Vec<f64>,
     started: bool,
     /// The scan shield the commands pass, with its scan (noisy as the robot's), as
-    /// `lab::heldout::Shielded` runs it.
-    shield: Option<(sim2d::Shield, lab::heldout::ShieldScan)>,
+    /// `knaf::Shielded` runs it.
+    shield: Option<(sim2d::Shield, sim2d::ShieldScan)>,
 }
 
 #[pymethods]
@@ -113,7 +113,7 @@ impl Sim {
                 let s = crate::shield::build(&p, env.params())?;
                 // The robot's own range noise, as the benchmark's shielded envs have it.
                 let noise = env.params().lidar().params().noise_std;
-                let scan = lab::heldout::ShieldScan::new(&s, noise, seed).py()?;
+                let scan = sim2d::ShieldScan::new(&s, noise, seed).py()?;
                 Some((s, scan))
             }
             None => None,

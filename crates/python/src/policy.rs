@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use knaf::{Observer, PolicyFile, Progress, Provenance};
+use knaf::{Observer, PolicyFile, Progress};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;

@@ -62,7 +62,7 @@ pub fn shield_arg(arg: Option<&Bound<'_, PyAny>>) -> PyResult<Option<sim2d::Shie
 
 /// A shield for the robot and crash distance of `env`.
 pub fn build(params: &sim2d::ShieldParams, env: &sim2d::EnvParams) -> PyResult<sim2d::Shield> {
-    sim2d::Shield::new(params, env.robot(), env.crash().distance()).py()
+    sim2d::Shield::for_env(params, env).py()
 }
 
 /// The scan shield, for scans from anywhere (a simulator, a logged run, a real robot's lidar):
