@@ -264,3 +264,42 @@ pub fn curves_svg(title: &str, runs: &[(&[EpisodeRecord], &[TestRecord])]) -> St
         },
     ])
 }
+
+#[cfg(test)]
+mod tests {
+    use knaf::EpisodeRecord;
+
+    use super::curves_svg;
+
+    /// FNV-1a 64 of a text, to pin a picture's bytes.
+    fn fnv(s: &str) -> u64 {
+        s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    fn episodes(scale: f64) -> Vec<EpisodeRecord> {
+        (1..=4)
+            .map(|k| EpisodeRecord {
+                step: 700 * k,
+                episode: k - 1,
+                reward: scale * (k as f64).sqrt() - 2.0,
+                length: 700,
+                bellman_error: 0.3 / (scale * k as f64),
+                model_order: 40 * k as usize + 3,
+                density_order: 10,
+            })
+            .collect()
+    }
+
+    /// The bytes of Fig. 3 and the per-run curves, one run and several (with their mean), as
+    /// the hand-written drawing made them before it shared its pieces with the perf figure.
+    #[test]
+    fn curves_keep_their_bytes() {
+        let (a, b) = (episodes(1.0), episodes(2.5));
+        let one = curves_svg("maze", &[(&a, &[])]);
+        let two = curves_svg("Round, 2 seeds", &[(&a, &[]), (&b, &[])]);
+        assert_eq!((fnv(&one), one.len()), (0xea89_5347_adc9_0170, 4163), "{one}");
+        assert_eq!((fnv(&two), two.len()), (0x141d_5932_addc_fa0d, 8065), "{two}");
+    }
+}
