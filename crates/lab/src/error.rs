@@ -30,6 +30,14 @@ pub enum Error {
         /// What it is and how to make it.
         problem: String,
     },
+    /// A file the experiment reads does not hold what it should.
+    #[error("{}: {message}", path.display())]
+    BadFile {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
     /// A caller's parameter is out of its domain.
     #[error("{what}: {message}")]
     Invalid {

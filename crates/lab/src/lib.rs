@@ -27,6 +27,7 @@ mod layout;
 pub mod multiworld;
 mod ownership;
 pub mod paper;
+pub mod perf;
 pub mod plot;
 pub mod report;
 pub mod select;

@@ -1,9 +1,11 @@
-//! SVG line charts (hand-written SVG, no dependency) and the training curves drawn with them.
+//! SVG line charts (hand-written SVG, no dependency): the pieces every chart of the workspace
+//! is drawn with ([`Plot`]: a plot area on linear or logarithmic axes, its frame, grid lines and
+//! tick labels, lines, markers and a legend; escaped text), the panels of the training curves
+//! and the curves themselves. The KOMP scaling figure ([`crate::perf`]) uses the same pieces.
 
 use std::fmt::Write;
 
 use knaf::{EpisodeRecord, TestRecord};
-
 /// One series of (x, y) points.
 #[derive(Debug, Clone)]
 pub struct Series<'a> {
@@ -35,17 +37,226 @@ pub fn panels_svg(panels: &[Panel<'_>]) -> String {
     let (w, h) = (420.0, 300.0);
     let total_w = w * panels.len() as f64;
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w}" height="{h}" viewBox="0 0 {total_w} {h}" font-family="sans-serif" font-size="11">"#
-    );
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    open_svg(&mut s, total_w, h, 11.0);
     for (i, p) in panels.iter().enumerate() {
         let ox = i as f64 * w;
         draw_panel(&mut s, p, ox, w, h);
     }
-    s.push_str("</svg>\n");
+    close_svg(&mut s);
     s
+}
+
+/// Starts an SVG of `width` x `height` pixels on a white background; [`close_svg`] ends it.
+pub(crate) fn open_svg(s: &mut String, width: f64, height: f64, font_size: f64) {
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="{font_size}">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+}
+
+/// Ends an SVG that [`open_svg`] started.
+pub(crate) fn close_svg(s: &mut String) {
+    s.push_str("</svg>\n");
+}
+
+/// `text` with `&`, `<` and `>` escaped, for SVG text content and attribute values.
+pub(crate) fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// A text element at (`x`, `y`); `attrs` (each with a leading space) are written as they are,
+/// `content` escaped.
+pub(crate) fn text(s: &mut String, x: f64, y: f64, attrs: &str, content: &str) {
+    let _ = writeln!(
+        s,
+        r#"<text x="{x}" y="{y}"{attrs}>{}</text>"#,
+        escape(content)
+    );
+}
+
+/// One axis of a plot area: the span it shows, in data units or, on a logarithmic axis, in
+/// decades (log10 of data units).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Axis {
+    /// The span's low end (at the left or bottom).
+    pub lo: f64,
+    /// The span's high end.
+    pub hi: f64,
+    /// Logarithmic: `lo` and `hi` are decades.
+    pub log: bool,
+}
+
+impl Axis {
+    /// A data value in the axis' units: log10 of it (of at least 1e-12) on a logarithmic axis.
+    pub(crate) fn unit(self, v: f64) -> f64 {
+        if self.log { v.max(1e-12).log10() } else { v }
+    }
+
+    /// Where a data value falls along the axis: 0 at `lo`, 1 at `hi`.
+    fn fraction(self, v: f64) -> f64 {
+        (self.unit(v) - self.lo) / (self.hi - self.lo)
+    }
+}
+
+/// The values `m 10^d` for every mantissa `m` and decade `d` that fall within a logarithmic
+/// axis' span (to 1e-9 of a decade), in increasing order for increasing mantissas.
+pub(crate) fn decade_ticks(axis: Axis, mantissas: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for d in (axis.lo.floor() as i32)..=(axis.hi.ceil() as i32) {
+        for m in mantissas {
+            let v = m * 10f64.powi(d);
+            if (axis.lo - 1e-9..=axis.hi + 1e-9).contains(&v.log10()) {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+/// How a line is stroked.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stroke<'a> {
+    /// An SVG colour.
+    pub color: &'a str,
+    /// Width in pixels.
+    pub width: f64,
+    /// Opacity in [0, 1].
+    pub opacity: f64,
+    /// Dashed (6 pixels on, 4 off) rather than solid.
+    pub dashed: bool,
+}
+
+impl Stroke<'_> {
+    /// The stroke's attributes, each with a leading space.
+    fn attrs(&self) -> String {
+        format!(
+            r#" stroke="{}" stroke-width="{}" stroke-opacity="{}"{}"#,
+            self.color,
+            self.width,
+            self.opacity,
+            if self.dashed {
+                r#" stroke-dasharray="6 4""#
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// A plot area in a picture and the map from data to its pixels (y grows upwards).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Plot {
+    /// The area's left edge in pixels.
+    pub left: f64,
+    /// Its top edge.
+    pub top: f64,
+    /// Its width in pixels.
+    pub width: f64,
+    /// Its height in pixels.
+    pub height: f64,
+    /// The horizontal axis.
+    pub x: Axis,
+    /// The vertical axis.
+    pub y: Axis,
+}
+
+impl Plot {
+    /// The pixel column of data value `x`.
+    pub(crate) fn px(&self, x: f64) -> f64 {
+        self.left + self.x.fraction(x) * self.width
+    }
+
+    /// The pixel row of data value `y`.
+    pub(crate) fn py(&self, y: f64) -> f64 {
+        self.top + self.height - self.y.fraction(y) * self.height
+    }
+
+    /// The frame around the area.
+    pub(crate) fn frame(&self, s: &mut String, stroke: &str) {
+        let _ = writeln!(
+            s,
+            r#"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="{stroke}"/>"#,
+            self.left, self.top, self.width, self.height
+        );
+    }
+
+    /// A vertical grid line at data value `x` and its label `gap` pixels below the area.
+    pub(crate) fn x_grid(&self, s: &mut String, x: f64, label: &str, stroke: &str, gap: f64) {
+        let (x, bottom) = (self.px(x), self.top + self.height);
+        let _ = writeln!(
+            s,
+            r#"<line x1="{x}" y1="{}" x2="{x}" y2="{bottom}" stroke="{stroke}"/><text x="{x}" y="{}" text-anchor="middle">{}</text>"#,
+            self.top,
+            bottom + gap,
+            escape(label)
+        );
+    }
+
+    /// A horizontal grid line at data value `y` and its label `gap` pixels left of the area.
+    pub(crate) fn y_grid(&self, s: &mut String, y: f64, label: &str, stroke: &str, gap: f64) {
+        let y = self.py(y);
+        let _ = writeln!(
+            s,
+            r#"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="{stroke}"/><text x="{}" y="{}" text-anchor="end">{}</text>"#,
+            self.left,
+            self.left + self.width,
+            self.left - gap,
+            y + 4.0,
+            escape(label)
+        );
+    }
+
+    /// A line through the finite points, in their order.
+    pub(crate) fn line(&self, s: &mut String, points: &[(f64, f64)], stroke: &Stroke<'_>) {
+        let mut d = String::new();
+        for (k, &(x, y)) in points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .enumerate()
+        {
+            let _ = write!(
+                d,
+                "{}{:.1},{:.1} ",
+                if k == 0 { "M" } else { "L" },
+                self.px(x),
+                self.py(y)
+            );
+        }
+        let _ = writeln!(s, r#"<path d="{d}" fill="none"{}/>"#, stroke.attrs());
+    }
+
+    /// A dot of `radius` pixels at each finite point.
+    pub(crate) fn markers(&self, s: &mut String, points: &[(f64, f64)], radius: f64, color: &str) {
+        for &(x, y) in points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+        {
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="{radius}" fill="{color}"/>"#,
+                self.px(x),
+                self.py(y)
+            );
+        }
+    }
+
+    /// A legend in the area's upper left corner: for each entry a short stretch of its line and
+    /// its label, one entry under the other.
+    pub(crate) fn legend(&self, s: &mut String, entries: &[(&str, Stroke<'_>)]) {
+        for (k, (label, stroke)) in entries.iter().enumerate() {
+            let (x, y) = (self.left + 10.0, self.top + 16.0 + 18.0 * k as f64);
+            let _ = writeln!(
+                s,
+                r#"<line x1="{x}" y1="{y}" x2="{}" y2="{y}" fill="none"{}/>"#,
+                x + 26.0,
+                stroke.attrs()
+            );
+            text(s, x + 32.0, y + 4.0, "", label);
+        }
+    }
 }
 
 fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
@@ -87,7 +298,11 @@ fn fmt_tick(v: f64) -> String {
 fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
     let (ml, mr, mt, mb) = (55.0, 15.0, 25.0, 35.0);
     let (pw, ph) = (w - ml - mr, h - mt - mb);
-    let tr = |v: f64| if p.log_y { v.max(1e-12).log10() } else { v };
+    let y_axis = Axis {
+        lo: 0.0,
+        hi: 1.0,
+        log: p.log_y,
+    };
     let pts = p
         .series
         .iter()
@@ -102,8 +317,8 @@ fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
-        y0 = y0.min(tr(y));
-        y1 = y1.max(tr(y));
+        y0 = y0.min(y_axis.unit(y));
+        y1 = y1.max(y_axis.unit(y));
     }
     if !x0.is_finite() {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
@@ -115,72 +330,47 @@ fn draw_panel(s: &mut String, p: &Panel<'_>, ox: f64, w: f64, h: f64) {
         y1 = y0 + 1.0;
     }
     let pad = 0.05 * (y1 - y0);
-    let (y0, y1) = (y0 - pad, y1 + pad);
-    let sx = |x: f64| ox + ml + (x - x0) / (x1 - x0) * pw;
-    let sy = |y: f64| mt + ph - (tr(y) - y0) / (y1 - y0) * ph;
-    let _ = writeln!(
+    let plot = Plot {
+        left: ox + ml,
+        top: mt,
+        width: pw,
+        height: ph,
+        x: Axis {
+            lo: x0,
+            hi: x1,
+            log: false,
+        },
+        y: Axis {
+            lo: y0 - pad,
+            hi: y1 + pad,
+            ..y_axis
+        },
+    };
+    let middle = plot.left + pw / 2.0;
+    text(
         s,
-        r#"<text x="{}" y="16" text-anchor="middle" font-size="13">{}</text>"#,
-        ox + ml + pw / 2.0,
-        p.title
+        middle,
+        16.0,
+        r#" text-anchor="middle" font-size="13""#,
+        p.title,
     );
-    let _ = writeln!(
-        s,
-        r##"<rect x="{}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>"##,
-        ox + ml
-    );
+    plot.frame(s, "#444");
     for t in nice_ticks(x0, x1, 5) {
-        let x = sx(t);
-        let _ = writeln!(
-            s,
-            r##"<line x1="{x}" y1="{}" x2="{x}" y2="{}" stroke="#ddd"/><text x="{x}" y="{}" text-anchor="middle">{}</text>"##,
-            mt,
-            mt + ph,
-            mt + ph + 14.0,
-            fmt_tick(t)
-        );
+        plot.x_grid(s, t, &fmt_tick(t), "#ddd", 14.0);
     }
-    for t in nice_ticks(y0, y1, 5) {
+    for t in nice_ticks(plot.y.lo, plot.y.hi, 5) {
         let yv = if p.log_y { 10f64.powf(t) } else { t };
-        let y = sy(yv);
-        let _ = writeln!(
-            s,
-            r##"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{}</text>"##,
-            ox + ml,
-            ox + ml + pw,
-            ox + ml - 4.0,
-            y + 4.0,
-            fmt_tick(yv)
-        );
+        plot.y_grid(s, yv, &fmt_tick(yv), "#ddd", 4.0);
     }
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-        ox + ml + pw / 2.0,
-        h - 5.0,
-        p.x_label
-    );
+    text(s, middle, h - 5.0, r#" text-anchor="middle""#, p.x_label);
     for ser in &p.series {
-        let mut d = String::new();
-        for (k, &(x, y)) in ser
-            .points
-            .iter()
-            .filter(|(x, y)| x.is_finite() && y.is_finite())
-            .enumerate()
-        {
-            let _ = write!(
-                d,
-                "{}{:.1},{:.1} ",
-                if k == 0 { "M" } else { "L" },
-                sx(x),
-                sy(y)
-            );
-        }
-        let _ = writeln!(
-            s,
-            r#"<path d="{d}" fill="none" stroke="{}" stroke-width="{}" stroke-opacity="{}"/>"#,
-            ser.color, ser.width, ser.opacity
-        );
+        let stroke = Stroke {
+            color: ser.color,
+            width: ser.width,
+            opacity: ser.opacity,
+            dashed: false,
+        };
+        plot.line(s, &ser.points, &stroke);
     }
 }
 
@@ -299,7 +489,15 @@ mod tests {
         let (a, b) = (episodes(1.0), episodes(2.5));
         let one = curves_svg("maze", &[(&a, &[])]);
         let two = curves_svg("Round, 2 seeds", &[(&a, &[]), (&b, &[])]);
-        assert_eq!((fnv(&one), one.len()), (0xea89_5347_adc9_0170, 4163), "{one}");
-        assert_eq!((fnv(&two), two.len()), (0x141d_5932_addc_fa0d, 8065), "{two}");
+        assert_eq!(
+            (fnv(&one), one.len()),
+            (0xea89_5347_adc9_0170, 4163),
+            "{one}"
+        );
+        assert_eq!(
+            (fnv(&two), two.len()),
+            (0x141d_5932_addc_fa0d, 8065),
+            "{two}"
+        );
     }
 }
