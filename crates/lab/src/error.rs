@@ -38,6 +38,14 @@ pub enum Error {
         /// What was wrong.
         message: String,
     },
+    /// A step an experiment needs before it can start failed.
+    #[error("{what} failed: {message}")]
+    Setup {
+        /// The step.
+        what: String,
+        /// What went wrong.
+        message: String,
+    },
     /// A caller's parameter is out of its domain.
     #[error("{what}: {message}")]
     Invalid {

@@ -10,11 +10,16 @@
 //! - [`paper`]: the paper's worlds, its Table I and II, and the test [`Protocol`].
 //! - [`report`]: Table I, Table II and per-run metrics as Markdown and CSV text; [`plot`] and
 //!   [`atoms`]: SVG pictures as text. This crate never prints and writes only policy files,
-//!   checkpoints and a run directory's `run.toml` and `run.lock`; the caller writes the text
-//!   where the layout says.
+//!   checkpoints and a run directory's `run.toml` and `run.lock` (and [`stress`] its cases'
+//!   scratch files, in the directory it is given); the caller writes the text where the layout
+//!   says.
 //! - [`figures`]: the data behind the paper's Fig. 3.
 //! - [`select`](mod@select): a run keeps its best checkpoint, scored by tests from several
 //!   starts of its own training world.
+//! - [`perf`]: the KOMP scaling figure (time per step against model order) from criterion's
+//!   estimates.
+//! - [`stress`]: the reliability cases, run against a given executable in child processes and
+//!   judged.
 #![warn(missing_docs)]
 
 pub mod atoms;
@@ -31,6 +36,7 @@ pub mod perf;
 pub mod plot;
 pub mod report;
 pub mod select;
+pub mod stress;
 pub mod suite;
 pub mod train;
 
