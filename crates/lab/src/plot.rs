@@ -1,5 +1,5 @@
 //! SVG line charts (hand-written SVG, no dependency): the pieces every chart of the workspace
-//! is drawn with ([`Plot`]: a plot area on linear or logarithmic axes, its frame, grid lines and
+//! is drawn with (`Plot`: a plot area on linear or logarithmic axes, its frame, grid lines and
 //! tick labels, lines, markers and a legend; escaped text), the panels of the training curves
 //! and the curves themselves. The KOMP scaling figure ([`crate::perf`]) uses the same pieces.
 
