@@ -6,7 +6,8 @@
 //! model order (number of atoms) and the RMSE on a held-out grid against the noise-free
 //! function. Run with `cargo run --release -p rkhs --example polk`.
 //!
-//! One step, for the squared loss l(f) = 1/2 (f(x) - y)^2 with a small regulariser lambda:
+//! [`rkhs::Polk`] takes one step per sample, for the squared loss l(f) = 1/2 (f(x) - y)^2 with
+//! a small regulariser lambda:
 //!
 //! 1. f <- (1 - step * lambda) f                    (the regulariser's gradient: shrink);
 //! 2. f <- f + step * (y - f(x)) k(x, .)             (the loss's functional gradient: one atom);
@@ -18,7 +19,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use rkhs::{Gaussian, KompParams, SparseExpansion};
+use rkhs::{Gaussian, KompParams, Polk, PolkParams, SparseExpansion};
 
 /// The function to learn.
 fn truth(x: f64) -> f64 {
@@ -42,16 +43,17 @@ fn rmse(f: &SparseExpansion, grid: &[f64]) -> f64 {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The kernel: a Gaussian of bandwidth 0.2 on R^1 (one bandwidth per input dimension).
     let kernel = Gaussian::new([0.2])?;
-    // One output (M = 1); the default KOMP parameters (jitter 1e-9, periodic refresh of the
-    // inverse Gram matrix against drift).
-    let mut f = SparseExpansion::new(kernel, 1, KompParams::default())?;
-
     // POLK's parameters: a constant step, a tiny regulariser, and the compression budget
     // eps = K * step^2 (Koppel et al.: the pruning error per step must shrink with the step
     // for SGD to converge to a neighbourhood of the optimum).
     let step = 0.1;
-    let lambda = 1e-4;
-    let eps = 1e-2 * step * step;
+    let params = PolkParams::default()
+        .step_size(step)
+        .regularizer(1e-4)
+        .eps(1e-2 * step * step);
+    // One output (M = 1); the default KOMP parameters (jitter 1e-9, periodic refresh of the
+    // inverse Gram matrix against drift).
+    let mut polk = Polk::new(kernel, 1, KompParams::default(), params)?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let noise = Normal::new(0.0, 0.1)?;
@@ -68,12 +70,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let x = rng.random_range(-2.0..2.0);
         let y = truth(x) + noise.sample(&mut rng);
 
-        // The residual at x under the current model.
-        let residual = y - f.eval(&[x])[0];
-
-        // 1. shrink, 2. append the new atom with weight step * residual, 3. prune.
-        f.scale_weights(1.0 - step * lambda);
-        let report = f.append_and_prune(&[x], &[step * residual], eps);
+        // 1. shrink, 2. append the new atom with weight step * (y - f(x)), 3. prune.
+        let report = polk.fit_one(&[x], &[y]);
         // `report.removed` atoms went (counting the new one if it was dropped at once) and
         // `report.error_sq <= eps` is how far, in squared RKHS norm, pruning moved f.
         if report.kept_new {
@@ -81,10 +79,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
 
         if t % 500 == 0 || t == 50 || t == 200 {
+            let f = polk.expansion();
             println!(
                 "{t:>6}  {:>5}  {:>8.4}  {:>6}",
                 f.len(),
-                rmse(&f, &grid),
+                rmse(f, &grid),
                 kept
             );
             kept = 0;
@@ -93,6 +92,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // The learnt model is an ordinary expansion: iterate its atoms and weights, evaluate it,
     // or save it with `Expansion::save` (a versioned file format).
+    let f = polk.into_expansion();
     let (lo, hi) = f
         .iter()
         .map(|(a, _)| a[0])

@@ -24,12 +24,15 @@
 //! - Norms: [`Expansion::norm_sq`] is the plain RKHS norm; KOMP budgets and
 //!   [`PruneReport::error_sq`] are in the jittered Gram norm
 //!   ([`SparseExpansion::jittered_norm_sq`]).
+//! - A [`Polk`]: online sparse regression, one functional gradient step on the squared loss
+//!   per sample and a KOMP prune within a budget ([`PolkParams`]).
 //! - [`file`](mod@file): a versioned binary format (magic tag, format version, checksum) for expansions
 //!   and for anything else serde can describe; loading a bad file is an error, never a panic.
 //!
 //! # Online sparse regression in a few lines
 //!
-//! Functional stochastic gradient descent on the squared loss, pruned after each step (POLK):
+//! Functional stochastic gradient descent on the squared loss, pruned after each step (POLK;
+//! [`Polk`] runs this loop, with an optional regulariser):
 //!
 //! ```
 //! use rkhs::{Gaussian, KompParams, SparseExpansion};
@@ -71,9 +74,12 @@ mod expansion;
 pub mod file;
 mod gram;
 mod kernel;
+mod polk;
 mod scan;
 mod simd;
 mod sparse;
+#[cfg(test)]
+mod testing;
 
 /// Internals that only the workspace's criterion benchmarks call; not part of the public API
 /// and not covered by semver. Compiled only with the `bench-internals` feature.
@@ -89,5 +95,6 @@ pub use faer;
 pub use error::{Error, FileProblem, Result};
 pub use expansion::{Expansion, MAX_OUTPUTS};
 pub use kernel::{AtomColumns, Gaussian, Kernel};
+pub use polk::{Polk, PolkParams};
 pub use simd::{FORCE_BUILD_VAR, SimdLevel};
 pub use sparse::{KompParams, PruneReport, Refreshes, SparseExpansion};
