@@ -1,15 +1,15 @@
-//! `SparseExpansion`: online sparse kernel regression for numpy arrays, rkhs's
-//! `SparseExpansion` with a Gaussian kernel pruned by KOMP after every sample.
+//! `SparseExpansion`: online sparse kernel regression for numpy arrays, rkhs's [`rkhs::Polk`]
+//! with a Gaussian kernel: conversions and argument checks only.
 //!
 //! Each sample takes one step of functional stochastic gradient descent on the squared loss
-//! (POLK, the rkhs crate's own example): f <- f + step (y - f(x)) k(x, .), then KOMP removes
-//! atoms while the squared RKHS change stays within `eps`.
+//! (POLK): f <- f + step (y - f(x)) k(x, .), then KOMP removes atoms while the squared RKHS
+//! change stays within `eps`.
 
 use std::path::PathBuf;
 
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::prelude::*;
-use rkhs::{Gaussian, KompParams};
+use rkhs::{Gaussian, KompParams, Polk, PolkParams};
 
 use crate::error::{IntoPy, value_error};
 
@@ -17,24 +17,29 @@ use crate::error::{IntoPy, value_error};
 #[pyclass(module = "kernelnav._native", name = "SparseExpansion")]
 #[derive(Debug, Clone)]
 pub struct Regressor {
-    f: rkhs::SparseExpansion<Gaussian>,
-    step_size: f64,
-    eps: f64,
-    scratch: Vec<f64>,
+    model: Polk<Gaussian>,
 }
 
-fn check_rate(step_size: f64, eps: f64) -> PyResult<()> {
-    if !(step_size.is_finite() && step_size > 0.0) {
-        return Err(value_error(format!(
-            "step_size must be finite and > 0, got {step_size}"
-        )));
+/// The learning parameters, checked before anything else is read, with the binding's own
+/// messages ("step_size must be finite and > 0, got 0").
+fn rate(step_size: f64, eps: f64) -> PyResult<PolkParams> {
+    let params = PolkParams::default().step_size(step_size).eps(eps);
+    match params.validate() {
+        Ok(()) => Ok(params),
+        Err(rkhs::Error::InvalidParameter { what, message }) => {
+            Err(value_error(format!("{what} {message}")))
+        }
+        Err(e) => Err(e).py(),
     }
-    if !(eps.is_finite() && eps >= 0.0) {
-        return Err(value_error(format!(
-            "eps must be finite and >= 0, got {eps}"
-        )));
+}
+
+/// The KOMP parameters: rkhs's defaults, with `jitter` if given.
+fn komp(jitter: Option<f64>) -> KompParams {
+    let mut params = KompParams::default();
+    if let Some(j) = jitter {
+        params = params.jitter(j);
     }
-    Ok(())
+    params
 }
 
 /// `x` must have one column per kernel dimension.
@@ -55,28 +60,19 @@ fn finite(what: &str, v: &[f64]) -> PyResult<()> {
 }
 
 impl Regressor {
+    fn f(&self) -> &rkhs::SparseExpansion<Gaussian> {
+        self.model.expansion()
+    }
+
     fn check_x(&self, x: &[f64]) -> PyResult<()> {
-        if x.len() != self.f.dim() {
+        if x.len() != self.f().dim() {
             return Err(value_error(format!(
                 "x has {} values, the kernel has dimension {}",
                 x.len(),
-                self.f.dim()
+                self.f().dim()
             )));
         }
         finite("x", x)
-    }
-
-    fn update(&mut self, x: &[f64], y: &[f64]) -> usize {
-        let m = self.f.outputs();
-        self.scratch.resize(m, 0.0);
-        self.f.eval_into(x, &mut self.scratch);
-        for (w, yi) in self.scratch.iter_mut().zip(y) {
-            *w = self.step_size * (yi - *w);
-        }
-        let w = std::mem::take(&mut self.scratch);
-        self.f.append_and_prune(x, &w, self.eps);
-        self.scratch = w;
-        self.f.last_removed().len()
     }
 }
 
@@ -96,7 +92,7 @@ impl Regressor {
         eps: f64,
         jitter: Option<f64>,
     ) -> PyResult<Self> {
-        check_rate(step_size, eps)?;
+        let params = rate(step_size, eps)?;
         let kernel = if let Ok(b) = bandwidth.extract::<f64>() {
             let d = dim.ok_or_else(|| {
                 value_error("one bandwidth for all dimensions needs dim= (the input dimension)")
@@ -113,15 +109,8 @@ impl Regressor {
             }
             Gaussian::new(b).py()?
         };
-        let mut params = KompParams::default();
-        if let Some(j) = jitter {
-            params = params.jitter(j);
-        }
         Ok(Self {
-            f: rkhs::SparseExpansion::new(kernel, outputs, params).py()?,
-            step_size,
-            eps,
-            scratch: Vec::new(),
+            model: Polk::new(kernel, outputs, komp(jitter), params).py()?,
         })
     }
 
@@ -141,15 +130,15 @@ impl Regressor {
                 .as_array()
                 .to_vec(),
         };
-        if y.len() != self.f.outputs() {
+        if y.len() != self.f().outputs() {
             return Err(value_error(format!(
                 "y has {} values, the model has {} outputs",
                 y.len(),
-                self.f.outputs()
+                self.f().outputs()
             )));
         }
         finite("y", &y)?;
-        Ok(self.update(&x, &y))
+        Ok(self.model.fit_one(&x, &y).removed)
     }
 
     /// Every row of `x` (n, dim) with its target `y` (n,) or (n, outputs), in order, with the
@@ -162,8 +151,8 @@ impl Regressor {
     ) -> PyResult<usize> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
-        check_columns(d, self.f.dim())?;
-        let m = self.f.outputs();
+        check_columns(d, self.f().dim())?;
+        let m = self.f().outputs();
         let ys: Vec<f64> = if let Ok(y1) = y.extract::<PyArrayLike1<'_, f64, AllowTypeChange>>() {
             if m != 1 {
                 return Err(value_error(format!(
@@ -190,12 +179,8 @@ impl Regressor {
         let xs: Vec<f64> = xa.iter().copied().collect();
         finite("x", &xs)?;
         finite("y", &ys)?;
-        py.detach(|| {
-            for (xi, yi) in xs.chunks_exact(d).zip(ys.chunks_exact(m)) {
-                self.update(xi, yi);
-            }
-        });
-        Ok(self.f.len())
+        py.detach(|| self.model.fit(&xs, &ys));
+        Ok(self.f().len())
     }
 
     /// f at every row of `x` (n, dim): (n,) for one output, else (n, outputs).
@@ -206,15 +191,11 @@ impl Regressor {
     ) -> PyResult<Bound<'py, PyAny>> {
         let xa = x.as_array();
         let (n, d) = xa.dim();
-        check_columns(d, self.f.dim())?;
-        let m = self.f.outputs();
+        check_columns(d, self.f().dim())?;
+        let m = self.f().outputs();
         let xs: Vec<f64> = xa.iter().copied().collect();
         let mut out = vec![0.0; n * m];
-        py.detach(|| {
-            for (xi, o) in xs.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
-                self.f.eval_into(xi, o);
-            }
-        });
+        py.detach(|| self.model.predict_rows_into(&xs, &mut out));
         let arr = PyArray1::from_vec(py, out);
         Ok(if m == 1 {
             arr.into_any()
@@ -226,67 +207,67 @@ impl Regressor {
     /// The number of atoms (the model order).
     #[getter]
     fn model_order(&self) -> usize {
-        self.f.len()
+        self.f().len()
     }
 
     fn __len__(&self) -> usize {
-        self.f.len()
+        self.f().len()
     }
 
     /// The input dimension.
     #[getter]
     fn dim(&self) -> usize {
-        self.f.dim()
+        self.f().dim()
     }
 
     /// Values per sample.
     #[getter]
     fn outputs(&self) -> usize {
-        self.f.outputs()
+        self.f().outputs()
     }
 
     /// The kernel's bandwidths.
     #[getter]
     fn bandwidths(&self) -> Vec<f64> {
-        self.f.kernel().bandwidths().to_vec()
+        self.f().kernel().bandwidths().to_vec()
     }
 
     /// The gradient step.
     #[getter]
     fn step_size(&self) -> f64 {
-        self.step_size
+        self.model.params().step_size
     }
 
     /// The KOMP budget per sample.
     #[getter]
     fn eps(&self) -> f64 {
-        self.eps
+        self.model.params().eps
     }
 
     /// The dictionary, (model_order, dim).
     fn atoms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let v: Vec<f64> = (0..self.f.len())
-            .flat_map(|n| self.f.atom(n).to_vec())
+        let v: Vec<f64> = (0..self.f().len())
+            .flat_map(|n| self.f().atom(n).to_vec())
             .collect();
-        PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.dim()])
+        PyArray1::from_vec(py, v).reshape([self.f().len(), self.f().dim()])
     }
 
     /// The weights, (model_order, outputs).
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let v: Vec<f64> = (0..self.f.len())
-            .flat_map(|n| self.f.weight(n).to_vec())
+        let v: Vec<f64> = (0..self.f().len())
+            .flat_map(|n| self.f().weight(n).to_vec())
             .collect();
-        PyArray1::from_vec(py, v).reshape([self.f.len(), self.f.outputs()])
+        PyArray1::from_vec(py, v).reshape([self.f().len(), self.f().outputs()])
     }
 
     /// The squared RKHS norm of f.
     fn norm_sq(&self) -> f64 {
-        self.f.norm_sq()
+        self.f().norm_sq()
     }
 
     /// Saves the expansion (kernel, atoms, weights) in rkhs's versioned expansion file format.
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        self.f.expansion().save(&path).py()
+        self.f().expansion().save(&path).py()
     }
 
     /// Loads an expansion saved by `save` (or by rkhs's `Expansion::save`), with the given
@@ -294,26 +275,19 @@ impl Regressor {
     #[staticmethod]
     #[pyo3(signature = (path, step_size = 0.5, eps = 1e-4, jitter = None))]
     fn load(path: PathBuf, step_size: f64, eps: f64, jitter: Option<f64>) -> PyResult<Self> {
-        check_rate(step_size, eps)?;
+        let params = rate(step_size, eps)?;
         let e = rkhs::Expansion::<Gaussian>::load(&path).py()?;
-        let mut params = KompParams::default();
-        if let Some(j) = jitter {
-            params = params.jitter(j);
-        }
         Ok(Self {
-            f: rkhs::SparseExpansion::from_expansion(e, params).py()?,
-            step_size,
-            eps,
-            scratch: Vec::new(),
+            model: Polk::from_expansion(e, komp(jitter), params).py()?,
         })
     }
 
     fn __repr__(&self) -> String {
         format!(
             "SparseExpansion(dim={}, outputs={}, model_order={})",
-            self.f.dim(),
-            self.f.outputs(),
-            self.f.len()
+            self.f().dim(),
+            self.f().outputs(),
+            self.f().len()
         )
     }
 }
