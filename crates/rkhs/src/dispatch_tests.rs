@@ -12,7 +12,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::gram::GramInverse;
 use crate::simd::{SimdLevel, take_ran, with_level};
-use crate::{Expansion, Gaussian, Kernel, KompParams, SparseExpansion};
+use crate::testing::online_stream;
+use crate::{Expansion, Gaussian, Kernel};
 
 /// Runs `run` under every supported build, checks that the dispatch took that build, compares
 /// each result with the baseline's bit for bit, and returns the builds run (baseline first).
@@ -222,25 +223,11 @@ fn gram_inverse_updates_are_bit_identical() {
 fn online_regression_is_bit_identical() {
     for (eps, refresh) in [(2.5e-2, None), (1e-3, Some(4))] {
         let run = || {
-            let kernel = Gaussian::isotropic(5, 0.75).unwrap();
-            let params = KompParams::default().refresh_interval(refresh);
-            let mut f = SparseExpansion::new(kernel, 3, params).unwrap();
-            let mut r = rng(5);
             let mut removed = Vec::new();
-            for _ in 0..3000 {
-                let x: [f64; 5] = std::array::from_fn(|_| r.random_range(0.0..3.0));
-                let y = [
-                    (1.3 * x[0]).sin() + 0.5 * x[1],
-                    x[2] * x[3] * 0.1,
-                    x[4].cos(),
-                ];
-                let fx = f.eval(&x);
-                let w: [f64; 3] = std::array::from_fn(|j| 0.5 * (y[j] - fx[j]));
-                f.scale_weights(1.0 - 1e-6);
-                let report = f.append_and_prune(&x, &w, eps);
+            let f = online_stream(0.75, refresh, eps, 5, 3000, |_, report| {
                 removed.push(report.removed as f64);
                 removed.push(report.error_sq);
-            }
+            });
             let v = f.inverse_gram();
             let mut out = removed;
             out.extend_from_slice(f.atoms());

@@ -761,37 +761,20 @@ impl<'de, K: Kernel + Deserialize<'de>> Deserialize<'de> for SparseExpansion<K> 
 
 #[cfg(test)]
 mod tests {
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
     use super::*;
 
     /// Online sparse regression (the benches' POLK stream): everything a step leaves behind,
     /// as bits.
     fn stream(eps: f64, refresh: Option<usize>, sigma: f64, steps: usize) -> Vec<u64> {
-        let kernel = Gaussian::isotropic(5, sigma).unwrap();
-        let params = KompParams::default().refresh_interval(refresh);
-        let mut f = SparseExpansion::new(kernel, 3, params).unwrap();
-        let mut r = ChaCha8Rng::seed_from_u64(11);
         let mut out = Vec::new();
-        for _ in 0..steps {
-            let x: [f64; 5] = std::array::from_fn(|_| r.random_range(0.0..3.0));
-            let y = [
-                (1.3 * x[0]).sin() + 0.5 * x[1],
-                x[2] * x[3] * 0.1,
-                x[4].cos(),
-            ];
-            let fx = f.eval(&x);
-            let w: [f64; 3] = std::array::from_fn(|j| 0.5 * (y[j] - fx[j]));
-            f.scale_weights(1.0 - 1e-6);
-            let rep = f.append_and_prune(&x, &w, eps);
+        let f = crate::testing::online_stream(sigma, refresh, eps, 11, steps, |f, rep| {
             out.extend([
                 rep.removed as u64,
                 rep.error_sq.to_bits(),
                 u64::from(rep.kept_new),
             ]);
             out.extend_from_slice(f.last_removed());
-        }
+        });
         let v = f.inverse_gram();
         out.extend(f.atoms().iter().chain(f.weights()).map(|v| v.to_bits()));
         out.extend(f.atom_ids());

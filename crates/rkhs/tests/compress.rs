@@ -136,16 +136,19 @@ fn interpolate_solves_the_ridged_system_then_compresses() {
     let f = random_expansion(9, 50, 3, 2, 0.9, 2.0);
     let atoms = atoms_matrix(&f);
     let y = Mat::from_fn(f.len(), 2, |i, j| (i as f64 * 0.3 + j as f64).sin());
-    for ridge in [1e-6, 1e-3] {
-        let (s, r) = SparseExpansion::interpolate(
+    let interpolate = |ridge: f64, eps: f64| {
+        SparseExpansion::interpolate(
             f.kernel().clone(),
             atoms.as_ref(),
             y.as_ref(),
             ridge,
             params(),
-            0.0,
+            eps,
         )
-        .unwrap();
+        .unwrap()
+    };
+    for ridge in [1e-6, 1e-3] {
+        let (s, r) = interpolate(ridge, 0.0);
         assert_eq!(r.removed, 0, "eps 0 keeps every atom of distinct points");
         let mut g = f.gram();
         for i in 0..f.len() {
@@ -162,25 +165,9 @@ fn interpolate_solves_the_ridged_system_then_compresses() {
         assert!(max_abs_diff(&fresh, &s.inverse_gram()) <= 1e-8 * fresh.norm_max());
     }
     // With a budget it is the compression of the interpolant.
-    let (s, _) = SparseExpansion::interpolate(
-        f.kernel().clone(),
-        atoms.as_ref(),
-        y.as_ref(),
-        1e-6,
-        params(),
-        0.2,
-    )
-    .unwrap();
+    let (s, _) = interpolate(1e-6, 0.2);
     let mut exact = f.clone();
-    let (full, _) = SparseExpansion::interpolate(
-        f.kernel().clone(),
-        atoms.as_ref(),
-        y.as_ref(),
-        1e-6,
-        params(),
-        0.0,
-    )
-    .unwrap();
+    let (full, _) = interpolate(1e-6, 0.0);
     exact.weights_mut().copy_from_slice(full.weights());
     let (c, _) = SparseExpansion::compress(exact, params(), 0.2).unwrap();
     assert_eq!(s.atom_ids(), c.atom_ids());
