@@ -5,7 +5,13 @@ use compose::{ComposeOptions, Error, Method, Mixture, Resolution, Shares, Switch
 use knaf::{Controller, Knaf, Rates};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rkhs::{Expansion, Gaussian, Kernel};
+use rkhs::{Gaussian, Kernel};
+
+/// rkhs's naive references (fresh Gram matrices): `distance_sq`.
+#[path = "../../rkhs/tests/common/mod.rs"]
+mod rkhs_common;
+
+use rkhs_common::distance_sq;
 
 /// A policy trained by KNAF updates on random transitions in the box centre +- 1 (states in
 /// R^3), with a reward that prefers turning towards `pref`.
@@ -56,29 +62,6 @@ fn reference_shares(policies: &[&Knaf], s: &[f64], t: f64) -> Vec<f64> {
 
 fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
     a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
-}
-
-fn distance_sq(f: &Expansion, g: &Expansion) -> f64 {
-    let atoms: Vec<Vec<f64>> = f
-        .iter()
-        .map(|(a, _)| a.to_vec())
-        .chain(g.iter().map(|(a, _)| a.to_vec()))
-        .collect();
-    let k = f.kernel();
-    let mut total = 0.0;
-    for o in 0..f.outputs() {
-        let c: Vec<f64> = f
-            .iter()
-            .map(|(_, w)| w[o])
-            .chain(g.iter().map(|(_, w)| -w[o]))
-            .collect();
-        for i in 0..c.len() {
-            for j in 0..c.len() {
-                total += c[i] * k.similarity(&atoms[i], &atoms[j]) * c[j];
-            }
-        }
-    }
-    total
 }
 
 #[test]

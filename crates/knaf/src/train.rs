@@ -494,14 +494,20 @@ impl<E: Resumable + Clone> Trainer<E> {
             episodes: Vec::new(),
             tests: Vec::new(),
         };
-        Ok(Trainer {
+        Ok(Self::from_parts(state, env, test_env))
+    }
+
+    /// A trainer over `state`, with the model-order bound and the step buffers for its model.
+    fn from_parts(state: TrainerState, env: E, test_env: E) -> Self {
+        let (p, q) = (state.model.state_dim(), state.model.action_dim());
+        Trainer {
             order_bound: state.model.model_order() + ORDER_BOUND,
             state,
             env,
             test_env,
             next_obs: vec![0.0; p],
             action: vec![0.0; q],
-        })
+        }
     }
 
     /// Continues a run from a checkpoint, in an environment built like the original.
@@ -529,14 +535,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         let test_env = env.clone();
         env.reset(Some(state.config.seed), &mut vec![0.0; p]);
         env.restore_state(&env_state)?;
-        Ok(Trainer {
-            order_bound: state.model.model_order() + ORDER_BOUND,
-            state,
-            env,
-            test_env,
-            next_obs: vec![0.0; p],
-            action: vec![0.0; q],
-        })
+        Ok(Self::from_parts(state, env, test_env))
     }
 
     /// A checkpoint of the current state.

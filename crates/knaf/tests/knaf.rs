@@ -7,6 +7,10 @@ use knaf::{
 };
 use rkhs::{Gaussian, Kernel};
 
+mod common;
+
+use common::{round_env, small_model};
+
 fn rates() -> Rates {
     Rates {
         gamma: 0.9,
@@ -220,16 +224,6 @@ fn a_problem_with_a_known_optimal_policy_is_learned() {
     assert!(m.model_order() < 200, "model order {}", m.model_order());
 }
 
-fn world(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../worlds")
-        .join(format!("{name}.toml"))
-}
-
-fn round_env() -> sim2d::Env {
-    sim2d::Env::from_file(world("round"), sim2d::EnvParams::builder().build().unwrap()).unwrap()
-}
-
 fn small_config(steps: u64) -> TrainConfig {
     TrainConfig {
         max_steps: steps,
@@ -378,14 +372,7 @@ fn resume_equals_uninterrupted(cfg: TrainConfig) {
 fn bad_policy_files_are_clear_errors() {
     let dir = std::env::temp_dir().join(format!("knaf-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let m = Knaf::new(
-        Gaussian::isotropic(5, 0.75).unwrap(),
-        vec![-0.3],
-        vec![0.3],
-        0.01,
-        0.7,
-    )
-    .unwrap();
+    let m = small_model();
     let good = dir.join("good.knaf");
     PolicyFile {
         model: m.clone(),
@@ -506,41 +493,26 @@ fn config_files_reject_unknown_keys_and_bad_values() {
     let dir = std::env::temp_dir().join(format!("knaf-cfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("c.toml");
-    std::fs::write(&p, "alpha = 0.1\nalpah = 0.2\n").unwrap();
-    let e = TrainConfig::load(&p).unwrap_err().to_string();
+    let load = |text: &str| {
+        std::fs::write(&p, text).unwrap();
+        TrainConfig::load(&p)
+    };
+    let e = load("alpha = 0.1\nalpah = 0.2\n").unwrap_err().to_string();
     assert!(e.contains("c.toml") && e.contains("alpah"), "{e}");
-    std::fs::write(&p, "gamma = 1.5\n").unwrap();
-    assert!(
-        TrainConfig::load(&p)
-            .unwrap_err()
-            .to_string()
-            .contains("gamma")
-    );
-    std::fs::write(
-        &p,
-        "eps = { kind = \"linear\", initial = 3.0, final = 1.0, start = 10, stop = 5 }\n",
-    )
-    .unwrap();
-    assert!(
-        TrainConfig::load(&p)
-            .unwrap_err()
-            .to_string()
-            .contains("stop")
-    );
-    std::fs::write(
-        &p,
-        "noise = { kind = \"power\", initial = 0.2, t0 = 1000.0, power = 0.5 }\n",
-    )
-    .unwrap();
-    let c = TrainConfig::load(&p).unwrap();
+    for (text, field) in [
+        ("gamma = 1.5\n", "gamma"),
+        (
+            "eps = { kind = \"linear\", initial = 3.0, final = 1.0, start = 10, stop = 5 }\n",
+            "stop",
+        ),
+        ("noise_correlation = 1.0\n", "noise_correlation"),
+    ] {
+        let e = load(text).unwrap_err().to_string();
+        assert!(e.contains(field), "{text}: {e}");
+    }
+    let c =
+        load("noise = { kind = \"power\", initial = 0.2, t0 = 1000.0, power = 0.5 }\n").unwrap();
     assert!((c.noise.at(3000) - 0.1).abs() < 1e-12);
-    std::fs::write(&p, "noise_correlation = 1.0\n").unwrap();
-    assert!(
-        TrainConfig::load(&p)
-            .unwrap_err()
-            .to_string()
-            .contains("noise_correlation")
-    );
 }
 
 #[test]
@@ -817,14 +789,7 @@ fn version_2_policy_files_still_load_with_no_setting_changes() {
         provenance: ProvenanceV2,
     }
     let cfg = small_config(100);
-    let m = Knaf::new(
-        Gaussian::isotropic(5, 0.75).unwrap(),
-        vec![-0.3],
-        vec![0.3],
-        0.01,
-        0.7,
-    )
-    .unwrap();
+    let m = small_model();
     let v2 = PolicyV2 {
         model: m.clone(),
         provenance: ProvenanceV2 {

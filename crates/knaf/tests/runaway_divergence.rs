@@ -5,10 +5,9 @@
 
 use knaf::{Checkpoint, Divergence, Error, Observer, Schedule, Shape, TrainConfig, Trainer};
 
-fn round_env() -> sim2d::Env {
-    let world = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml");
-    sim2d::Env::from_file(world, sim2d::EnvParams::builder().build().unwrap()).unwrap()
-}
+mod common;
+
+use common::round_env;
 
 fn config(steps: u64) -> TrainConfig {
     TrainConfig {
@@ -93,6 +92,7 @@ fn ramp_to_divergence() -> Schedule {
     })
 }
 
+/// Keeps the last checkpoint, checking that every one it is handed is healthy.
 struct Last(Option<Checkpoint>);
 impl Observer for Last {
     fn checkpoint(&mut self, c: &Checkpoint) -> knaf::Result<()> {
@@ -101,6 +101,14 @@ impl Observer for Last {
         self.0 = Some(c.clone());
         Ok(())
     }
+}
+
+/// The last checkpoint of an uninterrupted run of `config(steps)`.
+fn checkpoint_after(steps: u64) -> Checkpoint {
+    let mut t = Trainer::new(config(steps), round_env(), None).unwrap();
+    let mut last = Last(None);
+    t.run(&mut last).unwrap();
+    last.0.unwrap()
 }
 
 #[test]
@@ -138,10 +146,7 @@ fn a_checkpoint_before_a_divergence_continues_with_a_smaller_step_size() {
 
 #[test]
 fn a_checkpoint_with_a_runaway_weight_is_not_healthy() {
-    let mut t = Trainer::new(config(1_000), round_env(), None).unwrap();
-    let mut last = Last(None);
-    t.run(&mut last).unwrap();
-    let ck = last.0.unwrap();
+    let ck = checkpoint_after(1_000);
     assert_eq!(ck.health(), Ok(()));
     let mut sick = ck.clone();
     let mut e = sick.state.model.expansion().clone();
@@ -160,10 +165,7 @@ fn a_checkpoint_with_a_runaway_weight_is_not_healthy() {
 
 #[test]
 fn settings_fixed_in_the_model_cannot_change_and_the_window_is_resized() {
-    let mut t = Trainer::new(config(1_500), round_env(), None).unwrap();
-    let mut last = Last(None);
-    t.run(&mut last).unwrap();
-    let ck = last.0.unwrap();
+    let ck = checkpoint_after(1_500);
     assert_eq!(ck.state.step, 1_500);
     for (cfg, field) in [
         (
