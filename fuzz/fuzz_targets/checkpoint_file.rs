@@ -4,9 +4,8 @@ mod common;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let path = common::scratch("checkpoint.knaf");
     let bytes = common::file_bytes(data, knaf::CHECKPOINT_KIND, knaf::CHECKPOINT_VERSION);
-    std::fs::write(&path, bytes).expect("scratch file");
+    let path = common::scratch_file("checkpoint.knaf", &bytes);
     if let Ok(c) = knaf::Checkpoint::load(&path) {
         let _ = c.health();
     }

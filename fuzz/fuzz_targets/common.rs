@@ -14,6 +14,13 @@ pub fn scratch(name: &str) -> PathBuf {
     dir.join(format!("kfuzz-{}-{name}", std::process::id()))
 }
 
+/// `bytes` written to the scratch file `name`; returns its path.
+pub fn scratch_file(name: &str, bytes: &[u8]) -> PathBuf {
+    let path = scratch(name);
+    std::fs::write(&path, bytes).expect("scratch file");
+    path
+}
+
 fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {

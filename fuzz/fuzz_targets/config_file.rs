@@ -4,8 +4,7 @@ mod common;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let path = common::scratch("config.toml");
-    std::fs::write(&path, data).expect("scratch file");
+    let path = common::scratch_file("config.toml", data);
     if let Ok(c) = knaf::TrainConfig::load(&path) {
         let _ = c.sim.params(0);
     }

@@ -4,9 +4,8 @@ mod common;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let path = common::scratch("policy.knaf");
     let bytes = common::file_bytes(data, knaf::POLICY_KIND, knaf::POLICY_VERSION);
-    std::fs::write(&path, bytes).expect("scratch file");
+    let path = common::scratch_file("policy.knaf", &bytes);
     if let Ok(p) = knaf::PolicyFile::load(&path) {
         // Whatever loads must be usable.
         let s = vec![0.5; p.model.state_dim()];
