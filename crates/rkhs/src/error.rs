@@ -120,3 +120,25 @@ pub enum FileProblem {
 
 /// The crate's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A parameter that must be finite and > 0: otherwise [`Error::InvalidParameter`] naming it.
+pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        return Ok(());
+    }
+    Err(Error::InvalidParameter {
+        what,
+        message: format!("must be finite and > 0, got {value}"),
+    })
+}
+
+/// A parameter that must be finite and >= 0: otherwise [`Error::InvalidParameter`] naming it.
+pub(crate) fn check_non_negative(what: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        return Ok(());
+    }
+    Err(Error::InvalidParameter {
+        what,
+        message: format!("must be finite and >= 0, got {value}"),
+    })
+}

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Result, check_non_negative, check_positive};
 use crate::expansion::Expansion;
 use crate::kernel::{Gaussian, Kernel};
 use crate::sparse::{KompParams, PruneReport, SparseExpansion};
@@ -57,23 +57,12 @@ impl PolkParams {
     }
 
     /// Checks the parameters, in the order step size, budget, regulariser. An error is
-    /// [`Error::InvalidParameter`] with `what` the field's name and a message such as
-    /// `"must be finite and > 0, got 0"`.
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) with `what` the field's
+    /// name and a message such as `"must be finite and > 0, got 0"`.
     pub fn validate(&self) -> Result<()> {
-        if !(self.step_size.is_finite() && self.step_size > 0.0) {
-            return Err(Error::InvalidParameter {
-                what: "step_size",
-                message: format!("must be finite and > 0, got {}", self.step_size),
-            });
-        }
-        for (what, value) in [("eps", self.eps), ("regularizer", self.regularizer)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(Error::InvalidParameter {
-                    what,
-                    message: format!("must be finite and >= 0, got {value}"),
-                });
-            }
-        }
+        check_positive("step_size", self.step_size)?;
+        check_non_negative("eps", self.eps)?;
+        check_non_negative("regularizer", self.regularizer)?;
         Ok(())
     }
 }
@@ -218,6 +207,7 @@ mod tests {
     use rand_distr::{Distribution, Normal};
 
     use super::*;
+    use crate::error::Error;
 
     fn truth(x: f64) -> f64 {
         (3.0 * x).sin() + 0.5 * x

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dense;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, check_positive};
 use crate::expansion::Expansion;
 use crate::gram::GramInverse;
 use crate::kernel::{Gaussian, Kernel};
@@ -52,12 +52,7 @@ impl KompParams {
 
     /// Checks the parameters.
     pub fn validate(&self) -> Result<()> {
-        if !(self.jitter.is_finite() && self.jitter > 0.0) {
-            return Err(Error::InvalidParameter {
-                what: "jitter",
-                message: format!("must be finite and > 0, got {}", self.jitter),
-            });
-        }
+        check_positive("jitter", self.jitter)?;
         if self.refresh_interval == Some(0) {
             return Err(Error::InvalidParameter {
                 what: "refresh_interval",
