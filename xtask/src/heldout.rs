@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use knaf::{Controller, TrainConfig};
+use knaf::TrainConfig;
 use lab::MethodName;
 use lab::generalist::{GeneralistLayout, Plan};
-use lab::heldout::{Benchmark, Entry};
+use lab::heldout::Benchmark;
 
 use crate::repo_root;
 use crate::train::{Bars, worlds_dir};
@@ -97,61 +97,13 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
     } else {
         args.names.clone()
     };
-    let models: Vec<&knaf::Knaf> = files.iter().map(|f| &f.model).collect();
     let methods = args
         .runtime
         .iter()
         .map(|n| n.parse::<MethodName>())
         .collect::<lab::Result<Vec<_>>>()?;
-    let runtime = lab::heldout::runtime_controllers(&methods, &models)?;
-    // The run-time controllers and the shield alone run with the set's settings.
-    let set_sim = if runtime.is_empty() {
-        files[0].sim_settings()
-    } else {
-        lab::policies::set_sim(&files, &names)?
-    };
-    let mut entries: Vec<Entry<'_>> = names
-        .iter()
-        .zip(&files)
-        .map(|(name, f)| Entry {
-            name,
-            controller: &f.model,
-            sim: f.sim_settings(),
-            shield: None,
-        })
-        .chain(runtime.iter().map(|(name, c)| Entry {
-            name,
-            controller: c.as_ref(),
-            sim: set_sim,
-            shield: None,
-        }))
-        .collect();
-    let shield = lab::heldout::default_shield(set_sim)?;
-    let straight = lab::heldout::Constant {
-        state_dim: models[0].state_dim(),
-        action: vec![0.0; models[0].action_dim()],
-    };
-    let shielded_names: Vec<String> = entries
-        .iter()
-        .map(|e| format!("{}+shield", e.name))
-        .chain(["straight+shield".to_string()])
-        .collect();
-    if args.shield {
-        let shielded: Vec<Entry<'_>> = entries
-            .iter()
-            .map(|e| (e.controller, e.sim))
-            .chain([(&straight as &(dyn Controller + Sync), set_sim)])
-            .zip(&shielded_names)
-            .map(|((controller, sim), name)| Entry {
-                name,
-                controller,
-                sim,
-                shield: Some(&shield),
-            })
-            .collect();
-        entries.extend(shielded);
-    }
-    let outcome = args.suite.benchmark()?.run(&entries)?;
+    let bench = args.suite.benchmark()?;
+    let outcome = lab::heldout::test_policies(&bench, &files, &names, &methods, args.shield)?;
     let md = outcome.write(
         &args.out.join("heldout.md"),
         &args.out.join("heldout.csv"),

@@ -147,7 +147,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     compose::crossval(compose::CrossvalArgs {
         runs: args.out.clone(),
         seeds: args.seeds,
-        combine: compose::CombineArgs::default(),
+        combine: lab::CombineSpec::default(),
     })?;
     figures::figures(figures::FiguresArgs {
         seeds: 10,

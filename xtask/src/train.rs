@@ -1,7 +1,7 @@
 //! `cargo xtask train`, `train-all` and `eval`: progress bars and the files of each run.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -81,8 +81,8 @@ pub struct EvalArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Test the policy behind a scan shield (`sim2d::Shield`, default settings), as `cargo
-    /// xtask heldout --shield` does.
+    /// Test the policy behind a scan shield (`sim2d::Shield`) with the `[shield]` table of the
+    /// policy's config, or the default settings, as `cargo xtask heldout --shield` has them.
     #[arg(long)]
     pub shield: bool,
 }
@@ -188,28 +188,9 @@ pub fn run_jobs(jobs: Vec<TrainJob>) -> Result<Vec<RunOutput>> {
     Ok(outs.into_iter().map(|(o, _)| o).collect())
 }
 
-/// A divergence says how to continue from the run's last good checkpoint.
+/// The error with the CLI's hint on how to go on, if it has one.
 pub fn with_hint(e: lab::Error) -> anyhow::Error {
-    let hint = match &e {
-        lab::Error::Training {
-            world,
-            good_checkpoint: Some((path, _)),
-            source,
-        } if matches!(**source, knaf::Error::Diverged { .. }) => {
-            let dir = path.parent().unwrap_or(Path::new("."));
-            Some(format!(
-                "to continue from the last good checkpoint with smaller step sizes: cargo xtask \
-                 train --world {} --out {} --resume --allow-changes --config SMALLER.toml",
-                world.display(),
-                dir.display()
-            ))
-        }
-        lab::Error::ResumeMismatch { .. } => {
-            Some("to continue with the new settings: add --allow-changes to --resume".into())
-        }
-        _ => None,
-    };
-    match hint {
+    match e.hint() {
         Some(h) => anyhow::Error::new(e).context(h),
         None => e.into(),
     }
@@ -271,7 +252,13 @@ pub fn eval(args: EvalArgs) -> Result<()> {
         steps: args.steps,
         seed: args.seed,
     };
-    let shield = args.shield.then(sim2d::ShieldParams::default);
+    // The policy's own [shield] table, or the defaults.
+    let shield = args.shield.then(|| {
+        policy
+            .config()
+            .map(TrainConfig::shield_params)
+            .unwrap_or_default()
+    });
     let e = lab::eval(
         &policy.model,
         &args.world,
@@ -286,23 +273,10 @@ pub fn eval(args: EvalArgs) -> Result<()> {
             args.world.display()
         )
     })?;
-    let r = &e.result;
     if args.json {
-        let mut j =
-            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps });
-        if let Some(n) = e.shield_replaced {
-            j["shield_replaced"] = n.into();
-        }
-        println!("{j}");
+        println!("{}", e.json());
     } else {
-        print!(
-            "reward {:.0}, crashes {}, over {} steps",
-            r.reward, r.crashes, r.steps
-        );
-        match e.shield_replaced {
-            Some(n) => println!("; the shield replaced {n} commands"),
-            None => println!(),
-        }
+        println!("{}", e.text());
     }
     Ok(())
 }

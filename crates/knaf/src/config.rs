@@ -71,6 +71,12 @@ pub struct TrainConfig {
     /// How the simulator is built (the `[sim]` table; domains in [`SimSettings`]). Default: the
     /// paper's robot task.
     pub sim: SimSettings,
+    /// The scan shield the policy runs behind when asked to (`cargo xtask eval --shield`,
+    /// Python's `evaluate(shield=True)`): the `[shield]` table, every key of
+    /// [`sim2d::ShieldParams`] optional. Default: none, and then the shield's defaults are
+    /// used. A config without the table writes none, so it reads and hashes as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield: Option<sim2d::ShieldParams>,
 }
 
 impl Default for TrainConfig {
@@ -99,6 +105,7 @@ impl Default for TrainConfig {
             bellman_window: 1_000,
             seed: 0,
             sim: SimSettings::default(),
+            shield: None,
         }
     }
 }
@@ -216,7 +223,16 @@ impl TrainConfig {
             MAX_BELLMAN_WINDOW,
             " (the window is kept in memory, 8 bytes a step)",
         )?;
+        if let Some(shield) = &self.shield {
+            shield.validate()?;
+        }
         self.sim.validate()
+    }
+
+    /// The settings of the shield this config's policy runs behind: the `[shield]` table, or
+    /// the shield's defaults.
+    pub fn shield_params(&self) -> sim2d::ShieldParams {
+        self.shield.clone().unwrap_or_default()
     }
 
     /// The bandwidths for a state of dimension `p` (a single value is repeated).

@@ -183,3 +183,32 @@ fn domains_contain_what_they_say() {
         assert!(!d.contains(f64::INFINITY));
     }
 }
+
+/// A `[shield]` table sets the shield a policy runs behind: every key optional, unknown keys
+/// and values out of their domain refused naming the field; without it the config writes no
+/// table, so it reads (and hashes) as before.
+#[test]
+fn a_shield_table_is_optional_checked_and_written_only_when_given() {
+    let dir = std::env::temp_dir().join(format!("knaf-shield-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let load = |text: &str| {
+        let path = dir.join("c.toml");
+        std::fs::write(&path, text).unwrap();
+        TrainConfig::load(&path)
+    };
+    let c = load("[shield]\nhorizon = 50\n").unwrap();
+    let shield = c.shield.clone().unwrap();
+    assert_eq!(shield.horizon, 50);
+    assert_eq!(shield.rays, sim2d::ShieldParams::default().rays);
+    assert_eq!(c.shield_params(), shield);
+    assert!(c.to_toml().contains("[shield]"));
+    assert_eq!(load(&c.to_toml()).unwrap(), c);
+    let plain = TrainConfig::default();
+    assert!(!plain.to_toml().contains("shield"));
+    assert_eq!(plain.shield_params(), sim2d::ShieldParams::default());
+    let e = load("[shield]\nhorizn = 50\n").unwrap_err().to_string();
+    assert!(e.contains("horizn"), "{e}");
+    let e = load("[shield]\nmargin = -1.0\n").unwrap_err().to_string();
+    assert!(e.contains("margin"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -113,6 +113,33 @@ pub enum Error {
     },
 }
 
+impl Error {
+    /// How to go on, as the CLI says it: for a divergence, how to continue from the run's last
+    /// good checkpoint; for a resume with other settings, how to allow them.
+    pub fn hint(&self) -> Option<String> {
+        match self {
+            Error::Training {
+                world,
+                good_checkpoint: Some((path, _)),
+                source,
+            } if matches!(**source, knaf::Error::Diverged { .. }) => {
+                let dir = path.parent().unwrap_or(std::path::Path::new("."));
+                Some(format!(
+                    "to continue from the last good checkpoint with smaller step sizes: cargo \
+                     xtask train --world {} --out {} --resume --allow-changes --config \
+                     SMALLER.toml",
+                    world.display(),
+                    dir.display()
+                ))
+            }
+            Error::ResumeMismatch { .. } => {
+                Some("to continue with the new settings: add --allow-changes to --resume".into())
+            }
+            _ => None,
+        }
+    }
+}
+
 fn checkpoint_note(c: &Option<(PathBuf, u64)>) -> String {
     match c {
         Some((p, step)) => format!(

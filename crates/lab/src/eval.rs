@@ -20,6 +20,33 @@ pub struct Evaluation {
     pub shield_replaced: Option<u64>,
 }
 
+impl Evaluation {
+    /// The figures as one JSON object: `reward`, `crashes`, `steps` and, behind a shield,
+    /// `shield_replaced`.
+    pub fn json(&self) -> serde_json::Value {
+        let r = &self.result;
+        let mut j =
+            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps });
+        if let Some(n) = self.shield_replaced {
+            j["shield_replaced"] = n.into();
+        }
+        j
+    }
+
+    /// The figures as a line of text.
+    pub fn text(&self) -> String {
+        let r = &self.result;
+        let mut t = format!(
+            "reward {:.0}, crashes {}, over {} steps",
+            r.reward, r.crashes, r.steps
+        );
+        if let Some(n) = self.shield_replaced {
+            t.push_str(&format!("; the shield replaced {n} commands"));
+        }
+        t
+    }
+}
+
 /// Tests `c` in `world` with `protocol` under `sim` (its range noise included). With `shield`,
 /// the commands pass a [`Shield`] of those settings, built for the robot and crash distance of
 /// `sim`, whose own scan has the same range noise.

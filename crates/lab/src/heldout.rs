@@ -160,6 +160,80 @@ pub fn runtime_controllers<'a>(
         .collect()
 }
 
+/// Tests policy files on `bench`: each named by `names` with its own simulator settings, then
+/// the run-time controllers `runtime` over all of them (switching, mixture) with the set's
+/// settings ([`crate::policies::set_sim`], checked); with `shield`, every one of those again
+/// behind the default scan shield, and the shield alone (commanding straight ahead, as
+/// `straight+shield`). What `cargo xtask heldout` runs.
+///
+/// # Errors
+/// [`Error::Invalid`] if the names do not match the files, the set disagrees on simulator
+/// settings where the run-time controllers need one, or a test fails.
+pub fn test_policies(
+    bench: &Benchmark,
+    files: &[knaf::PolicyFile],
+    names: &[String],
+    runtime: &[crate::policies::MethodName],
+    shield: bool,
+) -> Result<Outcome> {
+    if names.len() != files.len() || files.is_empty() {
+        return Err(Error::Invalid {
+            what: "names",
+            message: format!("{} names for {} policies", names.len(), files.len()),
+        });
+    }
+    let models: Vec<&knaf::Knaf> = files.iter().map(|f| &f.model).collect();
+    let runtime = runtime_controllers(runtime, &models)?;
+    // The run-time controllers and the shield alone run with the set's settings.
+    let set_sim = if runtime.is_empty() {
+        files[0].sim_settings()
+    } else {
+        crate::policies::set_sim(files, names)?
+    };
+    let mut entries: Vec<Entry<'_>> = names
+        .iter()
+        .zip(files)
+        .map(|(name, f)| Entry {
+            name,
+            controller: &f.model,
+            sim: f.sim_settings(),
+            shield: None,
+        })
+        .chain(runtime.iter().map(|(name, c)| Entry {
+            name,
+            controller: c.as_ref(),
+            sim: set_sim,
+            shield: None,
+        }))
+        .collect();
+    let guard = default_shield(set_sim)?;
+    let straight = Constant {
+        state_dim: models[0].state_dim(),
+        action: vec![0.0; models[0].action_dim()],
+    };
+    let shielded_names: Vec<String> = entries
+        .iter()
+        .map(|e| format!("{}+shield", e.name))
+        .chain(["straight+shield".to_string()])
+        .collect();
+    if shield {
+        let shielded: Vec<Entry<'_>> = entries
+            .iter()
+            .map(|e| (e.controller, e.sim))
+            .chain([(&straight as &(dyn Controller + Sync), set_sim)])
+            .zip(&shielded_names)
+            .map(|((controller, sim), name)| Entry {
+                name,
+                controller,
+                sim,
+                shield: Some(&guard),
+            })
+            .collect();
+        entries.extend(shielded);
+    }
+    bench.run(&entries)
+}
+
 /// A controller that always commands the same action: with a [`Shield`], the shield alone.
 #[derive(Debug, Clone)]
 pub struct Constant {

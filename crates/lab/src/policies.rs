@@ -125,6 +125,7 @@ pub fn compose_files(paths: &[PathBuf], opts: &ComposeOptions) -> Result<PolicyF
 
 /// The ways to combine policies, by the names the CLI and Python take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum MethodName {
     /// The policies mixed by density (tilted by value) at every pooled atom, then
     /// interpolated (the default).
@@ -143,6 +144,7 @@ pub enum MethodName {
 
 /// How policies' claims on a state are resolved, by the names the CLI and Python take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ResolutionName {
     /// The learned density rho as a count of visits.
     Learned,
@@ -218,20 +220,33 @@ impl From<ResolutionName> for Resolution {
 }
 
 /// A way to combine policies as the CLI's and Python's options say it: a method by name and
-/// its settings.
+/// its settings. With the `clap` feature, these are the flags `cargo xtask compose` and
+/// `crossval` share.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct CombineSpec {
     /// The method.
+    #[cfg_attr(feature = "clap", arg(long, value_enum, default_value_t = MethodName::Blend))]
     pub method: MethodName,
-    /// Conflict resolution (`None`: nearest for switching, dictionary otherwise).
+    /// Conflict resolution [default: nearest for switching, dictionary otherwise].
+    #[cfg_attr(feature = "clap", arg(long, value_enum))]
     pub resolution: Option<ResolutionName>,
     /// Seed of the visiting order (sequential and single-pass only).
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = 0,
+        value_parser = crate::domain::any_u64, allow_hyphen_values = true))]
     pub seed: u64,
-    /// KOMP budget of the final compression.
+    /// KOMP budget of the final compression (a finite number >= 0).
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = ComposeOptions::default().eps,
+        value_parser = crate::domain::non_negative_f64, allow_hyphen_values = true))]
     pub eps: f64,
-    /// Ridge of the interpolation solve.
+    /// Ridge of the interpolation solve (1e-2 smooths conflicting neighbours; see
+    /// `ComposeOptions::ridge`; a finite number >= 0).
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = ComposeOptions::default().ridge,
+        value_parser = crate::domain::non_negative_f64, allow_hyphen_values = true))]
     pub ridge: f64,
-    /// Temperature of the blend's shares rho exp(V / T).
+    /// Temperature T > 0 of the blend's shares rho exp(V / T) (`inf`: by density alone).
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = Shares::default().temperature,
+        value_parser = crate::domain::positive_or_inf_f64, allow_hyphen_values = true))]
     pub temperature: f64,
 }
 
