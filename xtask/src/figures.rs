@@ -3,9 +3,8 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
-use knaf::TrainConfig;
 
 use crate::train::worlds_dir;
 
@@ -24,27 +23,9 @@ pub struct FiguresArgs {
 }
 
 pub fn figures(args: FiguresArgs) -> Result<()> {
-    let base = TrainConfig::default();
-    let world = lab::paper::world_file(&worlds_dir(), "round");
-    let runs = lab::figures::fig3(&world, &base, args.seeds, args.steps)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let series: Vec<_> = runs
-        .iter()
-        .map(|c| (c.episodes.as_slice(), c.tests.as_slice()))
-        .collect();
-    let path = args.out.join("fig3-round.svg");
-    let svg = lab::plot::curves_svg(&format!("Round, {} seeds", args.seeds), &series);
-    sim2d::write_atomic(&path, svg.as_bytes())?;
-    for c in &runs {
-        println!(
-            "seed {}: {} episodes, last episode reward {:.0}, model order {}, Bellman error {:.2}",
-            c.seed,
-            c.episodes.len(),
-            c.episodes.last().map_or(0.0, |e| e.reward),
-            c.model_order,
-            c.bellman_error
-        );
+    let (lines, path) = lab::figures::write_fig3(&worlds_dir(), args.seeds, args.steps, &args.out)?;
+    for l in lines {
+        println!("{l}");
     }
     println!("wrote {}", path.display());
     Ok(())

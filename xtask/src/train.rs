@@ -225,23 +225,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
 
 pub fn train_all(args: TrainAllArgs) -> Result<()> {
     let layout = RunLayout::new(&args.out, args.seeds);
-    let mut jobs = lab::paper_jobs(&worlds_dir(), |_| Ok(TrainConfig::default()), &layout)?;
-    if let Some(m) = args.max_steps {
-        for j in &mut jobs {
-            j.config.max_steps = m;
-        }
-    }
-    let start = Instant::now();
-    let outs = run_jobs(jobs)?;
-    let summaries: Vec<_> = outs.into_iter().map(|o| o.summary).collect();
-    let (md, csv) = lab::report::table1(
-        &summaries,
-        start.elapsed().as_secs_f64(),
-        rayon::current_num_threads(),
-    );
-    let (md_path, csv_path) = layout.train_all();
-    sim2d::write_atomic(&csv_path, csv.as_bytes())?;
-    sim2d::write_atomic(&md_path, md.as_bytes())?;
+    let md = lab::train::train_all(&layout, &worlds_dir(), args.max_steps, &Bars::default())
+        .map_err(with_hint)?;
     println!("{md}");
     Ok(())
 }

@@ -55,3 +55,41 @@ pub fn fig3(world: &Path, base: &TrainConfig, seeds: u64, steps: u64) -> Result<
         })
         .collect()
 }
+
+/// Fig. 3 as the CLI makes it: [`fig3`] on the paper's Round world (under `worlds_dir`) with
+/// the default config, the curves drawn into `out/fig3-round.svg`; returns one line per seed
+/// and the picture's path.
+///
+/// # Errors
+/// As [`fig3`], or the picture that could not be written.
+pub fn write_fig3(
+    worlds_dir: &Path,
+    seeds: u64,
+    steps: u64,
+    out: &Path,
+) -> Result<(Vec<String>, std::path::PathBuf)> {
+    let world = paper::world_file(worlds_dir, "round");
+    let runs = fig3(&world, &TrainConfig::default(), seeds, steps)?;
+    let path = out.join("fig3-round.svg");
+    crate::crossval::create_parent(&path)?;
+    let series: Vec<_> = runs
+        .iter()
+        .map(|c| (c.episodes.as_slice(), c.tests.as_slice()))
+        .collect();
+    let svg = crate::plot::curves_svg(&format!("Round, {seeds} seeds"), &series);
+    sim2d::write_atomic(&path, svg.as_bytes())?;
+    let lines = runs
+        .iter()
+        .map(|c| {
+            format!(
+                "seed {}: {} episodes, last episode reward {:.0}, model order {}, Bellman error {:.2}",
+                c.seed,
+                c.episodes.len(),
+                c.episodes.last().map_or(0.0, |e| e.reward),
+                c.model_order,
+                c.bellman_error
+            )
+        })
+        .collect();
+    Ok((lines, path))
+}

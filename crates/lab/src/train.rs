@@ -561,3 +561,36 @@ pub fn paper_jobs(
     }
     Ok(jobs)
 }
+
+/// Table I as the CLI makes it: the paper's four worlds (under `worlds_dir`) trained with the
+/// default config, `layout.seeds()` seeds each (`max_steps` overriding the step cap), side by
+/// side with `reporter`; writes the table (Markdown and CSV) where the layout says and returns
+/// the Markdown.
+///
+/// # Errors
+/// The first run that failed, or a file that could not be written.
+pub fn train_all<R: Reporter>(
+    layout: &RunLayout,
+    worlds_dir: &std::path::Path,
+    max_steps: Option<u64>,
+    reporter: &R,
+) -> Result<String> {
+    let mut jobs = paper_jobs(worlds_dir, |_| Ok(TrainConfig::default()), layout)?;
+    if let Some(m) = max_steps {
+        for j in &mut jobs {
+            j.config.max_steps = m;
+        }
+    }
+    let start = Instant::now();
+    let outs = train_jobs(jobs, &HashMap::new(), reporter)?;
+    let summaries: Vec<_> = outs.into_iter().map(|(o, _)| o.summary).collect();
+    let (md, csv) = crate::report::table1(
+        &summaries,
+        start.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+    );
+    let (md_path, csv_path) = layout.train_all();
+    sim2d::write_atomic(&csv_path, csv.as_bytes())?;
+    sim2d::write_atomic(&md_path, md.as_bytes())?;
+    Ok(md)
+}
