@@ -33,7 +33,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: shield_sweep POLICY.knaf SUITE/manifest.toml [key=value ...]".into());
     };
     let policy = PolicyFile::load(Path::new(policy))?;
-    let worlds = lab::suite::load(Path::new(suite), 4)?;
+    let worlds = lab::suite::load(Path::new(suite), heldout::RANDOM_STARTS)?;
     let mut p = ShieldParams::default();
     let (mut condition, mut shielded, mut straight) = (0, true, false);
     for kv in settings {
