@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: support POLICY.knaf MANIFEST.toml".into());
     };
     let file = PolicyFile::load(policy.as_ref())?;
-    let worlds = suite::load(manifest.as_ref(), 4)?;
+    let worlds = suite::load(manifest.as_ref(), lab::heldout::RANDOM_STARTS)?;
     let protocol = Protocol::default();
     let mut before_crash = Vec::new();
     let mut driving = Vec::new();
