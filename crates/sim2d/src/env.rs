@@ -39,6 +39,37 @@ pub enum CrashRule {
 }
 
 impl CrashRule {
+    /// The rules' names, as config files (`crash = { rule = "..." }`) and the command line
+    /// spell them; `scan` is accepted for `scan-below` too.
+    pub const NAMES: [&'static str; 2] = ["clearance", "scan-below"];
+
+    /// The rule of this name (one of [`CrashRule::NAMES`] or the alias `scan`, exactly as
+    /// serde reads the `rule` key) at the default distance,
+    /// [`DEFAULT_CRASH_DISTANCE`](crate::DEFAULT_CRASH_DISTANCE); `None` for anything else.
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Self> {
+        use serde::de::IntoDeserializer as _;
+        let de: serde::de::value::StrDeserializer<'_, serde::de::value::Error> =
+            name.into_deserializer();
+        let rule = CrashRuleName::deserialize(de).ok()?;
+        Some(
+            CrashRuleRepr {
+                rule,
+                distance: default_crash_distance(),
+            }
+            .into(),
+        )
+    }
+
+    /// The rule's name, one of [`CrashRule::NAMES`].
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Clearance { .. } => Self::NAMES[0],
+            Self::ScanBelow { .. } => Self::NAMES[1],
+        }
+    }
+
     /// The rule's distance, metres.
     #[must_use]
     pub fn distance(self) -> f64 {
@@ -53,6 +84,19 @@ impl Default for CrashRule {
         Self::Clearance {
             distance: crate::world::DEFAULT_CRASH_DISTANCE,
         }
+    }
+}
+
+impl std::str::FromStr for CrashRule {
+    type Err = crate::error::ParseProblem;
+
+    /// [`CrashRule::from_name`], with an error that lists every rule's name.
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Self::from_name(s).ok_or_else(|| crate::error::ParseProblem::UnknownName {
+            what: "crash rule",
+            name: s.to_owned(),
+            known: crate::error::or_list(&Self::NAMES),
+        })
     }
 }
 

@@ -489,3 +489,53 @@ pub enum GenProblem {
         last: String,
     },
 }
+
+/// A value from the command line (or any text) that does not name a [`Pose`](crate::Pose), a
+/// [`SensorProfile`](crate::SensorProfile) or a [`CrashRule`](crate::CrashRule).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ParseProblem {
+    /// A pose is not three comma-separated parts.
+    #[error("expected X,Y,YAW (three numbers), got {input:?}")]
+    PoseArity {
+        /// The text given.
+        input: String,
+    },
+    /// A part of a pose is not a number.
+    #[error("{part:?} in {input:?} is not a number: {reason}")]
+    PoseNotANumber {
+        /// The part, trimmed.
+        part: String,
+        /// The whole text given.
+        input: String,
+        /// Why the number did not parse.
+        reason: String,
+    },
+    /// A part of a pose is a number but not finite.
+    #[error("{part:?} in {input:?} is not finite")]
+    PoseNotFinite {
+        /// The part, trimmed.
+        part: String,
+        /// The whole text given.
+        input: String,
+    },
+    /// A name that is none of the accepted ones.
+    #[error("unknown {what} {name:?}: {known}")]
+    UnknownName {
+        /// What was named: `profile`, `crash rule`.
+        what: &'static str,
+        /// The name given.
+        name: String,
+        /// The accepted names, `a, b or c`.
+        known: String,
+    },
+}
+
+/// `a`, `a or b`, `a, b or c`: the accepted names for an error message.
+pub(crate) fn or_list(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => (*one).to_owned(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    }
+}

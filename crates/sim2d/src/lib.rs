@@ -160,7 +160,8 @@ pub mod prelude {
 pub use drivability::{Drivability, LatticeParams, Report, ViableSampler};
 pub use env::{Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, Step, StepOutcome};
 pub use error::{
-    Error, GenProblem, Item, ObstacleId, ObstacleKind, ParamProblem, Result, WorldProblem,
+    Error, GenProblem, Item, ObstacleId, ObstacleKind, ParamProblem, ParseProblem, Result,
+    WorldProblem,
 };
 pub use fsio::write_atomic;
 pub use generate::{

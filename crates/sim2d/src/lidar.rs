@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ParamProblem, Result, finite, non_negative, positive};
+use crate::error::{ParamProblem, ParseProblem, Result, finite, non_negative, or_list, positive};
 use crate::pose::Pose;
 use crate::world::World;
 
@@ -37,7 +37,11 @@ pub enum SensorProfile {
 }
 
 impl SensorProfile {
-    /// The profile's name as the command line spells it: `paper` or `gym-gazebo`.
+    /// Every profile, in a fixed order (the order error messages list their names in).
+    pub const ALL: [SensorProfile; 3] = [Self::Paper, Self::GymGazebo, Self::SectorMin];
+
+    /// The profile's name as the command line spells it: `paper`, `gym-gazebo` or
+    /// `sector-min`.
     #[must_use]
     pub fn name(self) -> &'static str {
         match self {
@@ -47,7 +51,8 @@ impl SensorProfile {
         }
     }
 
-    /// Parses `paper` or `gym-gazebo`.
+    /// Parses a profile's [`name`](Self::name) or one of its serde aliases (`gym_gazebo`,
+    /// `gymgazebo`, `sector_min`); `None` for anything else. [`str::parse`] says why instead.
     #[must_use]
     pub fn from_name(name: &str) -> Option<Self> {
         match name {
@@ -56,6 +61,19 @@ impl SensorProfile {
             "sector-min" | "sector_min" => Some(Self::SectorMin),
             _ => None,
         }
+    }
+}
+
+impl std::str::FromStr for SensorProfile {
+    type Err = ParseProblem;
+
+    /// [`SensorProfile::from_name`], with an error that lists every profile's name.
+    fn from_str(s: &str) -> std::result::Result<Self, ParseProblem> {
+        Self::from_name(s).ok_or_else(|| ParseProblem::UnknownName {
+            what: "profile",
+            name: s.to_owned(),
+            known: or_list(&Self::ALL.map(Self::name)),
+        })
     }
 }
 
@@ -519,6 +537,30 @@ impl Lidar {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_profile_round_trips_by_name_and_serde() {
+        for p in SensorProfile::ALL {
+            assert_eq!(SensorProfile::from_name(p.name()), Some(p));
+            assert_eq!(p.name().parse::<SensorProfile>(), Ok(p));
+            let json = serde_json::to_string(&p).unwrap();
+            assert_eq!(json, format!("{:?}", p.name()));
+            assert_eq!(serde_json::from_str::<SensorProfile>(&json).unwrap(), p);
+        }
+    }
+
+    #[test]
+    fn an_unknown_profile_names_itself_and_every_profile() {
+        assert_eq!(SensorProfile::from_name("nope"), None);
+        let msg = "nope".parse::<SensorProfile>().unwrap_err().to_string();
+        assert_eq!(
+            msg,
+            r#"unknown profile "nope": paper, gym-gazebo or sector-min"#
+        );
+        for p in SensorProfile::ALL {
+            assert!(msg.contains(p.name()), "{msg}");
+        }
+    }
 
     #[test]
     fn sector_min_sees_the_nearest_ray_of_each_sector() {

@@ -1,6 +1,9 @@
 //! The robot's pose and its unicycle motion: the exact arc of constant (v, w) over one step.
 
 use std::f64::consts::{PI, TAU};
+use std::str::FromStr;
+
+use crate::error::ParseProblem;
 
 /// A planar pose: position in metres and heading in radians, counter-clockwise from +x.
 ///
@@ -55,6 +58,34 @@ impl Pose {
     }
 }
 
+impl FromStr for Pose {
+    type Err = ParseProblem;
+
+    /// Parses `X,Y,YAW`: three finite numbers (metres, metres, radians), comma-separated,
+    /// spaces around each allowed. The command line's `--pose` spelling.
+    fn from_str(s: &str) -> Result<Self, ParseProblem> {
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        let &[x, y, yaw] = parts.as_slice() else {
+            return Err(ParseProblem::PoseArity {
+                input: s.to_owned(),
+            });
+        };
+        let number = |part: &str| match part.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(ParseProblem::PoseNotFinite {
+                part: part.to_owned(),
+                input: s.to_owned(),
+            }),
+            Err(e) => Err(ParseProblem::PoseNotANumber {
+                part: part.to_owned(),
+                input: s.to_owned(),
+                reason: e.to_string(),
+            }),
+        };
+        Ok(Self::new(number(x)?, number(y)?, number(yaw)?))
+    }
+}
+
 /// `sin(h) / h`, with its Taylor series `1 - h^2/3! + h^4/5! - h^6/7! + h^8/9!` for
 /// `|h| < 0.05` (truncation error below `h^10/11! < 3e-21` there), so it is smooth and exact
 /// at 0, and the default step (`|h| <= 0.015`) needs no `sin` call.
@@ -93,6 +124,30 @@ mod tests {
         assert_eq!(wrap_angle(PI), PI);
         assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
         assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pose_parses_three_finite_numbers() {
+        assert_eq!("1, -2.5,0.5".parse::<Pose>(), Ok(Pose::new(1.0, -2.5, 0.5)));
+        let p = Pose::new(-0.1, 3.0, -2.0);
+        let text = format!("{},{},{}", p.x, p.y, p.yaw);
+        assert_eq!(text.parse::<Pose>(), Ok(p));
+    }
+
+    #[test]
+    fn bad_poses_name_the_value() {
+        let msg = |s: &str| s.parse::<Pose>().unwrap_err().to_string();
+        assert_eq!(msg("0,0"), r#"expected X,Y,YAW (three numbers), got "0,0""#);
+        assert_eq!(
+            msg("1,2,3,4"),
+            r#"expected X,Y,YAW (three numbers), got "1,2,3,4""#
+        );
+        assert_eq!(
+            msg("0,x,0"),
+            r#""x" in "0,x,0" is not a number: invalid float literal"#
+        );
+        assert_eq!(msg("0, inf,0"), r#""inf" in "0, inf,0" is not finite"#);
+        assert_eq!(msg("NaN,0,0"), r#""NaN" in "NaN,0,0" is not finite"#);
     }
 
     #[test]

@@ -106,6 +106,32 @@ fn problem(e: Error) -> GenProblem {
 }
 
 #[test]
+fn params_help_lists_every_parameter_of_every_family() {
+    for family in Family::ALL {
+        let help = family.params_help();
+        let mut lines = help.lines();
+        assert_eq!(lines.next(), Some(format!("{family} parameters:").as_str()));
+        let rows: Vec<&str> = lines.collect();
+        assert_eq!(rows.len(), family.params_info().len(), "{help}");
+        for (row, p) in rows.iter().zip(family.params_info()) {
+            assert!(
+                row.starts_with(&format!("  {:<14} default {}", p.name, p.default)),
+                "{row}"
+            );
+            assert_eq!(row.contains(" whole "), p.integer, "{row}");
+            assert!(row.ends_with(p.doc.trim()), "{row}");
+        }
+    }
+    let help = Family::OpenRoom.params_help();
+    assert!(help.starts_with(
+        "open-room parameters:\n  width          default 6      [3, 8]           Room width (inside the walls), metres.\n"
+    ), "{help}");
+    assert!(help.contains(
+        "\n  cylinders      default 5      [0, 16] whole    Cylinders to place (fewer if they do not fit).\n"
+    ), "{help}");
+}
+
+#[test]
 fn bad_parameters_are_named_errors() {
     assert!(matches!(
         "maze".parse::<Family>(),

@@ -113,6 +113,25 @@ impl Family {
             Self::Mixed => MixedParams::INFO,
         }
     }
+
+    /// The family's parameter table as text, one line per parameter (name, default, range,
+    /// `whole` for whole numbers, meaning) under a `<family> parameters:` heading; what
+    /// `--param help` prints.
+    #[must_use]
+    pub fn params_help(self) -> String {
+        let mut s = format!("{self} parameters:\n");
+        for p in self.params_info() {
+            let whole = if p.integer { " whole" } else { "" };
+            let range = format!("[{}, {}]{whole}", p.min, p.max);
+            s.push_str(&format!(
+                "  {:<14} default {:<6} {range:<16} {}\n",
+                p.name,
+                p.default,
+                p.doc.trim()
+            ));
+        }
+        s
+    }
 }
 
 impl fmt::Display for Family {
