@@ -18,6 +18,10 @@
 //!   starts of its own training world.
 //! - [`perf`]: the KOMP scaling figure (time per step against model order) from criterion's
 //!   estimates.
+//! - [`inspect`]: looking at a world by hand: the lidar reading at a pose, a picture of the
+//!   world with its rays or a policy's test drive.
+//! - [`suite`]: manifests of generated worlds, generated in parallel
+//!   ([`suite::generate_suite`]), and the start poses each world is tested from.
 //! - [`stress`]: the reliability cases, run against a given executable in child processes and
 //!   judged.
 #![warn(missing_docs)]
@@ -30,6 +34,7 @@ pub mod eval;
 pub mod figures;
 pub mod generalist;
 pub mod heldout;
+pub mod inspect;
 mod layout;
 pub mod multiworld;
 mod ownership;

@@ -1,12 +1,17 @@
 //! Suites of worlds for the held-out benchmark and for training specialists: a manifest of
 //! generated worlds (`worlds/heldout/manifest.toml`), the paper's worlds as a control, and the
-//! start poses each world is tested from.
+//! start poses each world is tested from; [`generate_suite`] generates a manifest's worlds.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
+use rayon::prelude::*;
 use serde::Deserialize;
-use sim2d::{Drivability, Family, FamilyParams, LatticeParams, Pose, World};
+use sim2d::{
+    Drivability, Family, FamilyParams, Generated, LatticeParams, Picture, Pose, World,
+    contact_sheet,
+};
 
 use crate::error::{Error, Result};
 use crate::heldout::SuiteWorld;
@@ -46,6 +51,30 @@ impl ManifestEntry {
         }
         Ok(params)
     }
+}
+
+/// The parameters of `family`: its defaults with `assignments` applied in order, each
+/// `name=value` as `--param` spells it (`lane_width=1.5`).
+///
+/// # Errors
+/// An assignment without `=` (the message lists the family's parameters), or a name or
+/// value the family does not take.
+pub fn family_params(family: Family, assignments: &[String]) -> Result<FamilyParams> {
+    let mut params = FamilyParams::defaults(family);
+    for kv in assignments {
+        let bad = |message: String| Error::Invalid {
+            what: "--param",
+            message,
+        };
+        let Some((k, v)) = kv.split_once('=') else {
+            let help = family.params_help();
+            return Err(bad(format!("{kv:?}: expected name=value\n{help}")));
+        };
+        params
+            .set_str(k.trim(), v)
+            .map_err(|e| bad(format!("{kv}: {e}")))?;
+    }
+    Ok(params)
 }
 
 /// A manifest file: the worlds, and the seed of the random start poses.
@@ -156,4 +185,140 @@ pub fn paper_worlds(worlds_dir: &Path, random: usize, seed: u64) -> Result<Vec<S
             })
         })
         .collect()
+}
+
+/// One generated world, the file it belongs in and how long generating it took.
+#[derive(Clone, Debug)]
+pub struct GeneratedWorld {
+    /// Where the world file goes.
+    pub path: PathBuf,
+    /// The world and its validation.
+    pub generated: Generated,
+    /// Seconds spent generating (and validating) it.
+    pub secs: f64,
+}
+
+impl GeneratedWorld {
+    /// Generates the world of `params` and `seed` for the file `path`, named `name` (default:
+    /// the file's stem, else `<family>-<seed>`), and times it.
+    ///
+    /// # Errors
+    /// The generator's: parameters impossible together, or no valid world in its attempts.
+    pub fn generate(
+        path: &Path,
+        name: Option<&str>,
+        params: &FamilyParams,
+        seed: u64,
+    ) -> Result<Self> {
+        let name = name.map_or_else(
+            || {
+                path.file_stem().map_or_else(
+                    || format!("{}-{seed}", params.family()),
+                    |s| s.to_string_lossy().into_owned(),
+                )
+            },
+            str::to_owned,
+        );
+        let t = Instant::now();
+        let generated = sim2d::generate(&name, params, seed)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            generated,
+            secs: t.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// One line about it: its file, obstacles, attempt, viable states and time.
+    #[must_use]
+    pub fn summary(&self) -> String {
+        let g = &self.generated;
+        let r = g.report();
+        format!(
+            "{}: {} obstacles, attempt {}, {} of {} free states viable ({:.3}), {:.2} s",
+            self.path.display(),
+            g.world.obstacles().len(),
+            g.attempt,
+            r.viable_states,
+            r.free_states,
+            r.viable_fraction,
+            self.secs
+        )
+    }
+}
+
+/// Every world of a manifest, generated, and its contact sheet.
+#[derive(Clone, Debug)]
+pub struct GeneratedSuite {
+    /// The worlds in the manifest's order, each with its file beside the manifest.
+    pub worlds: Vec<GeneratedWorld>,
+    /// Where the contact sheet goes: `contact-sheet.svg` beside the manifest.
+    pub sheet_path: PathBuf,
+    /// The contact sheet's SVG text: every world in a grid of 6 columns of 320 px.
+    pub contact_sheet: String,
+}
+
+/// Generates every world of the manifest at `manifest` in parallel; nothing is written.
+///
+/// # Errors
+/// The manifest does not load or names bad parameters, or a world cannot be generated.
+pub fn generate_suite(manifest: &Path) -> Result<GeneratedSuite> {
+    let m = Manifest::load(manifest)?;
+    let dir = manifest
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let params: Vec<FamilyParams> = m
+        .world
+        .iter()
+        .map(ManifestEntry::family_params)
+        .collect::<Result<_>>()?;
+    let worlds: Vec<GeneratedWorld> = m
+        .world
+        .par_iter()
+        .zip(&params)
+        .map(|(e, p)| {
+            let path = dir.join(format!("{}.toml", e.name));
+            GeneratedWorld::generate(&path, Some(&e.name), p, e.seed).map_err(|err| {
+                Error::Invalid {
+                    what: "manifest",
+                    message: format!("world {:?}: {err}", e.name),
+                }
+            })
+        })
+        .collect::<Result<_>>()?;
+    let pictures: Vec<Picture<'_>> = worlds
+        .iter()
+        .map(|w| Picture::new(&w.generated.world))
+        .collect();
+    Ok(GeneratedSuite {
+        contact_sheet: contact_sheet(&pictures, 6, 320.0),
+        sheet_path: dir.join("contact-sheet.svg"),
+        worlds,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn assignments_set_parameters_and_bad_ones_name_themselves() {
+        let p = family_params(
+            Family::OpenRoom,
+            &["width = 4".into(), "cylinders=2".into()],
+        )
+        .unwrap();
+        let mut want = FamilyParams::defaults(Family::OpenRoom);
+        want.set("width", 4.0).unwrap();
+        want.set("cylinders", 2.0).unwrap();
+        assert_eq!(p, want);
+        let e = family_params(Family::OpenRoom, &["width".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"width\": expected name=value"), "{e}");
+        assert!(e.contains(&Family::OpenRoom.params_help()), "{e}");
+        let e = family_params(Family::Zigzag, &["width=99".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("width=99") && e.contains("[3, 10]"), "{e}");
+    }
 }
