@@ -39,7 +39,7 @@ enum Command {
     /// Test a policy with the paper's 1,000-step protocol.
     Eval(train::EvalArgs),
     /// Everything: train-all, crossval and figures, into one directory.
-    Reproduce(ReproduceArgs),
+    Reproduce(train::TrainAllArgs),
     /// Compose policy files into one (Algorithm 2).
     Compose(compose::ComposeArgs),
     /// Compose all 15 subsets of the four trained policies and test each on all four worlds
@@ -124,26 +124,8 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-/// Arguments of `cargo xtask reproduce`.
-#[derive(Debug, clap::Args)]
-struct ReproduceArgs {
-    /// Independently trained policy sets (>= 1).
-    #[arg(long, default_value_t = 1, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
-    seeds: u64,
-    /// Step cap of each training run, >= 1 (default: the config's, 700K).
-    #[arg(long, value_parser = lab::domain::at_least_one, allow_hyphen_values = true)]
-    max_steps: Option<u64>,
-    /// Output directory.
-    #[arg(long, default_value = "runs")]
-    out: PathBuf,
-}
-
-fn reproduce(args: ReproduceArgs) -> Result<()> {
-    train::train_all(train::TrainAllArgs {
-        seeds: args.seeds,
-        max_steps: args.max_steps,
-        out: args.out.clone(),
-    })?;
+fn reproduce(args: train::TrainAllArgs) -> Result<()> {
+    train::train_all(args.clone())?;
     compose::crossval(compose::CrossvalArgs {
         runs: args.out.clone(),
         seeds: args.seeds,

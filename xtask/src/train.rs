@@ -49,13 +49,13 @@ pub struct TrainArgs {
     pub init: Option<PathBuf>,
 }
 
-/// Arguments of `cargo xtask train-all`.
-#[derive(Debug, Args)]
+/// Arguments of `cargo xtask train-all` and `reproduce`.
+#[derive(Debug, Clone, Args)]
 pub struct TrainAllArgs {
-    /// Independent seeds per world.
+    /// Independently trained policy sets: seeds per world (>= 1).
     #[arg(long, default_value_t = 1, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub seeds: u64,
-    /// Step cap (default: the config's, 700K).
+    /// Step cap of each training run, >= 1 (default: the config's, 700K).
     #[arg(long, value_parser = domain::at_least_one, allow_hyphen_values = true)]
     pub max_steps: Option<u64>,
     /// Output directory.
