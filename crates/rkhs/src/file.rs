@@ -190,64 +190,32 @@ pub fn decode<T: DeserializeOwned>(
     Ok((value, header.version))
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory (named
-/// `.<file name>.<random>.tmp` by the `tempfile` crate, so concurrent writers never collide),
-/// written and flushed to disk, renamed over `path`, and then (on Unix) the directory flushed
-/// too, so that the rename itself survives a crash. A reader sees the old file or the new one,
-/// never part of one, and a failure removes the temporary file. The new file gets the
-/// permissions of a newly created file (0o666 less the umask on Unix), not a temporary
-/// file's 0o600.
+/// Writes `bytes` to `path` atomically, through the `atomicwrites` crate: the bytes go to a
+/// temporary file in a fresh hidden directory (`.atomicwrite<random>`) inside `path`'s own
+/// directory, so concurrent writers never collide and the rename stays on one file system; the
+/// file is flushed to disk, renamed over `path`, and then (on Unix) both directories are
+/// flushed too, so that the rename itself survives a crash. A reader sees the old file or the
+/// new one, never part of one, and a failure (the rename's too) removes the temporary
+/// directory and file. The new file gets the permissions of a newly created file (0o666 less
+/// the umask on Unix), not a temporary file's 0o600.
 ///
 /// # Errors
-/// [`Error::Io`] naming `path`.
+/// [`Error::Io`] naming `path` (`InvalidInput` when it names no file, such as `/` or `a/..`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    write_atomic_io(path, bytes).map_err(|source| Error::Io {
+    let written = match path.file_name() {
+        // `atomicwrites` would panic at the rename on a path that names no file.
+        None => Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a file path",
+        )),
+        Some(_) => atomicwrites::AtomicFile::new(path, atomicwrites::AllowOverwrite)
+            .write(|f| f.write_all(bytes))
+            .map_err(std::io::Error::from),
+    };
+    written.map_err(|source| Error::Io {
         path: path.to_path_buf(),
         source,
     })
-}
-
-// The same steps as `sim2d::fsio::write_atomic` (the layering keeps the two crates apart). The
-// `atomic-write-file` crate (0.3.1) would serve both but leaves its temporary file behind when
-// the rename fails (its `commit` marks the file finished first), which `tests/files.rs` checks
-// this does not.
-fn write_atomic_io(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))?;
-    let mut prefix = std::ffi::OsString::from(".");
-    prefix.push(name);
-    prefix.push(".");
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(".tmp");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    // Dropping the temporary file on any error below deletes it.
-    let mut tmp = builder.tempfile_in(dir)?;
-    tmp.write_all(bytes)?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    sync_dir(dir)
-}
-
-/// Flushes a directory's entries (the rename) to disk.
-#[cfg(unix)]
-fn sync_dir(dir: &Path) -> std::io::Result<()> {
-    std::fs::File::open(dir)?.sync_all()
-}
-
-/// Elsewhere a directory cannot be opened as a file; the rename is as durable as the OS makes
-/// it.
-#[cfg(not(unix))]
-fn sync_dir(_dir: &Path) -> std::io::Result<()> {
-    Ok(())
 }
 
 /// Encodes `value` and writes it to `path` atomically.

@@ -124,70 +124,23 @@ fn hostile_payloads_are_rejected_without_huge_allocations() {
         bandwidths: Vec<f64>,
     }
     let enc = |r: &Repr| file::encode(EXPANSION_KIND, EXPANSION_VERSION, r).unwrap();
-    let ok = Repr {
-        kernel: Kern {
-            bandwidths: vec![1.0; 2],
-        },
-        outputs: 1,
-        points: vec![0.0; 4],
-        weights: vec![1.0; 2],
+    // A payload from its bandwidths, output count, points and weights.
+    let repr = |bandwidths: Vec<f64>, outputs: u64, points: Vec<f64>, weights: Vec<f64>| Repr {
+        kernel: Kern { bandwidths },
+        outputs,
+        points,
+        weights,
     };
+    let ok = repr(vec![1.0; 2], 1, vec![0.0; 4], vec![1.0; 2]);
     assert!(decode(&enc(&ok)).is_ok());
     let cases = [
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![-1.0, 1.0],
-            },
-            outputs: 1,
-            points: vec![0.0; 4],
-            weights: vec![1.0; 2],
-        },
-        Repr {
-            kernel: Kern { bandwidths: vec![] },
-            outputs: 1,
-            points: vec![],
-            weights: vec![],
-        },
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![1.0; 2],
-            },
-            outputs: 0,
-            points: vec![],
-            weights: vec![],
-        },
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![1.0; 2],
-            },
-            outputs: 1,
-            points: vec![0.0; 3],
-            weights: vec![1.0; 2],
-        },
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![1.0; 2],
-            },
-            outputs: 2,
-            points: vec![0.0; 4],
-            weights: vec![1.0; 2],
-        },
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![1.0; 2],
-            },
-            outputs: 1,
-            points: vec![0.0, f64::NAN, 0.0, 0.0],
-            weights: vec![1.0; 2],
-        },
-        Repr {
-            kernel: Kern {
-                bandwidths: vec![1.0; 2],
-            },
-            outputs: u64::MAX,
-            points: vec![],
-            weights: vec![],
-        },
+        repr(vec![-1.0, 1.0], 1, vec![0.0; 4], vec![1.0; 2]),
+        repr(vec![], 1, vec![], vec![]),
+        repr(vec![1.0; 2], 0, vec![], vec![]),
+        repr(vec![1.0; 2], 1, vec![0.0; 3], vec![1.0; 2]),
+        repr(vec![1.0; 2], 2, vec![0.0; 4], vec![1.0; 2]),
+        repr(vec![1.0; 2], 1, vec![0.0, f64::NAN, 0.0, 0.0], vec![1.0; 2]),
+        repr(vec![1.0; 2], u64::MAX, vec![], vec![]),
     ];
     for (i, c) in cases.iter().enumerate() {
         let e = decode(&enc(c)).unwrap_err();
@@ -285,4 +238,16 @@ fn atomic_write_replaces_an_existing_file_whole() {
         let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode();
         assert_eq!(mode(&path), mode(&plain));
     }
+}
+
+#[test]
+fn atomic_write_to_a_path_naming_no_file_is_an_error_not_a_panic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("..");
+    let err = file::write_atomic(&path, b"x").unwrap_err();
+    assert!(
+        matches!(&err, Error::Io { path: p, source } if p == &path && source.kind() == std::io::ErrorKind::InvalidInput),
+        "{err:?}"
+    );
+    assert!(entries(tmp.path()).is_empty());
 }
