@@ -9,6 +9,19 @@ use rkhs::{Expansion, Gaussian, Kernel, KompParams, SparseExpansion};
 
 use crate::error::{Error, Result};
 
+/// Builder setters for an impl block: each `/// doc` + `field: Type;` becomes a documented
+/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`.
+macro_rules! setters {
+    ($($(#[$doc:meta])* $field:ident: $ty:ty;)*) => {$(
+        $(#[$doc])*
+        #[must_use]
+        pub fn $field(mut self, value: $ty) -> Self {
+            self.$field = value;
+            self
+        }
+    )*};
+}
+
 /// How conflicts are resolved: whose density is highest at a state, or for the shares of
 /// [`Method::Blend`] and [`Mixture`](crate::Mixture), how much each policy speaks there.
 ///
@@ -65,18 +78,11 @@ impl Default for Shares {
 }
 
 impl Shares {
-    /// Sets the density.
-    #[must_use]
-    pub fn resolution(mut self, r: Resolution) -> Self {
-        self.resolution = r;
-        self
-    }
-
-    /// Sets the temperature.
-    #[must_use]
-    pub fn temperature(mut self, t: f64) -> Self {
-        self.temperature = t;
-        self
+    setters! {
+        /// Sets the density.
+        resolution: Resolution;
+        /// Sets the temperature.
+        temperature: f64;
     }
 
     /// Checks the temperature: > 0, or infinite ([`Error::InvalidTemperature`]).
@@ -190,23 +196,13 @@ impl Default for ComposeOptions {
 }
 
 impl ComposeOptions {
-    /// Sets the method.
-    #[must_use]
-    pub fn method(mut self, m: Method) -> Self {
-        self.method = m;
-        self
-    }
-    /// Sets the KOMP budget.
-    #[must_use]
-    pub fn eps(mut self, eps: f64) -> Self {
-        self.eps = eps;
-        self
-    }
-    /// Sets the ridge of the solves.
-    #[must_use]
-    pub fn ridge(mut self, ridge: f64) -> Self {
-        self.ridge = ridge;
-        self
+    setters! {
+        /// Sets the method.
+        method: Method;
+        /// Sets the KOMP budget.
+        eps: f64;
+        /// Sets the ridge of the solves.
+        ridge: f64;
     }
 
     /// Checks every parameter once: eps ([`Error::InvalidEps`]), ridge

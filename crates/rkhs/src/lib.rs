@@ -64,6 +64,19 @@
 //! version.
 #![warn(missing_docs)]
 
+/// Builder setters for an impl block: each `/// doc` + `field: Type;` becomes a documented
+/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`.
+macro_rules! setters {
+    ($($(#[$doc:meta])* $field:ident: $ty:ty;)*) => {$(
+        $(#[$doc])*
+        #[must_use]
+        pub fn $field(mut self, value: $ty) -> Self {
+            self.$field = value;
+            self
+        }
+    )*};
+}
+
 mod compress;
 mod dense;
 #[cfg(test)]

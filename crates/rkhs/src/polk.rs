@@ -35,25 +35,13 @@ impl Default for PolkParams {
 }
 
 impl PolkParams {
-    /// Sets the gradient step.
-    #[must_use]
-    pub fn step_size(mut self, step_size: f64) -> Self {
-        self.step_size = step_size;
-        self
-    }
-
-    /// Sets the KOMP budget per sample.
-    #[must_use]
-    pub fn eps(mut self, eps: f64) -> Self {
-        self.eps = eps;
-        self
-    }
-
-    /// Sets the regulariser lambda.
-    #[must_use]
-    pub fn regularizer(mut self, regularizer: f64) -> Self {
-        self.regularizer = regularizer;
-        self
+    setters! {
+        /// Sets the gradient step.
+        step_size: f64;
+        /// Sets the KOMP budget per sample.
+        eps: f64;
+        /// Sets the regulariser lambda.
+        regularizer: f64;
     }
 
     /// Checks the parameters, in the order step size, budget, regulariser. An error is

@@ -36,18 +36,11 @@ impl Default for KompParams {
 }
 
 impl KompParams {
-    /// Sets the jitter.
-    #[must_use]
-    pub fn jitter(mut self, jitter: f64) -> Self {
-        self.jitter = jitter;
-        self
-    }
-
-    /// Sets the refresh interval (`None`: never).
-    #[must_use]
-    pub fn refresh_interval(mut self, interval: Option<usize>) -> Self {
-        self.refresh_interval = interval;
-        self
+    setters! {
+        /// Sets the jitter.
+        jitter: f64;
+        /// Sets the refresh interval (`None`: never).
+        refresh_interval: Option<usize>;
     }
 
     /// Checks the parameters.
