@@ -9,19 +9,6 @@ use rkhs::{Expansion, Gaussian, Kernel, KompParams, SparseExpansion};
 
 use crate::error::{Error, Result};
 
-/// Builder setters for an impl block: each `/// doc` + `field: Type;` becomes a documented
-/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`.
-macro_rules! setters {
-    ($($(#[$doc:meta])* $field:ident: $ty:ty;)*) => {$(
-        $(#[$doc])*
-        #[must_use]
-        pub fn $field(mut self, value: $ty) -> Self {
-            self.$field = value;
-            self
-        }
-    )*};
-}
-
 /// How conflicts are resolved: whose density is highest at a state, or for the shares of
 /// [`Method::Blend`] and [`Mixture`](crate::Mixture), how much each policy speaks there.
 ///
@@ -78,7 +65,7 @@ impl Default for Shares {
 }
 
 impl Shares {
-    setters! {
+    rkhs::setters! {
         /// Sets the density.
         resolution: Resolution;
         /// Sets the temperature.
@@ -196,7 +183,7 @@ impl Default for ComposeOptions {
 }
 
 impl ComposeOptions {
-    setters! {
+    rkhs::setters! {
         /// Sets the method.
         method: Method;
         /// Sets the KOMP budget.

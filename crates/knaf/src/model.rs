@@ -72,24 +72,15 @@ pub struct KnafBuilder {
 }
 
 impl KnafBuilder {
-    /// The constant added to L's diagonal. Default 0.3 (as [`crate::TrainConfig::default`];
-    /// the paper's is 0.01).
-    pub fn l0(mut self, l0: f64) -> Self {
-        self.l0 = l0;
-        self
-    }
-
-    /// The tolerance of the density rho (see [`Density`]). Default 0.7.
-    pub fn density_tolerance(mut self, tolerance: f64) -> Self {
-        self.density_tolerance = tolerance;
-        self
-    }
-
-    /// The KOMP parameters of [V, pi, L] (jitter, refresh interval). Default
-    /// [`KompParams::default`]. They are saved with the model.
-    pub fn komp(mut self, params: KompParams) -> Self {
-        self.komp = params;
-        self
+    rkhs::setters! {
+        /// The constant added to L's diagonal. Default 0.3 (as [`crate::TrainConfig::default`];
+        /// the paper's is 0.01).
+        l0: f64;
+        /// The tolerance of the density rho (see [`Density`]). Default 0.7.
+        density_tolerance: f64;
+        /// The KOMP parameters of [V, pi, L] (jitter, refresh interval). Default
+        /// [`KompParams::default`]. They are saved with the model.
+        komp: KompParams;
     }
 
     /// The zero model (V = 0, pi = 0, L = l0 I, rho = 0); checks every setting.

@@ -65,7 +65,11 @@
 #![warn(missing_docs)]
 
 /// Builder setters for an impl block: each `/// doc` + `field: Type;` becomes a documented
-/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`.
+/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`. Exported
+/// (hidden, not part of the API) only so that the workspace's knaf and compose write their
+/// builders' setters with it too.
+#[doc(hidden)]
+#[macro_export]
 macro_rules! setters {
     ($($(#[$doc:meta])* $field:ident: $ty:ty;)*) => {$(
         $(#[$doc])*
