@@ -65,18 +65,11 @@ impl Default for Shares {
 }
 
 impl Shares {
-    /// Sets the density.
-    #[must_use]
-    pub fn resolution(mut self, r: Resolution) -> Self {
-        self.resolution = r;
-        self
-    }
-
-    /// Sets the temperature.
-    #[must_use]
-    pub fn temperature(mut self, t: f64) -> Self {
-        self.temperature = t;
-        self
+    rkhs::setters! {
+        /// Sets the density.
+        resolution: Resolution;
+        /// Sets the temperature.
+        temperature: f64;
     }
 
     /// Checks the temperature: > 0, or infinite ([`Error::InvalidTemperature`]).
@@ -190,23 +183,13 @@ impl Default for ComposeOptions {
 }
 
 impl ComposeOptions {
-    /// Sets the method.
-    #[must_use]
-    pub fn method(mut self, m: Method) -> Self {
-        self.method = m;
-        self
-    }
-    /// Sets the KOMP budget.
-    #[must_use]
-    pub fn eps(mut self, eps: f64) -> Self {
-        self.eps = eps;
-        self
-    }
-    /// Sets the ridge of the solves.
-    #[must_use]
-    pub fn ridge(mut self, ridge: f64) -> Self {
-        self.ridge = ridge;
-        self
+    rkhs::setters! {
+        /// Sets the method.
+        method: Method;
+        /// Sets the KOMP budget.
+        eps: f64;
+        /// Sets the ridge of the solves.
+        ridge: f64;
     }
 
     /// Checks every parameter once: eps ([`Error::InvalidEps`]), ridge

@@ -64,6 +64,23 @@
 //! version.
 #![warn(missing_docs)]
 
+/// Builder setters for an impl block: each `/// doc` + `field: Type;` becomes a documented
+/// `#[must_use] pub fn field(mut self, value: Type) -> Self` that sets `self.field`. Exported
+/// (hidden, not part of the API) only so that the workspace's knaf and compose write their
+/// builders' setters with it too.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! setters {
+    ($($(#[$doc:meta])* $field:ident: $ty:ty;)*) => {$(
+        $(#[$doc])*
+        #[must_use]
+        pub fn $field(mut self, value: $ty) -> Self {
+            self.$field = value;
+            self
+        }
+    )*};
+}
+
 mod compress;
 mod dense;
 #[cfg(test)]
