@@ -28,7 +28,8 @@ pub struct RunLock {
 
 impl RunLock {
     /// Creates `dir` if needed and locks it, then removes the temporary files that atomic
-    /// writes of the run's files left behind (`.<file>.<random>.tmp`, from a killed run).
+    /// writes of the run's files left behind when killed (`.atomicwrite<random>/`, or
+    /// `.<file>.<random>.tmp` from earlier builds).
     ///
     /// # Errors
     /// [`Error::RunLocked`] naming the holder if another process holds the directory;
@@ -129,8 +130,11 @@ fn utc(secs: u64) -> String {
     )
 }
 
-/// Removes `.<name>.<random>.tmp` for every file name of the run directory: what
-/// `rkhs::file::write_atomic` and `sim2d::write_atomic` leave when killed before the rename.
+/// Removes what an atomic write of the run's files leaves when killed before its rename: a
+/// `.atomicwrite<random>/` directory holding only `tmpfile.tmp` (what `rkhs::file::write_atomic`
+/// and `sim2d::fsio::write_atomic` write through, the `atomicwrites` crate), and
+/// `.<name>.<random>.tmp` for every file name of the run directory (what earlier builds left).
+/// The directory is the lock holder's, so no other writer can own them.
 fn remove_stale_temporaries(dir: &RunDir) -> Result<Vec<PathBuf>> {
     let d = dir.dir();
     let entries = std::fs::read_dir(d).map_err(|source| Error::Io {
@@ -152,9 +156,15 @@ fn remove_stale_temporaries(dir: &RunDir) -> Result<Vec<PathBuf>> {
                         .is_some_and(|r| r.starts_with('.'))
                 })
         });
+        let path = entry.path();
         if stale {
-            let path = entry.path();
             std::fs::remove_file(&path).map_err(|source| Error::Io {
+                path: path.clone(),
+                source,
+            })?;
+            removed.push(path);
+        } else if name.starts_with(".atomicwrite") && is_write_leftover(&path) {
+            std::fs::remove_dir_all(&path).map_err(|source| Error::Io {
                 path: path.clone(),
                 source,
             })?;
@@ -163,6 +173,16 @@ fn remove_stale_temporaries(dir: &RunDir) -> Result<Vec<PathBuf>> {
     }
     removed.sort();
     Ok(removed)
+}
+
+/// Whether `path` is a directory an interrupted atomic write left: nothing in it but
+/// `tmpfile.tmp` (or nothing at all).
+fn is_write_leftover(path: &std::path::Path) -> bool {
+    std::fs::read_dir(path).is_ok_and(|entries| {
+        entries
+            .flatten()
+            .all(|e| e.file_name() == "tmpfile.tmp" && e.path().is_file())
+    })
 }
 
 /// The version of the `run.toml` layout this build writes and reads.

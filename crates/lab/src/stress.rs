@@ -375,7 +375,7 @@ fn run_dir_cases(r: &mut Runner, out: &Path, maze: &str) -> Result<()> {
         .map_err(io(&dir))?
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.contains(".tmp"))
+        .filter(|n| n.contains(".tmp") || n.starts_with(".atomicwrite"))
         .collect();
     r.record(
         "no temporary files left after the resumed run",

@@ -64,6 +64,11 @@ fn stale_temporary_files_are_removed_when_the_lock_is_taken() {
     for f in stale.iter().chain(&kept) {
         std::fs::write(d.join(f), b"x").unwrap();
     }
+    // What a killed atomic write leaves now, and a folder of the user's that looks alike.
+    std::fs::create_dir_all(d.join(".atomicwriteQ7xk2p")).unwrap();
+    std::fs::write(d.join(".atomicwriteQ7xk2p/tmpfile.tmp"), b"x").unwrap();
+    std::fs::create_dir_all(d.join(".atomicwrite-notes")).unwrap();
+    std::fs::write(d.join(".atomicwrite-notes/mine.txt"), b"x").unwrap();
     let lock = RunLock::acquire(&RunDir::new(&d)).unwrap();
     let mut removed: Vec<String> = lock
         .removed()
@@ -72,8 +77,11 @@ fn stale_temporary_files_are_removed_when_the_lock_is_taken() {
         .collect();
     removed.sort();
     let mut want: Vec<String> = stale.iter().map(|s| s.to_string()).collect();
+    want.push(".atomicwriteQ7xk2p".into());
     want.sort();
     assert_eq!(removed, want);
+    assert!(!d.join(".atomicwriteQ7xk2p").exists());
+    assert!(d.join(".atomicwrite-notes/mine.txt").exists());
     for f in stale {
         assert!(!d.join(f).exists(), "{f}");
     }
