@@ -1,6 +1,6 @@
 //! The error type of the experiments.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything an experiment can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +114,11 @@ pub enum Error {
 }
 
 impl Error {
+    /// [`Error::Io`] naming `path`, for `map_err`.
+    pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    }
     /// How to go on, as the CLI says it: for a divergence, how to continue from the run's last
     /// good checkpoint; for a resume with other settings, how to allow them.
     pub fn hint(&self) -> Option<String> {

@@ -373,21 +373,19 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                     shield: None,
                 },
             ];
-            for (name, m) in PAPER_NAMES.iter().zip(&paper_models) {
-                entries.push(Entry {
-                    name,
-                    controller: *m as &(dyn Controller + Sync),
-                    sim: paper_sim,
-                    shield: None,
-                });
-            }
-            for (name, m) in spec_names.iter().zip(&spec_models) {
-                entries.push(Entry {
-                    name,
-                    controller: *m as &(dyn Controller + Sync),
-                    sim: spec_sim,
-                    shield: None,
-                });
+            let singles = [
+                (&paper_labels[..], &paper_models, paper_sim),
+                (&spec_names[..], &spec_models, spec_sim),
+            ];
+            for (names, models, sim) in singles {
+                for (name, m) in names.iter().zip(models) {
+                    entries.push(Entry {
+                        name,
+                        controller: *m as &(dyn Controller + Sync),
+                        sim,
+                        shield: None,
+                    });
+                }
             }
             for (name, c) in &runtime {
                 entries.push(Entry {

@@ -508,18 +508,14 @@ impl Outcome {
         let (md_text, csv_text) = crate::report::heldout(self);
         let pics = self.worst_pictures()?;
         crate::crossval::create_parent(&pictures.join("x"))?;
-        let io = |path: &Path| {
-            let path = path.to_path_buf();
-            move |source| Error::Io { path, source }
-        };
         let ours: Vec<String> = self.names.iter().map(|n| worst_picture_name(n)).collect();
-        for old in std::fs::read_dir(pictures).map_err(io(pictures))? {
-            let old = old.map_err(io(pictures))?.file_name();
+        for old in std::fs::read_dir(pictures).map_err(Error::io(pictures))? {
+            let old = old.map_err(Error::io(pictures))?.file_name();
             let old = old.to_string_lossy();
             if old.starts_with("worst-") && old.ends_with(".svg") && !ours.iter().any(|o| *o == old)
             {
                 let path = pictures.join(&*old);
-                std::fs::remove_file(&path).map_err(io(&path))?;
+                std::fs::remove_file(&path).map_err(Error::io(&path))?;
             }
         }
         sim2d::write_atomic(csv, csv_text.as_bytes())?;

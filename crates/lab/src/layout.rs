@@ -4,6 +4,18 @@
 
 use std::path::{Path, PathBuf};
 
+/// `name: "file"` with its docs: a public `fn name(&self) -> PathBuf` for `dir/file`.
+macro_rules! run_files {
+    ($($(#[$doc:meta])* $name:ident: $file:literal,)*) => {
+        $(
+            $(#[$doc])*
+            pub fn $name(&self) -> PathBuf {
+                self.dir.join($file)
+            }
+        )*
+    };
+}
+
 /// The files of one training run, all in one directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunDir {
@@ -19,47 +31,29 @@ impl RunDir {
     pub fn dir(&self) -> &Path {
         &self.dir
     }
-    /// The trained policy.
-    pub fn policy(&self) -> PathBuf {
-        self.dir.join("policy.knaf")
-    }
-    /// The latest checkpoint.
-    pub fn checkpoint(&self) -> PathBuf {
-        self.dir.join("checkpoint.knaf")
-    }
-    /// The latest checkpoint that passed [`knaf::Checkpoint::health`], kept under its own name
-    /// so that no later write can replace it with a diverged one.
-    pub fn good_checkpoint(&self) -> PathBuf {
-        self.dir.join("checkpoint.good.knaf")
-    }
-    /// The best checkpoint's policy, when the run selects one
-    /// ([`Selecting`](crate::select::Selecting)).
-    pub fn best(&self) -> PathBuf {
-        self.dir.join("best.knaf")
-    }
-    /// What the run is ([`crate::RunRecord`]).
-    pub fn record(&self) -> PathBuf {
-        self.dir.join("run.toml")
-    }
-    /// The lock file ([`crate::RunLock`]).
-    pub fn lock(&self) -> PathBuf {
-        self.dir.join("run.lock")
-    }
-    /// One row per training episode.
-    pub fn metrics(&self) -> PathBuf {
-        self.dir.join("metrics.csv")
-    }
-    /// One row per periodic test.
-    pub fn tests(&self) -> PathBuf {
-        self.dir.join("tests.csv")
-    }
-    /// Reward, Bellman error and model order against steps.
-    pub fn curves(&self) -> PathBuf {
-        self.dir.join("curves.svg")
-    }
-    /// The final test drive.
-    pub fn trajectory(&self) -> PathBuf {
-        self.dir.join("trajectory.svg")
+    run_files! {
+        /// The trained policy.
+        policy: "policy.knaf",
+        /// The latest checkpoint.
+        checkpoint: "checkpoint.knaf",
+        /// The latest checkpoint that passed [`knaf::Checkpoint::health`], kept under its own
+        /// name so that no later write can replace it with a diverged one.
+        good_checkpoint: "checkpoint.good.knaf",
+        /// The best checkpoint's policy, when the run selects one
+        /// ([`Selecting`](crate::select::Selecting)).
+        best: "best.knaf",
+        /// What the run is ([`crate::RunRecord`]).
+        record: "run.toml",
+        /// The lock file ([`crate::RunLock`]).
+        lock: "run.lock",
+        /// One row per training episode.
+        metrics: "metrics.csv",
+        /// One row per periodic test.
+        tests: "tests.csv",
+        /// Reward, Bellman error and model order against steps.
+        curves: "curves.svg",
+        /// The final test drive.
+        trajectory: "trajectory.svg",
     }
     /// Every file a run writes, the lock aside: what a new run in the directory replaces.
     pub fn files(&self) -> [PathBuf; 9] {

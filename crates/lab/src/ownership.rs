@@ -35,11 +35,7 @@ impl RunLock {
     /// [`Error::Io`] if it cannot be created or locked.
     pub fn acquire(dir: &RunDir) -> Result<RunLock> {
         let d = dir.dir();
-        let io = |path: &Path| {
-            let path = path.to_path_buf();
-            move |source| Error::Io { path, source }
-        };
-        std::fs::create_dir_all(d).map_err(io(d))?;
+        std::fs::create_dir_all(d).map_err(Error::io(d))?;
         let path = dir.lock();
         let mut file = OpenOptions::new()
             .read(true)
@@ -47,7 +43,7 @@ impl RunLock {
             .create(true)
             .truncate(false)
             .open(&path)
-            .map_err(io(&path))?;
+            .map_err(Error::io(&path))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
@@ -62,11 +58,12 @@ impl RunLock {
                     },
                 });
             }
-            Err(TryLockError::Error(e)) => return Err(io(&path)(e)),
+            Err(TryLockError::Error(e)) => return Err(Error::io(&path)(e)),
         }
-        file.set_len(0).map_err(io(&path))?;
-        file.write_all(holder().as_bytes()).map_err(io(&path))?;
-        file.sync_all().map_err(io(&path))?;
+        file.set_len(0).map_err(Error::io(&path))?;
+        file.write_all(holder().as_bytes())
+            .map_err(Error::io(&path))?;
+        file.sync_all().map_err(Error::io(&path))?;
         let removed = remove_stale_temporaries(dir)?;
         Ok(RunLock {
             _file: file,
@@ -336,8 +333,12 @@ mod tests {
 
     #[test]
     fn utc_dates_match_known_instants() {
-        assert_eq!(utc(0), "1970-01-01T00:00:00Z");
-        assert_eq!(utc(951_782_400), "2000-02-29T00:00:00Z");
-        assert_eq!(utc(1_765_872_367), "2025-12-16T08:06:07Z");
+        for (secs, date) in [
+            (0, "1970-01-01T00:00:00Z"),
+            (951_782_400, "2000-02-29T00:00:00Z"),
+            (1_765_872_367, "2025-12-16T08:06:07Z"),
+        ] {
+            assert_eq!(utc(secs), date);
+        }
     }
 }

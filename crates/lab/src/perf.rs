@@ -245,10 +245,7 @@ fn read_bench(dir: &Path) -> Result<Option<(String, Estimate)>> {
         return Ok(None);
     }
     let parse = |p: &Path| -> Result<serde_json::Value> {
-        let text = std::fs::read_to_string(p).map_err(|source| Error::Io {
-            path: p.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(p).map_err(Error::io(p))?;
         serde_json::from_str(&text).map_err(|e| Error::BadFile {
             path: p.to_path_buf(),
             message: format!("not JSON: {e}"),
@@ -412,7 +409,13 @@ mod tests {
 
     /// One bench as criterion 0.8 writes it, under `dir/sub/new/`; no `estimates.json` without
     /// a median (a bench that never finished).
-    fn bench(dir: &Path, id: &str, sub: &str, median: Option<f64>) {
+    /// A criterion directory for bench `id`: criterion names it by the group and the rest of
+    /// the id with its slashes as underscores (`a/b/c` in `a/b_c`).
+    fn bench(dir: &Path, id: &str, median: Option<f64>) {
+        let sub = match id.split_once('/') {
+            Some((group, rest)) => format!("{group}/{}", rest.replace('/', "_")),
+            None => id.to_string(),
+        };
         let d = dir.join(sub).join("new");
         std::fs::create_dir_all(&d).unwrap();
         let json = format!(r#"{{"full_id":"{id}","throughput":{{"Elements":96}}}}"#);
@@ -428,19 +431,9 @@ mod tests {
     fn estimates_are_read_from_a_criterion_directory() {
         let dir = Scratch::new("read");
         let d = &dir.0;
-        bench(
-            d,
-            "append_and_prune/n=250/d=5/m=3",
-            "append_and_prune/n=250_d=5_m=3",
-            Some(8000.0),
-        );
-        bench(
-            d,
-            "floor/fma_peak/f64x8",
-            "floor/fma_peak_f64x8",
-            Some(10.0),
-        );
-        bench(d, "floor/unfinished", "floor/unfinished", None);
+        bench(d, "append_and_prune/n=250/d=5/m=3", Some(8000.0));
+        bench(d, "floor/fma_peak/f64x8", Some(10.0));
+        bench(d, "floor/unfinished", None);
         let e = read_estimates(d).unwrap();
         assert_eq!(e.len(), 2);
         assert_eq!(e["append_and_prune/n=250/d=5/m=3"].median_ns, 8000.0);
@@ -466,18 +459,8 @@ mod tests {
     fn the_figure_of_two_benches() {
         let dir = Scratch::new("figure");
         let d = &dir.0;
-        bench(
-            d,
-            "append_and_prune/n=250/d=5/m=3",
-            "append_and_prune/n=250_d=5_m=3",
-            Some(20_000.0),
-        );
-        bench(
-            d,
-            "append_and_prune/n=1000/d=5/m=3",
-            "append_and_prune/n=1000_d=5_m=3",
-            Some(1_280_000.0),
-        );
+        bench(d, "append_and_prune/n=250/d=5/m=3", Some(20_000.0));
+        bench(d, "append_and_prune/n=1000/d=5/m=3", Some(1_280_000.0));
         let at = BTreeMap::from([("append_and_prune/n=1000/d=5/m=3".to_string(), 4000.0)]);
         let f = scaling_figure(d, &at, "a <fake> machine & load").unwrap();
         assert_eq!(
@@ -538,12 +521,7 @@ mod tests {
             matches!(&e, Error::Missing { path, .. } if path == d),
             "{e}"
         );
-        bench(
-            d,
-            "append_and_prune/n=250/d=5/m=3",
-            "append_and_prune/n=250_d=5_m=3",
-            Some(8000.0),
-        );
+        bench(d, "append_and_prune/n=250/d=5/m=3", Some(8000.0));
         let e = scaling_figure(d, &BTreeMap::new(), "")
             .unwrap_err()
             .to_string();

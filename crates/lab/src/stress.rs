@@ -85,10 +85,10 @@ pub fn run(exe: &Path, out: &Path, eval_seconds: u64) -> Result<Vec<CaseRow>> {
     // A policy to evaluate and corrupt.
     let base = out.join("base");
     let f = r.run(
-        &strings(&["train", "--world", maze, "--max-steps", "20000", "--out"])
-            .into_iter()
-            .chain([path(&base)])
-            .collect::<Vec<_>>(),
+        &then_path(
+            &["train", "--world", maze, "--max-steps", "20000", "--out"],
+            &base,
+        ),
         Duration::from_secs(300),
     )?;
     if f.code != Some(0) {
@@ -107,10 +107,10 @@ pub fn run(exe: &Path, out: &Path, eval_seconds: u64) -> Result<Vec<CaseRow>> {
 
     // A huge evaluation: memory must stay bounded while it runs.
     let f = r.run(
-        &strings(&["eval", "--steps", "100000000", "--world", maze, "--policy"])
-            .into_iter()
-            .chain([path(&policy)])
-            .collect::<Vec<_>>(),
+        &then_path(
+            &["eval", "--steps", "100000000", "--world", maze, "--policy"],
+            &policy,
+        ),
         Duration::from_secs(eval_seconds),
     )?;
     let v = if f.stderr.contains("panicked") {
@@ -275,6 +275,13 @@ fn strings(a: &[&str]) -> Vec<String> {
     a.iter().map(|s| s.to_string()).collect()
 }
 
+/// `args`, then `p`.
+fn then_path(args: &[&str], p: &Path) -> Vec<String> {
+    let mut v = strings(args);
+    v.push(path(p));
+    v
+}
+
 fn path(p: &Path) -> String {
     p.display().to_string()
 }
@@ -331,34 +338,34 @@ fn run_dir_cases(r: &mut Runner, out: &Path, maze: &str) -> Result<()> {
 
     r.case(
         "resume in another world",
-        &strings(&["train", "--world", "worlds/round.toml", "--resume", "--out"])
-            .into_iter()
-            .chain([path(&dir)])
-            .collect::<Vec<_>>(),
+        &then_path(
+            &["train", "--world", "worlds/round.toml", "--resume", "--out"],
+            &dir,
+        ),
         Expect::Error(vec!["world".into()]),
         Duration::from_secs(60),
     )?;
     r.case(
         "resume with another seed",
-        &strings(&["train", "--world", maze, "--seed", "7", "--resume", "--out"])
-            .into_iter()
-            .chain([path(&dir)])
-            .collect::<Vec<_>>(),
+        &then_path(
+            &["train", "--world", maze, "--seed", "7", "--resume", "--out"],
+            &dir,
+        ),
         Expect::Error(vec!["seed".into()]),
         Duration::from_secs(60),
     )?;
-    let resumed = strings(&[
-        "train",
-        "--world",
-        maze,
-        "--resume",
-        "--max-steps",
-        "60000",
-        "--out",
-    ])
-    .into_iter()
-    .chain([path(&dir)])
-    .collect::<Vec<_>>();
+    let resumed = then_path(
+        &[
+            "train",
+            "--world",
+            maze,
+            "--resume",
+            "--max-steps",
+            "60000",
+            "--out",
+        ],
+        &dir,
+    );
     r.case(
         "resume after kill -9",
         &resumed,
@@ -566,10 +573,10 @@ fn file_cases(
         write(&file, b)?;
         r.case(
             &name,
-            &strings(&["eval", "--world", maze, "--steps", "100", "--policy"])
-                .into_iter()
-                .chain([path(&file)])
-                .collect::<Vec<_>>(),
+            &then_path(
+                &["eval", "--world", maze, "--steps", "100", "--policy"],
+                &file,
+            ),
             Expect::Error(vec![path(&file)]),
             limit,
         )?;
@@ -599,19 +606,16 @@ fn flag_cases(
     }
     r.case(
         "figures --seeds 0",
-        &strings(&["figures", "--seeds", "0", "--out"])
-            .into_iter()
-            .chain([path(&out.join("figures"))])
-            .collect::<Vec<_>>(),
+        &then_path(&["figures", "--seeds", "0", "--out"], &out.join("figures")),
         Expect::Error(vec!["seeds".into()]),
         limit,
     )?;
     r.case(
         "eval --steps 0",
-        &strings(&["eval", "--world", maze, "--steps", "0", "--policy"])
-            .into_iter()
-            .chain([path(policy)])
-            .collect::<Vec<_>>(),
+        &then_path(
+            &["eval", "--world", maze, "--steps", "0", "--policy"],
+            policy,
+        ),
         Expect::Error(vec!["steps".into()]),
         limit,
     )?;

@@ -62,10 +62,7 @@ pub struct Manifest {
 impl Manifest {
     /// Reads a manifest; names must be unique plain file names.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(Error::io(path))?;
         let m: Manifest = toml::from_str(&text).map_err(|e| Error::Invalid {
             what: "manifest",
             message: format!("{}: {e}", path.display()),

@@ -60,16 +60,17 @@ fn entry<'a>(name: &'a str, controller: &'a Constant, sim: &'a SimSettings) -> E
     }
 }
 
-fn tmp(name: &str) -> PathBuf {
+/// A fresh directory for test `name`, with [`suite`] in it.
+fn scratch(name: &str) -> (PathBuf, Vec<SuiteWorld>) {
     let d = std::env::temp_dir().join(format!("lab-heldout-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
-    d
+    let worlds = suite(&d);
+    (d, worlds)
 }
 
 #[test]
 fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
-    let dir = tmp("known");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("known");
     let (circle, straight) = (Constant(0.3), Constant(0.0));
     let sim = SimSettings::default();
     let entries = [
@@ -105,8 +106,7 @@ fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
 
 #[test]
 fn actuation_noise_is_seeded_and_changes_the_drive() {
-    let dir = tmp("noise");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("noise");
     let straight = Constant(0.0);
     let run = |cond| {
         heldout::test_from(
@@ -182,8 +182,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
 
 #[test]
 fn tests_start_at_the_start_pose_whatever_resets_the_policy_trained_with() {
-    let dir = tmp("resets");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("resets");
     let circle = Constant(0.3);
     let trained_with = SimSettings {
         reset: sim2d::ResetMode::Viable,
@@ -206,8 +205,7 @@ fn tests_start_at_the_start_pose_whatever_resets_the_policy_trained_with() {
 
 #[test]
 fn outcomes_tested_apart_and_inserted_equal_one_run_over_all() {
-    let dir = tmp("insert");
-    let worlds = suite(&dir);
+    let (_dir, worlds) = scratch("insert");
     let sim = SimSettings::default();
     let (a, b, c) = (Constant(0.3), Constant(0.0), Constant(-0.3));
     let entry = |name, controller| entry(name, controller, &sim);
@@ -246,8 +244,7 @@ fn outcomes_tested_apart_and_inserted_equal_one_run_over_all() {
 
 #[test]
 fn behind_the_shield_straight_ahead_never_crashes_and_the_overrides_are_counted() {
-    let dir = tmp("shield");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("shield");
     let straight = Constant(0.0);
     let sim = SimSettings::default();
     let shield = heldout::default_shield(&sim).unwrap();
@@ -296,8 +293,7 @@ fn behind_the_shield_straight_ahead_never_crashes_and_the_overrides_are_counted(
 
 #[test]
 fn a_shield_for_another_robot_is_refused() {
-    let dir = tmp("shield-robot");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("shield-robot");
     let sim = SimSettings::default();
     let other = sim2d::Shield::new(
         &sim2d::ShieldParams::default(),
@@ -326,8 +322,7 @@ fn a_shield_for_another_robot_is_refused() {
 #[test]
 fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
     use knaf::Environment;
-    let dir = tmp("shield-reseed");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("shield-reseed");
     let sim = SimSettings {
         range_noise: 0.05,
         ..SimSettings::default()
@@ -367,8 +362,7 @@ fn a_seeded_reset_restarts_the_shields_scan_noise_and_bad_noise_is_refused() {
 /// test's: drawing it needs no second test.
 #[test]
 fn the_worst_case_kept_is_the_summarys_with_its_own_trajectory() {
-    let dir = tmp("worst");
-    let worlds = suite(&dir);
+    let (dir, worlds) = scratch("worst");
     let sim = SimSettings::default();
     // Left circles drive; a slight right turn crashes from one start sooner than the other.
     let (circle, drift) = (Constant(0.3), Constant(-0.05));
