@@ -3,6 +3,11 @@
 
 use sim2d::World;
 
+/// The message `toml` refuses `text` as a `T` with (a panic if it parses).
+pub fn parse_error<T: serde::de::DeserializeOwned + std::fmt::Debug>(text: &str) -> String {
+    toml::from_str::<T>(text).unwrap_err().to_string()
+}
+
 /// A square room whose inner faces are at x = +-2 and y = +-2 (walls 0.2 thick, overlapping at
 /// the corners), plus `extra` TOML appended.
 pub fn square_room(extra: &str) -> World {

@@ -46,20 +46,13 @@ fn gen_and_check(family: Family, seed: u64) {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2))]
 
+    /// Every family's defaults make a valid world, whatever the seed.
     #[test]
-    fn corridor_loops_are_valid(seed in any::<u64>()) { gen_and_check(Family::CorridorLoop, seed) }
-    #[test]
-    fn zigzags_are_valid(seed in any::<u64>()) { gen_and_check(Family::Zigzag, seed) }
-    #[test]
-    fn junctions_are_valid(seed in any::<u64>()) { gen_and_check(Family::Junctions, seed) }
-    #[test]
-    fn open_rooms_are_valid(seed in any::<u64>()) { gen_and_check(Family::OpenRoom, seed) }
-    #[test]
-    fn furnished_rooms_are_valid(seed in any::<u64>()) { gen_and_check(Family::Furnished, seed) }
-    #[test]
-    fn polygon_rooms_are_valid(seed in any::<u64>()) { gen_and_check(Family::PolygonRoom, seed) }
-    #[test]
-    fn mixed_worlds_are_valid(seed in any::<u64>()) { gen_and_check(Family::Mixed, seed) }
+    fn every_family_makes_valid_worlds(seed in any::<u64>()) {
+        for family in Family::ALL {
+            gen_and_check(family, seed);
+        }
+    }
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! The config-file (serde) forms of `SensorProfile` and `CrashRule`.
 
+mod common;
+
 use serde::{Deserialize, Serialize};
 use sim2d::{CrashRule, SensorProfile};
 
@@ -48,18 +50,13 @@ fn profiles_and_crash_rules_read_and_write_as_named_tables() {
 
 #[test]
 fn unknown_profiles_rules_and_keys_are_errors_naming_them() {
-    let e = toml::from_str::<Settings>("profile = \"lidar\"\ncrash = { rule = \"clearance\" }\n")
-        .unwrap_err()
-        .to_string();
+    let e =
+        common::parse_error::<Settings>("profile = \"lidar\"\ncrash = { rule = \"clearance\" }\n");
     assert!(e.contains("lidar"), "{e}");
-    let e = toml::from_str::<Settings>("profile = \"paper\"\ncrash = { rule = \"bump\" }\n")
-        .unwrap_err()
-        .to_string();
+    let e = common::parse_error::<Settings>("profile = \"paper\"\ncrash = { rule = \"bump\" }\n");
     assert!(e.contains("bump"), "{e}");
-    let e = toml::from_str::<Settings>(
+    let e = common::parse_error::<Settings>(
         "profile = \"paper\"\ncrash = { rule = \"clearance\", distnace = 0.2 }\n",
-    )
-    .unwrap_err()
-    .to_string();
+    );
     assert!(e.contains("distnace"), "{e}");
 }

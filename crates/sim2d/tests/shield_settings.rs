@@ -1,6 +1,8 @@
 //! The shield's settings as a `[shield]` table, their validation, the check against an
 //! environment, and `ShieldScan` filtering exactly as the hand-written scan-noise-filter loop.
 
+mod common;
+
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use sim2d::{
@@ -41,9 +43,7 @@ fn settings_round_trip_through_a_toml_table() {
 
 #[test]
 fn an_unknown_key_is_refused_naming_it() {
-    let e = toml::from_str::<Config>("[shield]\nhorizn = 120\n")
-        .unwrap_err()
-        .to_string();
+    let e = common::parse_error::<Config>("[shield]\nhorizn = 120\n");
     assert!(e.contains("horizn"), "{e}");
 }
 
@@ -73,9 +73,7 @@ fn each_out_of_domain_setting_is_refused_naming_it() {
     }
     ShieldParams::default().validate().unwrap();
     // A negative count is a parse error naming the key.
-    let e = toml::from_str::<Config>("[shield]\nrays = -3\n")
-        .unwrap_err()
-        .to_string();
+    let e = common::parse_error::<Config>("[shield]\nrays = -3\n");
     assert!(e.contains("rays"), "{e}");
 }
 
