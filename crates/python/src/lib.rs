@@ -13,6 +13,16 @@
 //!
 //! Errors are mapped to Python exceptions in one place ([`error`]).
 
+/// A new `PyDict` holding each of `$src`'s fields named in the list under the field's name,
+/// `?` on the first that fails.
+macro_rules! fields_dict {
+    ($py:expr, $src:expr, [$($field:ident),* $(,)?]) => {{
+        let d = pyo3::types::PyDict::new($py);
+        $(d.set_item(stringify!($field), $src.$field)?;)*
+        d
+    }};
+}
+
 mod env;
 mod error;
 mod policy;

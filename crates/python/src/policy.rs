@@ -248,14 +248,19 @@ impl Observer for PyObserver {
                 return true;
             };
             let call = || -> PyResult<bool> {
-                let d = PyDict::new(py);
-                d.set_item("step", p.step)?;
-                d.set_item("max_steps", p.max_steps)?;
-                d.set_item("episodes", p.episodes)?;
-                d.set_item("last_reward", p.last_reward)?;
-                d.set_item("bellman_error", p.bellman_error)?;
-                d.set_item("model_order", p.model_order)?;
-                d.set_item("last_test", p.last_test)?;
+                let d = fields_dict!(
+                    py,
+                    p,
+                    [
+                        step,
+                        max_steps,
+                        episodes,
+                        last_reward,
+                        bellman_error,
+                        model_order,
+                        last_test,
+                    ]
+                );
                 let r = cb.call1(py, (d,))?;
                 // Only an explicit False stops (None, the usual return, goes on).
                 Ok(!r.bind(py).is(&*pyo3::types::PyBool::new(py, false)))

@@ -115,15 +115,19 @@ impl PyShield {
     #[getter]
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let p = self.shield.params();
-        let d = PyDict::new(py);
-        d.set_item("horizon", p.horizon)?;
-        d.set_item("margin", p.margin)?;
-        d.set_item("cell", p.cell)?;
-        d.set_item("rays", p.rays)?;
-        d.set_item("candidates", p.candidates)?;
-        d.set_item("max_range", p.max_range)?;
-        d.set_item("unseen_is_free", p.unseen_is_free)?;
-        Ok(d)
+        Ok(fields_dict!(
+            py,
+            p,
+            [
+                horizon,
+                margin,
+                cell,
+                rays,
+                candidates,
+                max_range,
+                unseen_is_free,
+            ]
+        ))
     }
 
     /// Forgets the manoeuvre under way: call it when the robot is moved or an episode starts.

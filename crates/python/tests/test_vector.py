@@ -17,6 +17,15 @@ def sync(n, world, limit=None, mode=AutoresetMode.NEXT_STEP, **kw):
     return SyncVectorEnv([make for _ in range(n)], autoreset_mode=mode)
 
 
+def step_alike(ours, ref, a):
+    """Steps both envs with ``a``; their first four returns must be equal."""
+    r1 = ours.step(a)
+    r2 = ref.step(a)
+    for x, y in zip(r1[:4], r2[:4]):
+        np.testing.assert_array_equal(x, y)
+    return r1, r2
+
+
 @pytest.mark.parametrize("limit", [None, 40])
 def test_matches_sync_vector_env_step_for_step(room, limit):
     n = 6
@@ -30,10 +39,7 @@ def test_matches_sync_vector_env_step_for_step(room, limit):
     ends = 0
     for _ in range(400):
         a = rng.uniform(-0.3, 0.3, size=(n, 1))
-        r1 = ours.step(a)
-        r2 = ref.step(a)
-        for x, y in zip(r1[:4], r2[:4]):
-            np.testing.assert_array_equal(x, y)
+        r1, _ = step_alike(ours, ref, a)
         ends += int(np.sum(r1[2] | r1[3]))
     assert ends > 0, "the run must include autoresets"
 
@@ -115,10 +121,7 @@ def test_other_autoreset_modes_match_sync_vector_env(room, mode):
     finals = 0
     for _ in range(300):
         a = rng.uniform(-0.3, 0.3, size=(n, 1))
-        r1 = ours.step(a)
-        r2 = ref.step(a)
-        for x, y in zip(r1[:4], r2[:4]):
-            np.testing.assert_array_equal(x, y)
+        r1, r2 = step_alike(ours, ref, a)
         ended = r1[2] | r1[3]
         if mode == AutoresetMode.SAME_STEP:
             assert set(r1[4]) == set(r2[4])
