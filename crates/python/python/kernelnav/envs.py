@@ -74,6 +74,20 @@ def _sim_settings(
     return s
 
 
+def _check_render_mode(render_mode: Optional[str], modes: list[str]) -> None:
+    """Refuses a render mode that is not None or one of ``modes``."""
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode {render_mode!r}: expected one of {modes} or None")
+
+
+def _box(bounds: tuple[list[float], list[float]]) -> spaces.Box:
+    """The float64 box from ``(low, high)``."""
+    low, high = bounds
+    return spaces.Box(
+        np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
+    )
+
+
 class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
     """One lidar robot in a world, following Gymnasium's API.
 
@@ -120,23 +134,14 @@ class KernelNavEnv(gym.Env[np.ndarray, np.ndarray]):
         px_per_m: float = 60.0,
         shield: Union[None, bool, dict[str, Any]] = None,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode {render_mode!r}: expected one of {self.metadata['render_modes']} or None"
-            )
+        _check_render_mode(render_mode, self.metadata["render_modes"])
         self.settings = _sim_settings(
             profile, crash, crash_distance, range_noise, reset_mode, max_range, speed,
             max_turn_rate, dt,
         )
         self._sim = Sim(_world(world), self.settings, 0, shield)
-        low, high = self._sim.observation_bounds()
-        self.observation_space = spaces.Box(
-            np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
-        )
-        low, high = self._sim.action_bounds()
-        self.action_space = spaces.Box(
-            np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
-        )
+        self.observation_space = _box(self._sim.observation_bounds())
+        self.action_space = _box(self._sim.action_bounds())
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._sim.dt)}
         self.render_mode = render_mode
         self.px_per_m = px_per_m
@@ -241,10 +246,7 @@ class KernelNavVectorEnv(VectorEnv):
                 "gymnasium.make_vec(..., vectorization_mode='sync', shield=...) (copies of "
                 "KernelNavEnv) instead"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode {render_mode!r}: expected one of {self.metadata['render_modes']} or None"
-            )
+        _check_render_mode(render_mode, self.metadata["render_modes"])
         self.settings = _sim_settings(
             profile, crash, crash_distance, range_noise, reset_mode, max_range, speed,
             max_turn_rate, dt,
@@ -265,14 +267,8 @@ class KernelNavVectorEnv(VectorEnv):
             _world(world), num_envs, self.settings, 0, max_episode_steps, native_mode
         )
         self.num_envs = num_envs
-        low, high = self._vec.observation_bounds()
-        self.single_observation_space = spaces.Box(
-            np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
-        )
-        low, high = self._vec.action_bounds()
-        self.single_action_space = spaces.Box(
-            np.array(low, dtype=np.float64), np.array(high, dtype=np.float64), dtype=np.float64
-        )
+        self.single_observation_space = _box(self._vec.observation_bounds())
+        self.single_action_space = _box(self._vec.action_bounds())
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
