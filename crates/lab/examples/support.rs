@@ -53,7 +53,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 file.sim_settings(),
                 &CONDITIONS[0],
                 protocol,
-            )?;
+                None,
+            )?
+            .0;
             let sims = rec.sims.into_inner().unwrap_or_default();
             if sims.is_empty() {
                 continue;

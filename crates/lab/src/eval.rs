@@ -77,7 +77,7 @@ pub fn eval<C: Controller + ?Sized>(
         turn_noise: 0.0,
     };
     let (result, replaced) =
-        heldout::test_shielded_from(c, world, spawn, sim, &condition, protocol, Some(&shield))?;
+        heldout::test_from(c, world, spawn, sim, &condition, protocol, Some(&shield))?;
     Ok(Evaluation {
         result,
         shield_replaced: Some(replaced),

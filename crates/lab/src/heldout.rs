@@ -268,21 +268,10 @@ pub fn world_from(path: &Path, start: Pose) -> Result<World> {
     Ok(World::load(path)?.with_spawn(start)?)
 }
 
-/// Tests `c` in `world` from `start` under `condition`, with `sim` for everything else.
+/// Tests `c` in `world` from `start` under `condition`, with `sim` for everything else, the
+/// commands passing `shield` first when it is given; returns the test and the steps whose
+/// command the shield replaced (0 without one).
 pub fn test_from<C: Controller + ?Sized>(
-    c: &C,
-    world: &Path,
-    start: Pose,
-    sim: &SimSettings,
-    condition: &Condition,
-    protocol: Protocol,
-) -> Result<TestResult> {
-    Ok(test_shielded_from(c, world, start, sim, condition, protocol, None)?.0)
-}
-
-/// [`test_from`], with the commands passing `shield` first when it is given; also returns the
-/// steps whose command the shield replaced (0 without one).
-pub fn test_shielded_from<C: Controller + ?Sized>(
     c: &C,
     world: &Path,
     start: Pose,
@@ -587,7 +576,7 @@ pub fn run(
         .map(|(index, &(controller, condition, world, start))| {
             let w = &worlds[world];
             let e = &entries[controller];
-            let (r, overridden) = test_shielded_from(
+            let (r, overridden) = test_from(
                 e.controller,
                 &w.path,
                 w.starts[start],

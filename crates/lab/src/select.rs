@@ -64,7 +64,17 @@ impl Selection {
             .tests
             .par_iter()
             .map(|(world, start)| {
-                Ok(test_from(c, world, *start, &self.sim, &CONDITIONS[0], self.protocol)?.reward)
+                Ok(test_from(
+                    c,
+                    world,
+                    *start,
+                    &self.sim,
+                    &CONDITIONS[0],
+                    self.protocol,
+                    None,
+                )?
+                .0
+                .reward)
             })
             .collect::<Result<Vec<f64>>>()?;
         Ok(Score::of(&rewards, driven_threshold(self.protocol)))

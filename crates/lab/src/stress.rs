@@ -102,8 +102,8 @@ pub fn run(exe: &Path, out: &Path, eval_seconds: u64) -> Result<Vec<CaseRow>> {
     run_dir_cases(&mut r, out, maze)?;
     config_cases(&mut r, out, maze, short)?;
     world_cases(&mut r, out, short)?;
-    file_cases(&mut r, out, &policy, maze, short)?;
-    flag_cases(&mut r, out, &policy, maze, short)?;
+    file_cases(&mut r, &policy, maze, short)?;
+    flag_cases(&mut r, &policy, maze, short)?;
 
     // A huge evaluation: memory must stay bounded while it runs.
     let f = r.run(
@@ -543,13 +543,8 @@ fn world_cases(r: &mut Runner, out: &Path, limit: Duration) -> Result<()> {
 }
 
 /// Corrupted and truncated policy files.
-fn file_cases(
-    r: &mut Runner,
-    out: &Path,
-    policy: &Path,
-    maze: &str,
-    limit: Duration,
-) -> Result<()> {
+fn file_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Duration) -> Result<()> {
+    let out = &r.dir.clone();
     let bytes = std::fs::read(policy).map_err(io(policy))?;
     let mut variants: Vec<(String, Vec<u8>)> = vec![
         ("an empty policy file".into(), Vec::new()),
@@ -585,13 +580,8 @@ fn file_cases(
 }
 
 /// Numeric flags outside their domain.
-fn flag_cases(
-    r: &mut Runner,
-    out: &Path,
-    policy: &Path,
-    maze: &str,
-    limit: Duration,
-) -> Result<()> {
+fn flag_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Duration) -> Result<()> {
+    let out = &r.dir.clone();
     let svg = path(&out.join("flag.svg"));
     let render = |scale: &str| -> Vec<String> {
         strings(&["render", "--world", maze, "--out", &svg, "--scale", scale])

@@ -119,8 +119,10 @@ fn actuation_noise_is_seeded_and_changes_the_drive() {
                 steps: 200,
                 seed: 3,
             },
+            None,
         )
         .unwrap()
+        .0
     };
     let clean = run(&CONDITIONS[0]);
     let noisy = run(&CONDITIONS[2]);
@@ -196,8 +198,10 @@ fn tests_start_at_the_start_pose_whatever_resets_the_policy_trained_with() {
             &trained_with,
             &CONDITIONS[0],
             Protocol { steps: 10, seed: 0 },
+            None,
         )
-        .unwrap();
+        .unwrap()
+        .0;
         assert_eq!(r.trajectory[0], (pose.x, pose.y), "start {start}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
@@ -304,7 +308,7 @@ fn a_shield_for_another_robot_is_refused() {
         0.2,
     )
     .unwrap();
-    let e = heldout::test_shielded_from(
+    let e = heldout::test_from(
         &Constant(0.0),
         &worlds[0].path,
         worlds[0].starts[0],
@@ -386,8 +390,10 @@ fn the_worst_case_kept_is_the_summarys_with_its_own_trajectory() {
             &sim,
             &CONDITIONS[0],
             p,
+            None,
         )
-        .unwrap();
+        .unwrap()
+        .0;
         assert_eq!(w.result.reward, again.reward);
         assert_eq!(w.result.trajectory, again.trajectory);
     }

@@ -1,16 +1,16 @@
 //! `write_atomic` wraps the `atomicwrites` crate (whose every promise rkhs's `tests/files.rs`
-//! checks on rkhs's wrapper of it): here, that a failure is sim2d's `Error::Io` naming the
-//! path and leaves no temporary file behind, and that a path naming no file is refused.
+//! checks on rkhs's wrapper of it, a failed rename's cleanup included): here, that a failure is
+//! sim2d's `Error::Io` naming the path and leaves nothing behind, and that a path naming no
+//! file is refused.
 
 use sim2d::write_atomic;
 
 #[test]
-fn a_failed_write_names_the_path_and_leaves_no_temporary_file() {
-    // The target is a non-empty directory: the temporary file is written, the rename fails.
+fn a_failed_write_names_the_path_and_leaves_nothing_behind() {
+    // The target's folder does not exist: the write fails before any temporary file (the
+    // cleanup after a failed rename is the crate's, checked through rkhs's wrapper).
     let tmp = tempfile::tempdir().unwrap();
-    let path = tmp.path().join("taken");
-    std::fs::create_dir(&path).unwrap();
-    std::fs::write(path.join("inside"), b"x").unwrap();
+    let path = tmp.path().join("missing").join("world.toml");
     let err = write_atomic(&path, b"new contents").unwrap_err();
     let shown = path.display().to_string();
     assert!(
@@ -18,9 +18,7 @@ fn a_failed_write_names_the_path_and_leaves_no_temporary_file() {
         "{err:?}"
     );
     assert!(err.to_string().contains(&shown), "{err}");
-    let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
-    assert_eq!(left.len(), 1, "{left:?}");
-    assert_eq!(std::fs::read_dir(&path).unwrap().count(), 1);
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
 }
 
 #[test]
