@@ -9,10 +9,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use sim2d::{
-    BoxSpec, CircleSpec, Env, EnvParams, LidarParams, PoseSpec, SensorProfile, Shield,
-    ShieldParams, World, WorldSpec,
-};
+use sim2d::world::{BoxSpec, CircleSpec, PoseSpec};
+use sim2d::{Env, EnvParams, LidarParams, SensorProfile, Shield, ShieldParams, World, WorldSpec};
 
 /// Steps per timed iteration: one criterion "element" is one env step.
 const STEPS: u64 = 1_000;

@@ -64,7 +64,7 @@ pub fn gen_suite(args: GenSuiteArgs) -> Result<()> {
         w.generated.write(&w.path)?;
         println!("{}", w.summary());
     }
-    sim2d::write_atomic(&suite.sheet_path, suite.contact_sheet.as_bytes())?;
+    sim2d::fsio::write_atomic(&suite.sheet_path, suite.contact_sheet.as_bytes())?;
     let (sheet, n) = (suite.sheet_path.display(), suite.worlds.len());
     println!("wrote {sheet} ({n} worlds)");
     Ok(())

@@ -40,7 +40,7 @@ pub fn perf_figure(args: PerfFigureArgs) -> Result<()> {
     if let Some(dir) = args.out.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    sim2d::write_atomic(&args.out, figure.svg.as_bytes())?;
+    sim2d::fsio::write_atomic(&args.out, figure.svg.as_bytes())?;
     for line in &figure.lines {
         println!("{line}");
     }

@@ -72,7 +72,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
     if let Some(message) = &rendered.message {
         println!("{message}");
     }
-    sim2d::write_atomic(&args.out, rendered.svg.as_bytes())?;
+    sim2d::fsio::write_atomic(&args.out, rendered.svg.as_bytes())?;
     eprintln!("wrote {}", args.out.display());
     Ok(())
 }

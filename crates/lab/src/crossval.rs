@@ -303,11 +303,11 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
     }
     let (md, csv, per_set) = crate::report::table2(&Table2 { sets, protocol });
     let (md_path, csv_path, sets_path) = layout.crossval();
-    sim2d::write_atomic(&csv_path, csv.as_bytes())?;
+    sim2d::fsio::write_atomic(&csv_path, csv.as_bytes())?;
     if let Some(per) = per_set {
-        sim2d::write_atomic(&sets_path, per.as_bytes())?;
+        sim2d::fsio::write_atomic(&sets_path, per.as_bytes())?;
     }
-    sim2d::write_atomic(&md_path, md.as_bytes())?;
+    sim2d::fsio::write_atomic(&md_path, md.as_bytes())?;
     Ok(md)
 }
 
@@ -345,14 +345,14 @@ fn draw(
         );
         let file = format!("{what}-{}-{name}.svg", label.replace('/', "-"));
         let svg = crate::report::test_drive_svg(&sim2d::World::load(world)?, r, &title);
-        sim2d::write_atomic(pics.join(file), svg.as_bytes())?;
+        sim2d::fsio::write_atomic(pics.join(file), svg.as_bytes())?;
     }
     if let (Combine::Merge(opts), Some(c)) = (combine, composite) {
         let atoms = crate::atoms::atoms_svg(&models, c)?;
-        sim2d::write_atomic(pics.join("atoms-1-2-3-4.svg"), atoms.as_bytes())?;
+        sim2d::fsio::write_atomic(pics.join("atoms-1-2-3-4.svg"), atoms.as_bytes())?;
         if let Method::Blend(shares) = &opts.method {
             let shares = crate::atoms::shares_svg(&models, shares)?;
-            sim2d::write_atomic(pics.join("shares-1-2-3-4.svg"), shares.as_bytes())?;
+            sim2d::fsio::write_atomic(pics.join("shares-1-2-3-4.svg"), shares.as_bytes())?;
         }
     }
     Ok(())

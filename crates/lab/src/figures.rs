@@ -77,7 +77,7 @@ pub fn write_fig3(
         .map(|c| (c.episodes.as_slice(), c.tests.as_slice()))
         .collect();
     let svg = crate::plot::curves_svg(&format!("Round, {seeds} seeds"), &series);
-    sim2d::write_atomic(&path, svg.as_bytes())?;
+    sim2d::fsio::write_atomic(&path, svg.as_bytes())?;
     let lines = runs
         .iter()
         .map(|c| {

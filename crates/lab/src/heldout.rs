@@ -507,10 +507,10 @@ impl Outcome {
                 std::fs::remove_file(&path).map_err(Error::io(&path))?;
             }
         }
-        sim2d::write_atomic(csv, csv_text.as_bytes())?;
-        sim2d::write_atomic(md, md_text.as_bytes())?;
+        sim2d::fsio::write_atomic(csv, csv_text.as_bytes())?;
+        sim2d::fsio::write_atomic(md, md_text.as_bytes())?;
         for (file, svg) in pics {
-            sim2d::write_atomic(pictures.join(file), svg.as_bytes())?;
+            sim2d::fsio::write_atomic(pictures.join(file), svg.as_bytes())?;
         }
         Ok(md_text)
     }

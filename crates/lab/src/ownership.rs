@@ -276,7 +276,7 @@ impl RunRecord {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        sim2d::write_atomic(path, text.as_bytes())?;
+        sim2d::fsio::write_atomic(path, text.as_bytes())?;
         Ok(())
     }
 }

@@ -8,10 +8,8 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::Deserialize;
-use sim2d::{
-    Drivability, Family, FamilyParams, Generated, LatticeParams, Picture, Pose, World,
-    contact_sheet,
-};
+use sim2d::svg::contact_sheet;
+use sim2d::{Drivability, Family, FamilyParams, Generated, LatticeParams, Picture, Pose, World};
 
 use crate::error::{Error, Result};
 use crate::heldout::SuiteWorld;

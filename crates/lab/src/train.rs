@@ -506,7 +506,7 @@ impl RunOutput {
     /// A file that could not be written, or the world that could not be drawn.
     pub fn write_files(&self, rates: &HashMap<u64, f64>) -> Result<()> {
         let dir = &self.job.dir;
-        let write = |path: PathBuf, text: String| sim2d::write_atomic(path, text.as_bytes());
+        let write = |path: PathBuf, text: String| sim2d::fsio::write_atomic(path, text.as_bytes());
         write(
             dir.metrics(),
             crate::report::metrics_csv(&self.episodes, rates),
@@ -590,7 +590,7 @@ pub fn train_all<R: Reporter>(
         rayon::current_num_threads(),
     );
     let (md_path, csv_path) = layout.train_all();
-    sim2d::write_atomic(&csv_path, csv.as_bytes())?;
-    sim2d::write_atomic(&md_path, md.as_bytes())?;
+    sim2d::fsio::write_atomic(&csv_path, csv.as_bytes())?;
+    sim2d::fsio::write_atomic(&md_path, md.as_bytes())?;
     Ok(md)
 }

@@ -72,7 +72,7 @@ pub fn build(params: &sim2d::ShieldParams, env: &sim2d::EnvParams) -> PyResult<s
 #[derive(Debug)]
 pub struct PyShield {
     shield: sim2d::Shield,
-    state: sim2d::ShieldState,
+    state: sim2d::shield::ShieldState,
 }
 
 #[pymethods]

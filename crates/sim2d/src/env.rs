@@ -18,7 +18,7 @@ use crate::world::{SPAWN_REGION_TRIES, World};
 ///
 /// In serde formats (config files) a rule is a table of its name and distance, for example
 /// `crash = { rule = "clearance", distance = 0.2 }` or `crash = { rule = "scan-below" }`
-/// (`distance` defaults to [`DEFAULT_CRASH_DISTANCE`](crate::DEFAULT_CRASH_DISTANCE)); the
+/// (`distance` defaults to [`DEFAULT_CRASH_DISTANCE`](crate::world::DEFAULT_CRASH_DISTANCE)); the
 /// distance is checked when the environment parameters are built.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(from = "CrashRuleRepr", into = "CrashRuleRepr")]
@@ -45,7 +45,7 @@ impl CrashRule {
 
     /// The rule of this name (one of [`CrashRule::NAMES`] or the alias `scan`, exactly as
     /// serde reads the `rule` key) at the default distance,
-    /// [`DEFAULT_CRASH_DISTANCE`](crate::DEFAULT_CRASH_DISTANCE); `None` for anything else.
+    /// [`DEFAULT_CRASH_DISTANCE`](crate::world::DEFAULT_CRASH_DISTANCE); `None` for anything else.
     #[must_use]
     pub fn from_name(name: &str) -> Option<Self> {
         use serde::de::IntoDeserializer as _;
@@ -433,7 +433,7 @@ pub struct Env {
     reset_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
     /// The viability kernel's poses, for [`ResetMode::Viable`].
-    viable: Option<crate::ViableSampler>,
+    viable: Option<crate::drivability::ViableSampler>,
 }
 
 /// How far the exact clearance query in `step_into` looks (metres): farther obstacles only
@@ -536,7 +536,7 @@ impl Env {
     }
 
     /// Observation bounds: each beam in `[0, max_range]` (or up to `inf_value` with
-    /// [`crate::MissReading::Infinity`]).
+    /// [`crate::lidar::MissReading::Infinity`]).
     #[must_use]
     pub fn observation_bounds(&self) -> Bounds {
         let n = self.observation_dim();

@@ -150,7 +150,7 @@ pub enum WorldProblem {
         /// The value read.
         value: f64,
     },
-    /// A size (length, thickness, radius) is positive but below [`crate::MIN_SIZE`], which the
+    /// A size (length, thickness, radius) is positive but below [`crate::world::MIN_SIZE`], which the
     /// simulator's f32 geometry does not represent faithfully.
     #[error("{item}: {field} must be at least {} m (smaller sizes vanish in the simulator's f32 geometry), got {}", num(.min), num(.value))]
     TooSmall {
@@ -175,8 +175,8 @@ pub enum WorldProblem {
     },
     /// A coordinate, size or angle is beyond what the simulator represents faithfully:
     /// parry2d computes in `f32`, so coordinates and sizes are limited to
-    /// [`MAX_COORDINATE`](crate::MAX_COORDINATE) metres (where `f32` still resolves 1 mm)
-    /// and angles to [`MAX_ANGLE`](crate::MAX_ANGLE) radians.
+    /// [`MAX_COORDINATE`](crate::world::MAX_COORDINATE) metres (where `f32` still resolves 1 mm)
+    /// and angles to [`MAX_ANGLE`](crate::world::MAX_ANGLE) radians.
     #[error(
         "{item}: {field} must be within -{} and {} {unit} (the simulator computes in f32), got {}",
         num(.limit), num(.limit), num(.value)
@@ -193,9 +193,9 @@ pub enum WorldProblem {
         /// `m` or `rad`.
         unit: &'static str,
     },
-    /// A polygon has more points than [`MAX_POLYGON_POINTS`](crate::MAX_POLYGON_POINTS), or is
+    /// A polygon has more points than [`MAX_POLYGON_POINTS`](crate::world::MAX_POLYGON_POINTS), or is
     /// not convex and has more than
-    /// [`MAX_NONCONVEX_POLYGON_POINTS`](crate::MAX_NONCONVEX_POLYGON_POINTS).
+    /// [`MAX_NONCONVEX_POLYGON_POINTS`](crate::world::MAX_NONCONVEX_POLYGON_POINTS).
     #[error(
         "{item}: a {}polygon may have at most {max} points, got {count}",
         if *.convex { "" } else { "non-convex " }

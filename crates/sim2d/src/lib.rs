@@ -26,11 +26,11 @@
 //!   [`Env::reset_into`]/[`Env::step_into`] for hot loops.
 //! - [`Lidar`] and [`LidarParams`]: ray layouts, interpolation, noise, observation.
 //! - [`Picture`]: SVG drawings of a world, a trajectory and the lidar rays;
-//!   [`contact_sheet`] puts many in one grid.
+//!   [`svg::contact_sheet`] puts many in one grid.
 //! - [`generate()`] with a [`Family`] and its [`FamilyParams`]: procedural worlds, validated
 //!   closed and drivable before they are returned ([`Generated`]).
 //! - [`Drivability`]: the viability kernel of a world on a state lattice ([`LatticeParams`]),
-//!   its [`Report`], and start poses drawn from it.
+//!   its [`drivability::Report`], and start poses drawn from it.
 //!
 //! ```
 //! use sim2d::{Env, EnvParams, Picture, Pose, World};
@@ -157,29 +157,15 @@ pub mod prelude {
     pub use crate::world::World;
 }
 
-pub use drivability::{Drivability, LatticeParams, Report, ViableSampler};
-pub use env::{Bounds, CrashRule, Env, EnvParams, EnvParamsBuilder, ResetMode, Step, StepOutcome};
-pub use error::{
-    Error, GenProblem, Item, ObstacleId, ObstacleKind, ParamProblem, ParseProblem, Result,
-    WorldProblem,
-};
-pub use fsio::write_atomic;
-pub use generate::{
-    CorridorLoopParams, ENCLOSURE_RAYS, Family, FamilyParams, FurnishedParams, Generated,
-    JunctionsParams, MAX_ATTEMPTS, MixedParams, OpenRoomParams, ParamInfo, PolygonRoomParams,
-    SPAWN_MARGIN, ZigzagParams, generate,
-};
-pub use lidar::{Lidar, LidarParams, MissReading, SensorProfile};
-pub use pose::{Pose, sinc, wrap_angle};
+// The names most users need, at the root; everything else through its module (and the
+// commonest through `prelude`).
+pub use drivability::{Drivability, LatticeParams};
+pub use env::{CrashRule, Env, EnvParams, ResetMode, Step, StepOutcome};
+pub use error::{Error, Result};
+pub use generate::{Family, FamilyParams, Generated, generate};
+pub use lidar::{Lidar, LidarParams, SensorProfile};
+pub use pose::Pose;
 pub use robot::RobotParams;
-pub use shield::{
-    MAX_CANDIDATES, RECOVERY_STEPS, RECOVERY_TIE, Shield, ShieldParams, ShieldScan, ShieldState,
-    Verdict,
-};
-pub use svg::{Picture, contact_sheet};
-pub use world::{
-    BoxSpec, CircleSpec, DEFAULT_CRASH_DISTANCE, DiscSpec, MAX_ANGLE, MAX_COORDINATE,
-    MAX_NONCONVEX_POLYGON_POINTS, MAX_POLYGON_POINTS, MIN_SIZE, Obstacle, Outline, PolygonSpec,
-    PoseSpec, RectSpec, SPAWN_REGION_TRIES, SegmentSpec, SpawnArea, SpawnRegion, SpawnRegionSpec,
-    World, WorldSpec,
-};
+pub use shield::{Shield, ShieldParams, ShieldScan, Verdict};
+pub use svg::Picture;
+pub use world::{World, WorldSpec};

@@ -425,7 +425,8 @@ impl<'a> Picture<'a> {
 /// fixed 14 px whatever the picture's scale.
 ///
 /// ```
-/// # use sim2d::{Picture, World, contact_sheet};
+/// # use sim2d::{Picture, World};
+/// # use sim2d::svg::contact_sheet;
 /// let world = World::from_toml_str(
 ///     "name = \"wall\"\n[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.1\n",
 ///     "wall.toml",

@@ -6,7 +6,8 @@ mod common;
 use std::f64::consts::PI;
 
 use common::{repo_path, square_room};
-use sim2d::{CrashRule, Env, EnvParams, Pose, ResetMode, SensorProfile, World, wrap_angle};
+use sim2d::pose::wrap_angle;
+use sim2d::{CrashRule, Env, EnvParams, Pose, ResetMode, SensorProfile, World};
 
 /// The textbook closed form of a constant-(v, w) arc, w != 0.
 fn arc(p: Pose, v: f64, w: f64, t: f64) -> Pose {

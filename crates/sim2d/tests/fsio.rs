@@ -3,7 +3,7 @@
 //! sim2d's `Error::Io` naming the path and leaves nothing behind, and that a path naming no
 //! file is refused.
 
-use sim2d::write_atomic;
+use sim2d::fsio::write_atomic;
 
 #[test]
 fn a_failed_write_names_the_path_and_leaves_nothing_behind() {

@@ -5,9 +5,9 @@
 use std::f64::consts::TAU;
 
 use proptest::prelude::*;
+use sim2d::error::GenProblem;
 use sim2d::{
-    Drivability, Env, EnvParams, Error, Family, FamilyParams, GenProblem, LatticeParams, Pose,
-    World, generate,
+    Drivability, Env, EnvParams, Error, Family, FamilyParams, LatticeParams, Pose, World, generate,
 };
 
 /// Independent re-check of a generated world, from its file text only.

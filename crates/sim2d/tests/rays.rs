@@ -8,7 +8,8 @@ use common::{square_room, square_room_distance};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use sim2d::{Lidar, LidarParams, MissReading, Pose, World};
+use sim2d::lidar::MissReading;
+use sim2d::{Lidar, LidarParams, Pose, World};
 
 /// f32 geometry: about 1e-6 relative at a few metres.
 const TOL: f64 = 1e-4;

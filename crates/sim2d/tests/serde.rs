@@ -60,7 +60,7 @@ fn unknown_profiles_rules_and_keys_are_errors_naming_them() {
 
 #[test]
 fn crash_rules_by_name_are_the_serde_names_at_the_default_distance() {
-    let distance = sim2d::DEFAULT_CRASH_DISTANCE;
+    let distance = sim2d::world::DEFAULT_CRASH_DISTANCE;
     assert_eq!(
         CrashRule::from_name("clearance"),
         Some(CrashRule::Clearance { distance })

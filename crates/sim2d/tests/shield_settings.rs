@@ -104,7 +104,7 @@ fn a_shield_for_another_robot_or_crash_distance_is_refused_naming_the_setting() 
         assert!(
             matches!(
                 &e,
-                sim2d::Error::InvalidParam(sim2d::ParamProblem::ShieldMismatch { field: f, .. })
+                sim2d::Error::InvalidParam(sim2d::error::ParamProblem::ShieldMismatch { field: f, .. })
                     if *f == field
             ),
             "{e:?}"

@@ -2,10 +2,8 @@
 
 mod common;
 
-use sim2d::{
-    CrashRule, Env, EnvParams, Error, Item, LidarParams, ObstacleKind, ParamProblem, ResetMode,
-    World, WorldProblem,
-};
+use sim2d::error::{Item, ObstacleKind, ParamProblem, WorldProblem};
+use sim2d::{CrashRule, Env, EnvParams, Error, LidarParams, ResetMode, World};
 
 const WALL: &str = "[[box]]\nname = \"Wall_1\"\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.15\nyaw = 1.5707963267948966\n";
 

@@ -5,9 +5,8 @@ mod common;
 
 use std::path::Path;
 
-use sim2d::{
-    Drivability, Env, EnvParams, LatticeParams, Pose, PoseSpec, ResetMode, World, WorldSpec,
-};
+use sim2d::world::PoseSpec;
+use sim2d::{Drivability, Env, EnvParams, LatticeParams, Pose, ResetMode, World, WorldSpec};
 
 /// The reference: the file read again with its `[spawn]` table replaced (what
 /// `lab::heldout::world_from` does).
@@ -90,8 +89,8 @@ fn a_pose_the_spawn_table_refuses_is_refused_with_the_same_error() {
     let world = World::load(&path).unwrap();
     // A corner of the first obstacle: on its surface, no clearance.
     let corner = match &world.obstacles()[0].outline {
-        sim2d::Outline::Polygon(points) => points[0],
-        sim2d::Outline::Circle { center, radius } => [center[0] + radius, center[1]],
+        sim2d::world::Outline::Polygon(points) => points[0],
+        sim2d::world::Outline::Circle { center, radius } => [center[0] + radius, center[1]],
     };
     for start in [
         Pose::new(corner[0], corner[1], 0.0),

@@ -2,10 +2,9 @@
 //! coordinate (silently dropped), coordinates and sizes beyond `f32` (`cx = 1e300`,
 //! `r = 1e39`, spawn `x = 1e300`), and outlines of any length (checked in quadratic time).
 
-use sim2d::{
-    Error, Item, MAX_COORDINATE, MAX_NONCONVEX_POLYGON_POINTS, MAX_POLYGON_POINTS, World,
-    WorldProblem,
-};
+use sim2d::error::{Item, WorldProblem};
+use sim2d::world::{MAX_COORDINATE, MAX_NONCONVEX_POLYGON_POINTS, MAX_POLYGON_POINTS};
+use sim2d::{Error, World};
 
 const WALL: &str = "[[box]]\ncx = 2.0\ncy = 0.0\nlength = 2.0\nthickness = 0.15\n";
 
@@ -171,7 +170,7 @@ fn sizes_below_what_f32_resolves_are_rejected_by_field() {
         match &e {
             Error::InvalidWorld { problem, .. } => match problem {
                 WorldProblem::TooSmall { field: f, min, .. } => {
-                    assert_eq!((*f, *min), (field, sim2d::MIN_SIZE), "{e}")
+                    assert_eq!((*f, *min), (field, sim2d::world::MIN_SIZE), "{e}")
                 }
                 other => panic!("{body}: {other:?}"),
             },
@@ -182,7 +181,7 @@ fn sizes_below_what_f32_resolves_are_rejected_by_field() {
     // The smallest size is accepted.
     load(&format!(
         "[[circle]]\ncx = 2.0\ncy = 0.0\nr = {}\n",
-        sim2d::MIN_SIZE
+        sim2d::world::MIN_SIZE
     ))
     .unwrap();
 }
