@@ -186,9 +186,10 @@ impl Policy {
     /// The authors' test protocol in a world file (as `cargo xtask eval`): `steps` steps of
     /// the deterministic policy from a reset with `seed`, resetting after each crash, under the
     /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
-    /// {"reward", "crashes", "steps"}. `shield` (`True` or a dict of settings) tests the
-    /// policy behind a scan shield, as `cargo xtask eval --shield` does, and adds
-    /// "shield_replaced", the commands it replaced.
+    /// {"reward", "crashes", "steps"}. `shield` tests the policy behind a scan shield and adds
+    /// "shield_replaced", the commands it replaced: `True` for the settings of the policy's
+    /// config's `[shield]` table (or the defaults), as `cargo xtask eval --shield` does, or a
+    /// dict of settings.
     #[pyo3(signature = (world, steps = 1000, seed = 0, sim = None, shield = None))]
     fn evaluate<'py>(
         &self,
@@ -204,7 +205,13 @@ impl Policy {
             None => self.file.sim_settings().clone(),
         };
         let protocol = lab::Protocol { steps, seed };
-        let shield = shield_arg(shield)?;
+        // `True`: the policy's own [shield] table or the defaults, as `cargo xtask eval
+        // --shield`; a dict: those settings.
+        let own = shield.is_some_and(|a| a.is_instance_of::<pyo3::types::PyBool>());
+        let shield = shield_arg(shield)?.map(|p| match (own, self.file.config()) {
+            (true, Some(c)) => c.shield_params(),
+            _ => p,
+        });
         let model = &self.file.model;
         let e = py
             .detach(|| lab::eval(model, &world, &settings, protocol, shield.as_ref()))

@@ -107,6 +107,18 @@ def test_evaluate_follows_the_protocol(trained, repo):
     assert (total, crashes) == (r["reward"], r["crashes"])
 
 
+def test_evaluate_behind_the_shield_takes_the_policys_shield_table(repo, tmp_path):
+    # A config whose [shield] looks only 5 steps ahead: `shield=True` uses it, as `cargo xtask
+    # eval --shield` does; a dict overrides it.
+    config = {"max_steps": 2000, "shield": {"horizon": 5}}
+    p = kernelnav.train(repo / "worlds" / "maze.toml", config, out=tmp_path / "p")
+    assert "[shield]" in p.provenance["config"]
+    world = repo / "worlds" / "maze.toml"
+    own = p.evaluate(world, steps=300, shield=True)
+    assert own == p.evaluate(world, steps=300, shield={"horizon": 5})
+    assert own != p.evaluate(world, steps=300, shield={})
+
+
 def test_evaluate_behind_the_shield_follows_the_protocol(trained, repo):
     _, maze, _ = trained
     sim = {"range_noise": 0.02}
