@@ -1,0 +1,69 @@
+//! Policy sets: composing files carries the provenance, and a set whose policies disagree on
+//! simulator settings is refused with the policy and the keys named.
+
+mod common;
+
+use common::{config, job, round, scratch};
+use compose::ComposeOptions;
+use knaf::PolicyFile;
+use lab::{MethodName, Start};
+
+#[test]
+fn a_set_that_disagrees_on_simulator_settings_is_refused_naming_what_differs() {
+    let dir = scratch("policies", "mismatch");
+    let out = lab::train(
+        job(&round(), &dir, config(1_000), Start::Fresh),
+        &mut knaf::Silent,
+    )
+    .unwrap();
+    let a = PolicyFile::load(&out.job.dir.policy()).unwrap();
+    let mut b = a.clone();
+    b.provenance.sim.range_noise = 0.02;
+    let labels = vec!["a.knaf".to_string(), "b.knaf".to_string()];
+    let opts = ComposeOptions::default();
+
+    let same = lab::compose_policies(&[a.clone(), a.clone()], &labels, &opts).unwrap();
+    assert_eq!(same.provenance.source, "a.knaf + b.knaf");
+    assert_eq!(same.provenance.sim, a.provenance.sim);
+
+    let e = lab::compose_policies(&[a.clone(), b.clone()], &labels, &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("b.knaf") && e.contains("a.knaf"), "{e}");
+    assert!(e.contains("range_noise = 0.0 vs 0.02"), "{e}");
+    // The run-time controllers of a set are checked as well.
+    let files = [a, b];
+    let e = lab::heldout::test_policies(
+        &lab::heldout::Benchmark {
+            worlds: Vec::new(),
+            conditions: lab::heldout::CONDITIONS.to_vec(),
+            protocol: lab::Protocol::default(),
+        },
+        &files,
+        &labels,
+        &[MethodName::Mixture],
+        false,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("range_noise"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn method_names_parse_as_the_cli_and_python_spell_them() {
+    for m in MethodName::ALL {
+        assert_eq!(m.name().parse::<MethodName>().unwrap(), *m);
+    }
+    let e = "average".parse::<MethodName>().unwrap_err().to_string();
+    assert!(e.contains("unknown compose method \"average\""), "{e}");
+    assert!(e.contains("blend") && e.contains("least-squares"), "{e}");
+    let e = lab::CombineSpec {
+        method: MethodName::Switching,
+        ..Default::default()
+    }
+    .merge()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("switching does not merge"), "{e}");
+}
