@@ -53,8 +53,9 @@ pub use policy::{
 pub use schedule::{Domain, Schedule, Shape};
 pub use sim::SimSettings;
 pub use train::{
-    Checkpoint, Controller, EpisodeRecord, Finish, ORDER_BOUND, Observer, PI_WEIGHT_BOUND,
-    Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState, evaluate,
+    COVERAGE_CELL, Checkpoint, Controller, EpisodeRecord, Finish, ORDER_BOUND, Observer,
+    PI_WEIGHT_BOUND, Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState,
+    evaluate,
 };
 pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
 pub use wrap::{ActuationNoise, Robot, Shielded};

@@ -105,7 +105,14 @@ pub struct TestResult {
     /// reset (after a crash, marked or not, or a truncation) before the next kept position.
     /// Equal to `crash_indices` for a drive with every crash marked and no truncation.
     pub breaks: Vec<usize>,
+    /// Distinct cells of a [`COVERAGE_CELL`]-metre grid that the robot's positions (every one,
+    /// not only the kept ones) fell in: how much of the world the drive saw. A robot circling
+    /// in place covers a few; 0 if the environment reports no position.
+    pub coverage: u64,
 }
+
+/// The side of the grid cells [`TestResult::coverage`] counts, metres.
+pub const COVERAGE_CELL: f64 = 0.5;
 
 /// The test protocol of the paper's authors: `steps` steps with the deterministic policy
 /// pi(s) (no noise), starting from `env.reset(Some(seed))`; on a terminal state count a crash,
@@ -135,17 +142,24 @@ pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
         trajectory: Vec::new(),
         crash_indices: Vec::new(),
         breaks: Vec::new(),
+        coverage: 0,
     };
     let mut drive = Recorder::new();
-    if let Some(xy) = env.position() {
+    let mut cells = std::collections::HashSet::new();
+    let mut visit = |drive: &mut Recorder, xy: (f64, f64)| {
         drive.push(xy);
+        let cell = |v: f64| (v / COVERAGE_CELL).floor() as i64;
+        cells.insert((cell(xy.0), cell(xy.1)));
+    };
+    if let Some(xy) = env.position() {
+        visit(&mut drive, xy);
     }
     for _ in 0..steps {
         policy.act(&obs, &mut a);
         let t = env.step(&a, &mut obs);
         r.reward += t.reward;
         if let Some(xy) = env.position() {
-            drive.push(xy);
+            visit(&mut drive, xy);
         }
         if t.terminated || t.truncated {
             if t.terminated {
@@ -154,10 +168,11 @@ pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
             drive.cut(t.terminated);
             env.reset(None, &mut obs);
             if let Some(xy) = env.position() {
-                drive.push(xy);
+                visit(&mut drive, xy);
             }
         }
     }
+    r.coverage = cells.len() as u64;
     let drive = drive.finish();
     r.trajectory = drive.trajectory;
     r.crash_indices = drive.crash_indices;

@@ -21,12 +21,16 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
-    /// The figures as one JSON object: `reward`, `crashes`, `steps` and, behind a shield,
-    /// `shield_replaced`.
+    /// The figures as one JSON object: `reward`, `crashes`, `steps`, `coverage` (distinct 0.5
+    /// m cells visited) and, behind a shield, `shield_replaced`.
     pub fn json(&self) -> serde_json::Value {
         let r = &self.result;
-        let mut j =
-            serde_json::json!({ "reward": r.reward, "crashes": r.crashes, "steps": r.steps });
+        let mut j = serde_json::json!({
+            "reward": r.reward,
+            "crashes": r.crashes,
+            "steps": r.steps,
+            "coverage": r.coverage,
+        });
         if let Some(n) = self.shield_replaced {
             j["shield_replaced"] = n.into();
         }
@@ -37,8 +41,8 @@ impl Evaluation {
     pub fn text(&self) -> String {
         let r = &self.result;
         let mut t = format!(
-            "reward {:.0}, crashes {}, over {} steps",
-            r.reward, r.crashes, r.steps
+            "reward {:.0}, crashes {}, over {} steps, {} cells of 0.5 m visited",
+            r.reward, r.crashes, r.steps, r.coverage
         );
         if let Some(n) = self.shield_replaced {
             t.push_str(&format!("; the shield replaced {n} commands"));

@@ -354,6 +354,8 @@ pub struct Cell {
     pub crashes: u64,
     /// Steps whose command a shield replaced (0 without one).
     pub overridden: u64,
+    /// Distinct 0.5 m cells the robot visited ([`TestResult::coverage`]).
+    pub coverage: u64,
 }
 
 /// One controller's figures under one condition.
@@ -369,6 +371,9 @@ pub struct Summary {
     pub pairs: usize,
     /// Steps whose command a shield replaced, over those pairs.
     pub overridden: u64,
+    /// Mean distinct 0.5 m cells visited per pair: a safe robot that circles in place covers
+    /// a few, one that drives the world many.
+    pub coverage: f64,
 }
 
 impl Summary {
@@ -541,6 +546,7 @@ impl Outcome {
                 .count(),
             pairs: cells.len(),
             overridden: cells.iter().map(|c| c.overridden).sum(),
+            coverage: cells.iter().map(|c| c.coverage as f64).sum::<f64>() / cells.len() as f64,
         })
     }
 }
@@ -593,6 +599,7 @@ pub fn run(
                 reward: r.reward,
                 crashes: r.crashes,
                 overridden,
+                coverage: r.coverage,
             };
             if condition == 0 && !w.is_control() {
                 let mut slot = worst[controller]

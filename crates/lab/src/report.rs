@@ -236,20 +236,21 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             "## {} (range noise {} m, turn-rate noise {} rad/s)\n",
             cond.name, cond.range_noise, cond.turn_noise
         );
-        md.push_str("| controller | held-out: mean | worst | driven | control: mean | driven | held-out steps the shield replaced |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("| controller | held-out: mean | worst | driven | cells visited | control: mean | driven | held-out steps the shield replaced |\n|---|---|---|---|---|---|---|---|\n");
         for (c, name) in out.names.iter().enumerate() {
             let h = out.summary(c, k, held);
             let p = out.summary(c, k, paper);
-            let held_cols = h.map_or("- | - | -".into(), |s| {
+            let held_cols = h.map_or("- | - | - | -".into(), |s| {
                 format!(
-                    "{:.0} | {:.0} ({} start {}) | {} of {} ({:.0}%)",
+                    "{:.0} | {:.0} ({} start {}) | {} of {} ({:.0}%) | {:.0}",
                     s.mean,
                     s.worst.reward,
                     out.worlds[s.worst.world].name,
                     s.worst.start,
                     s.driven,
                     s.pairs,
-                    100.0 * s.share()
+                    100.0 * s.share(),
+                    s.coverage
                 )
             });
             let paper_cols = p.map_or("- | -".into(), |s| {
@@ -287,14 +288,15 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
         }
         md.push('\n');
     }
-    let mut csv =
-        String::from("controller,condition,world,family,start,x,y,yaw,reward,crashes,overridden\n");
+    let mut csv = String::from(
+        "controller,condition,world,family,start,x,y,yaw,reward,crashes,overridden,coverage\n",
+    );
     for c in &out.cells {
         let w = &out.worlds[c.world];
         let p = w.starts[c.start];
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             out.names[c.controller],
             out.conditions[c.condition].name,
             w.name,
@@ -305,7 +307,8 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             p.yaw,
             c.reward,
             c.crashes,
-            c.overridden
+            c.overridden,
+            c.coverage
         );
     }
     (md, csv)

@@ -101,6 +101,50 @@ fn circling_never_crashes_and_driving_straight_crashes_every_84_steps() {
     let s = out.summary(1, 0, |_| true).unwrap();
     assert_eq!(s.mean, 300.0 - 3.0 * 201.0);
     assert_eq!((s.worst.crashes, s.driven), (3, 0));
+    // Coverage: straight ahead along y = 0 from (0, 0) to x = 1.26 and back to the start
+    // after each crash, the 0.5 m cells x in [0, 0.5), [0.5, 1), [1, 1.5); the circle of
+    // diameter 1 m crosses more of them, yet few: it never leaves its 1 x 1 m square.
+    let cell = |controller, start| {
+        out.cells
+            .iter()
+            .find(|c| (c.controller, c.start) == (controller, start))
+            .unwrap()
+            .coverage
+    };
+    assert_eq!(cell(1, 0), 3);
+    assert!((4..=9).contains(&cell(0, 0)), "{}", cell(0, 0));
+    assert_eq!(
+        c.coverage,
+        (cell(0, 0) + cell(0, 1)) as f64 / 2.0,
+        "the summary's mean"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A test's coverage is the number of distinct 0.5 m cells of every position it visited: for
+/// a drive short enough to keep every position, those of its trajectory.
+#[test]
+fn coverage_counts_the_cells_of_every_position() {
+    let (dir, worlds) = scratch("coverage");
+    let sim = SimSettings::default();
+    for turn in [0.3, 0.1, 0.0, -0.2] {
+        let (r, _) = heldout::test_from(
+            &Constant(turn),
+            &worlds[0].path,
+            worlds[0].starts[0],
+            &sim,
+            &CONDITIONS[0],
+            Protocol::default(),
+            None,
+        )
+        .unwrap();
+        let cells: std::collections::HashSet<(i64, i64)> = r
+            .trajectory
+            .iter()
+            .map(|&(x, y)| ((x / 0.5).floor() as i64, (y / 0.5).floor() as i64))
+            .collect();
+        assert_eq!(r.coverage, cells.len() as u64, "turn {turn}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -141,6 +185,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
         reward,
         crashes: 0,
         overridden: 0,
+        coverage: 0,
     };
     let w = |name: &str, family: &str| SuiteWorld {
         name: name.into(),
@@ -288,10 +333,16 @@ fn behind_the_shield_straight_ahead_never_crashes_and_the_overrides_are_counted(
         assert_eq!((crashes, s.mean, s.driven), (0, 600.0, 2), "{s:?}");
         assert!(s.overridden > 0 && s.overridden < 2 * 600, "{s:?}");
     }
-    // The report names the share replaced.
+    // The report names the share replaced and the cells visited.
     let (md, csv) = lab::report::heldout(&out);
     assert!(md.contains("held-out steps the shield replaced"), "{md}");
-    assert!(csv.lines().next().unwrap().ends_with(",overridden"));
+    assert!(md.contains("| cells visited |"), "{md}");
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with(",overridden,coverage")
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -186,7 +186,8 @@ impl Policy {
     /// The authors' test protocol in a world file (as `cargo xtask eval`): `steps` steps of
     /// the deterministic policy from a reset with `seed`, resetting after each crash, under the
     /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
-    /// {"reward", "crashes", "steps"}. `shield` tests the policy behind a scan shield and adds
+    /// {"reward", "crashes", "steps", "coverage"} (coverage: distinct 0.5 m cells visited).
+    /// `shield` tests the policy behind a scan shield and adds
     /// "shield_replaced", the commands it replaced: `True` for the settings of the policy's
     /// config's `[shield]` table (or the defaults), as `cargo xtask eval --shield` does, or a
     /// dict of settings.
@@ -220,6 +221,7 @@ impl Policy {
         d.set_item("reward", e.result.reward)?;
         d.set_item("crashes", e.result.crashes)?;
         d.set_item("steps", e.result.steps)?;
+        d.set_item("coverage", e.result.coverage)?;
         if let Some(n) = e.shield_replaced {
             d.set_item("shield_replaced", n)?;
         }

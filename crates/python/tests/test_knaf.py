@@ -1,6 +1,7 @@
 """KNAF from Python: training (the same bytes as the CLI), policy files, act, evaluate,
 compose, progress callbacks, errors."""
 
+import math
 import os
 import shlex
 import subprocess
@@ -93,18 +94,23 @@ def test_act_one_and_a_batch(trained):
 def test_evaluate_follows_the_protocol(trained, repo):
     _, maze, _ = trained
     r = maze.evaluate(repo / "worlds" / "maze.toml", steps=500, seed=0)
-    assert set(r) == {"reward", "crashes", "steps"} and r["steps"] == 500
-    # the same drive by hand through the Gymnasium env
+    assert set(r) == {"reward", "crashes", "steps", "coverage"} and r["steps"] == 500
+    # the same drive by hand through the Gymnasium env; coverage counts the 0.5 m cells of
+    # every position, resets included
     env = KernelNavEnv("maze")
     obs, _ = env.reset(seed=0)
-    total, crashes = 0.0, 0
+    cell = lambda: tuple(math.floor(v / 0.5) for v in env.pose[:2])
+    total, crashes, cells = 0.0, 0, {cell()}
     for _ in range(500):
         obs, rew, term, trunc, _ = env.step(maze.act(obs))
         total += rew
+        cells.add(cell())
         if term or trunc:
             crashes += int(term)
             obs, _ = env.reset()
-    assert (total, crashes) == (r["reward"], r["crashes"])
+            cells.add(cell())
+    assert (total, crashes, len(cells)) == (r["reward"], r["crashes"], r["coverage"])
+    assert r["coverage"] > 1
 
 
 def test_evaluate_behind_the_shield_takes_the_policys_shield_table(repo, tmp_path):
@@ -123,7 +129,7 @@ def test_evaluate_behind_the_shield_follows_the_protocol(trained, repo):
     _, maze, _ = trained
     sim = {"range_noise": 0.02}
     r = maze.evaluate(repo / "worlds" / "maze.toml", steps=300, seed=0, sim=sim, shield=True)
-    assert set(r) == {"reward", "crashes", "steps", "shield_replaced"}
+    assert set(r) == {"reward", "crashes", "steps", "coverage", "shield_replaced"}
     # the same drive by hand through the shielded Gymnasium env: the same noise streams (the
     # robot's and the shield's scan's), so the same commands replaced
     env = KernelNavEnv("maze", range_noise=0.02, shield=True)

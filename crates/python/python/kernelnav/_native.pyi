@@ -189,8 +189,9 @@ class Policy:
         sim: Optional[dict[str, Any]] = None,
         shield: Union[None, bool, dict[str, Any]] = None,
     ) -> dict[str, Any]:
-        """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps; behind
-        a scan shield (True or a dict of settings) also shield_replaced."""
+        """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps,
+        coverage (distinct 0.5 m cells visited); behind a scan shield (True: the policy's
+        ``[shield]`` table or the defaults; or a dict of settings) also shield_replaced."""
 
 class Shield:
     """The scan shield (sim2d::Shield) for scans from anywhere: replaces a turn rate when no
