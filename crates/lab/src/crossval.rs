@@ -288,7 +288,7 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
             if let (Some(c), Combine::Merge(opts)) = (c, combine) {
                 let label = label(&row.subset);
                 let path = layout.composite(k, &label);
-                create_parent(&path)?;
+                crate::layout::create_parent(&path)?;
                 PolicyFile {
                     model: c.clone(),
                     provenance: composite_provenance(&label, &policies, opts)?,
@@ -311,19 +311,6 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
     Ok(md)
 }
 
-/// Creates the directory `path` lies in.
-pub(crate) fn create_parent(path: &Path) -> Result<()> {
-    match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => {
-            std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-                path: dir.to_path_buf(),
-                source,
-            })
-        }
-        _ => Ok(()),
-    }
-}
-
 /// The full set's controller: its test drive in every world (the set's own tests), and for a
 /// merged composite its atoms in a 2-D projection and who speaks where in it.
 fn draw(
@@ -333,7 +320,7 @@ fn draw(
     combine: &Combine,
     worlds: &[PathBuf],
 ) -> Result<()> {
-    create_parent(&pics.join("x"))?;
+    crate::layout::create_dir(pics)?;
     let models: Vec<&Knaf> = policies.iter().map(|p| &p.model).collect();
     let composite = set.composites.last().and_then(Option::as_ref);
     let label = label(&(0..policies.len()).collect::<Vec<_>>());

@@ -71,7 +71,7 @@ pub fn write_fig3(
     let world = paper::world_file(worlds_dir, "round");
     let runs = fig3(&world, &TrainConfig::default(), seeds, steps)?;
     let path = out.join("fig3-round.svg");
-    crate::crossval::create_parent(&path)?;
+    crate::layout::create_parent(&path)?;
     let series: Vec<_> = runs
         .iter()
         .map(|c| (c.episodes.as_slice(), c.tests.as_slice()))

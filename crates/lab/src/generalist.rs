@@ -318,7 +318,7 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                 };
                 let p = PolicyFile::load(&from)?;
                 let path = layout.specialist(&o.job.name);
-                crate::crossval::create_parent(&path)?;
+                crate::layout::create_parent(&path)?;
                 p.save(&path)?;
                 specialists.push(p);
             }

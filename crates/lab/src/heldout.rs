@@ -206,7 +206,7 @@ pub fn test_policies(
             shield: None,
         }))
         .collect();
-    let guard = default_shield(set_sim)?;
+    let guard = shield.then(|| default_shield(set_sim)).transpose()?;
     let straight = Constant {
         state_dim: models[0].state_dim(),
         action: vec![0.0; models[0].action_dim()],
@@ -216,7 +216,7 @@ pub fn test_policies(
         .map(|e| format!("{}+shield", e.name))
         .chain(["straight+shield".to_string()])
         .collect();
-    if shield {
+    if let Some(guard) = &guard {
         let shielded: Vec<Entry<'_>> = entries
             .iter()
             .map(|e| (e.controller, e.sim))
@@ -226,7 +226,7 @@ pub fn test_policies(
                 name,
                 controller,
                 sim,
-                shield: Some(&guard),
+                shield: Some(guard),
             })
             .collect();
         entries.extend(shielded);
@@ -501,7 +501,7 @@ impl Outcome {
     pub fn write(&self, md: &Path, csv: &Path, pictures: &Path) -> Result<String> {
         let (md_text, csv_text) = crate::report::heldout(self);
         let pics = self.worst_pictures()?;
-        crate::crossval::create_parent(&pictures.join("x"))?;
+        crate::layout::create_dir(pictures)?;
         let ours: Vec<String> = self.names.iter().map(|n| worst_picture_name(n)).collect();
         for old in std::fs::read_dir(pictures).map_err(Error::io(pictures))? {
             let old = old.map_err(Error::io(pictures))?.file_name();

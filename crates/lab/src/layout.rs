@@ -147,6 +147,22 @@ impl RunLayout {
     }
 }
 
+/// Creates `dir` and its parents.
+pub(crate) fn create_dir(dir: &Path) -> crate::Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| crate::Error::Io {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// Creates the directory `path` lies in.
+pub(crate) fn create_parent(path: &Path) -> crate::Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => create_dir(dir),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
