@@ -46,6 +46,9 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             "cell" => p.cell = v.parse()?,
             "rays" => p.rays = v.parse()?,
             "unseen" => p.unseen_is_free = v == "free",
+            "pass" => p.pass_horizon = Some(v.parse()?),
+            "replace" => p.replace_horizon = Some(v.parse()?),
+            "fine" => p.fine = v == "1",
             "cond" => condition = v.parse()?,
             "noshield" => shielded = v != "1",
             "straight" => straight = v == "1",
@@ -83,11 +86,13 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         .map(|c| format!("{}:{}", out.worlds[c.world].name, c.start))
         .collect();
     println!(
-        "{settings:?} {}: driven {} of {}, mean {:.0} ({:.1} s); not driven: {}",
+        "{settings:?} {}: driven {} of {}, mean {:.0}, replaced {:.1}%, cells {:.1} ({:.1} s); not driven: {}",
         condition.name,
         s.driven,
         s.pairs,
         s.mean,
+        100.0 * s.overridden as f64 / (s.pairs as f64 * out.protocol.steps as f64),
+        s.coverage,
         t.elapsed().as_secs_f64(),
         missed.join(" ")
     );

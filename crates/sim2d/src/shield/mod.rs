@@ -157,6 +157,9 @@ const LEVELS_PER_CANDIDATE: usize = 4;
 /// The most candidate turn rates.
 pub const MAX_CANDIDATES: usize = 64;
 
+/// The most first-step levels.
+const MAX_LEVELS: usize = LEVELS_PER_CANDIDATE * (MAX_CANDIDATES - 1) + 1;
+
 /// The longest look-ahead, in steps.
 pub const MAX_HORIZON: usize = 10_000;
 
@@ -426,8 +429,10 @@ impl Shield {
         let horizon = self.params.horizon;
         let nl = self.levels.len();
         let level = (((action + w) / (2.0 * w) * (nl - 1) as f64).round() as usize).min(nl - 1);
-        let (survival, m) = self.survival(level, state, true);
-        if survival >= horizon {
+        let pass = self.params.pass_horizon.unwrap_or(horizon).min(horizon);
+        let need = self.params.replace_horizon.unwrap_or(horizon).min(horizon);
+        let (survival, m) = self.survival(level, state, true, pass);
+        if survival >= pass {
             state.hint = m;
             self.keep(m, &mut state.plan);
             return Verdict {
@@ -436,32 +441,38 @@ impl Shield {
                 survival,
             };
         }
-        let n = self.params.candidates;
-        // The candidates nearest the command first (the lower turn rate first among equals).
-        let mut order = [0usize; MAX_CANDIDATES];
+        // The choices (first-step levels) nearest the command first (the lower turn rate
+        // first among equals).
+        let (n, stride) = if self.params.fine {
+            (nl, 1)
+        } else {
+            (self.params.candidates, LEVELS_PER_CANDIDATE)
+        };
+        let mut order = [0usize; MAX_LEVELS];
         for (j, o) in order.iter_mut().enumerate().take(n) {
-            *o = j;
+            *o = j * stride;
         }
-        let away = |j: usize| (self.levels[LEVELS_PER_CANDIDATE * j] - action).abs();
+        let away = |l: usize| (self.levels[l] - action).abs();
         order[..n].sort_by(|&a, &b| away(a).total_cmp(&away(b)).then(a.cmp(&b)));
-        // The candidate whose best manoeuvre stays clear longest, the nearest the command
-        // among equals; the command itself when nothing beats it. The first candidate in
-        // `order` that clears the horizon is that one, so the search stops there.
+        // The choice whose best manoeuvre stays clear longest, the nearest the command
+        // among equals; the command itself when nothing beats it. The first choice in
+        // `order` that clears `need` is that one, so the search stops there.
         let best = |strict: bool, first: (usize, Option<usize>)| {
-            if first.0 >= horizon {
+            if first.0 >= need {
                 return (action, first.0, first.1);
             }
-            let mut found = [(0, None); MAX_CANDIDATES];
-            for &j in &order[..n] {
-                let (s, m) = self.survival(LEVELS_PER_CANDIDATE * j, state, strict);
-                if s >= horizon {
-                    return (self.levels[LEVELS_PER_CANDIDATE * j], s, m);
+            let mut found = [(0, None); MAX_LEVELS];
+            for &l in &order[..n] {
+                let (s, m) = self.survival(l, state, strict, need);
+                if s >= need {
+                    return (self.levels[l], s, m);
                 }
-                found[j] = (s, m);
+                found[l] = (s, m);
             }
             let mut best = (action, first.0, first.1);
-            for (j, &(s, m)) in found.iter().enumerate().take(n) {
-                let u = self.levels[LEVELS_PER_CANDIDATE * j];
+            for l in (0..n).map(|j| j * stride) {
+                let (s, m) = found[l];
+                let u = self.levels[l];
                 if s > best.1 || (s == best.1 && (u - action).abs() < (best.0 - action).abs()) {
                     best = (u, s, m);
                 }
@@ -469,11 +480,11 @@ impl Shield {
             best
         };
         let mut chosen = best(true, (survival, m));
-        if chosen.1 < horizon {
+        if chosen.1 < need {
             // Nothing new clears the wide margin: the manoeuvre under way, or whatever lasts
             // longest with the narrow one.
             let plan = self.plan_survival(state);
-            chosen = best(false, self.survival(level, state, false));
+            chosen = best(false, self.survival(level, state, false, need));
             if plan > 0 && plan >= chosen.1 {
                 let u = state.plan.pop_front().expect("a clear plan is not empty");
                 if state.plan.is_empty() {
@@ -531,10 +542,10 @@ impl Shield {
             }
             least.sqrt()
         };
-        let mut scored = [(0.0, 0.0); MAX_CANDIDATES + 1];
+        let mut scored = [(0.0, 0.0); MAX_LEVELS + 1];
         scored[0] = (action, least(action));
-        for (k, &j) in order.iter().enumerate() {
-            let u = self.levels[LEVELS_PER_CANDIDATE * j];
+        for (k, &l) in order.iter().enumerate() {
+            let u = self.levels[l];
             scored[k + 1] = (u, least(u));
         }
         let scored = &scored[..=order.len()];
@@ -657,7 +668,13 @@ impl Shield {
     /// Steps the best manoeuvre starting with first-step level `level` stays clear (the
     /// first step included), capped at the horizon, and which manoeuvre that is (none when the
     /// first step is blocked).
-    fn survival(&self, level: usize, state: &ShieldState, strict: bool) -> (usize, Option<usize>) {
+    fn survival(
+        &self,
+        level: usize,
+        state: &ShieldState,
+        strict: bool,
+        need: usize,
+    ) -> (usize, Option<usize>) {
         let at_least = 2 * state.epoch + u32::from(!strict);
         let check_seen = !self.params.unseen_is_free;
         let blocked = |c: u32| {
@@ -686,7 +703,7 @@ impl Shield {
                 .map_or(horizon, |k| from + k)
         };
         if let Some(m) = state.hint
-            && clear_from(m, 1) >= horizon
+            && clear_from(m, 1) >= need
         {
             return (horizon, Some(m));
         }
@@ -699,7 +716,7 @@ impl Shield {
             *held = k;
             if k > best.0 {
                 best = (k, Some(j));
-                if k >= horizon {
+                if k >= need {
                     return best;
                 }
             }
@@ -713,7 +730,7 @@ impl Shield {
             let k = clear_from(m, hold + 1);
             if k > best.0 {
                 best = (k, Some(m));
-                if k >= horizon {
+                if k >= need {
                     return best;
                 }
             }

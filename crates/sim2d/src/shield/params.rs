@@ -36,6 +36,12 @@ pub struct ShieldParams {
     /// that nothing hidden behind an obstacle can block it later. `true`: space no ray
     /// reached counts as free.
     pub unseen_is_free: bool,
+    /// Look-ahead of the check a command must pass, in steps (`None`: the horizon).
+    pub pass_horizon: Option<usize>,
+    /// Look-ahead a replacement must clear (`None`: the horizon).
+    pub replace_horizon: Option<usize>,
+    /// `true`: replacements are searched over every first-step level, nearest the command first.
+    pub fine: bool,
 }
 
 impl Default for ShieldParams {
@@ -48,6 +54,9 @@ impl Default for ShieldParams {
             candidates: 9,
             cell: 0.03,
             unseen_is_free: false,
+            pass_horizon: None,
+            replace_horizon: None,
+            fine: false,
         }
     }
 }
