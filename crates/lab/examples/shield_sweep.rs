@@ -47,7 +47,6 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             "rays" => p.rays = v.parse()?,
             "unseen" => p.unseen_is_free = v == "free",
             "pass" => p.pass_horizon = Some(v.parse()?),
-            "replace" => p.replace_horizon = Some(v.parse()?),
             "fine" => p.fine = v == "1",
             "cond" => condition = v.parse()?,
             "noshield" => shielded = v != "1",

@@ -18,25 +18,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sim = policy.sim_settings().clone();
     let params = sim.params(0)?;
     let mut env = sim.env(Path::new(&args[1]), 0)?;
-    let with = |f: &dyn Fn(&mut ShieldParams)| {
+    let mut variants: Vec<(String, ShieldParams)> = vec![("default".into(), ShieldParams::default())];
+    for spec in args.iter().skip(3) {
         let mut p = ShieldParams::default();
-        f(&mut p);
-        p
-    };
-    let variants: Vec<(&str, ShieldParams)> = vec![
-        ("default", ShieldParams::default()),
-        ("unseen-free", with(&|p| p.unseen_is_free = true)),
-        ("margin0", with(&|p| p.margin = 0.0)),
-        ("cell0.015", with(&|p| p.cell = 0.015)),
-        ("h100", with(&|p| p.horizon = 100)),
-        ("h50", with(&|p| p.horizon = 50)),
-        ("all", with(&|p| {
-            p.unseen_is_free = true;
-            p.margin = 0.0;
-            p.cell = 0.015;
-            p.horizon = 100;
-        })),
-    ];
+        for kv in spec.split(',') {
+            let (k, v) = kv.split_once('=').ok_or("key=value")?;
+            match k {
+                "horizon" => p.horizon = v.parse()?,
+                "margin" => p.margin = v.parse()?,
+                "cell" => p.cell = v.parse()?,
+                "unseen" => p.unseen_is_free = v == "free",
+                "pass" => p.pass_horizon = Some(v.parse()?),
+                "fine" => p.fine = v == "1",
+                _ => return Err(format!("unknown {k}").into()),
+            }
+        }
+        variants.push((spec.clone(), p));
+    }
     let shields: Vec<Shield> = variants
         .iter()
         .map(|(_, p)| Shield::for_env(p, &params))

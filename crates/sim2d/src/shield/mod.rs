@@ -386,8 +386,9 @@ impl Shield {
     /// [`Shield::lidar`] at the robot's pose, and returns the turn rate to apply:
     ///
     /// 1. `action` itself when some manoeuvre from the pose it leads to stays clear of the
-    ///    wide discs for the horizon;
-    /// 2. else the candidate turn rate nearest `action` for which one does;
+    ///    wide discs for the horizon (for [`ShieldParams::pass_horizon`] when set);
+    /// 2. else the candidate turn rate (with [`ShieldParams::fine`], first-step level)
+    ///    nearest `action` for which one does for the horizon;
     /// 3. else the rest of the manoeuvre kept from an earlier step (its last turn rate held
     ///    on), when it stays clear of the narrow discs at least as long as any new one does;
     /// 4. else the turn rate (`action` or a candidate) whose best manoeuvre stays clear of the
@@ -430,7 +431,7 @@ impl Shield {
         let nl = self.levels.len();
         let level = (((action + w) / (2.0 * w) * (nl - 1) as f64).round() as usize).min(nl - 1);
         let pass = self.params.pass_horizon.unwrap_or(horizon).min(horizon);
-        let need = self.params.replace_horizon.unwrap_or(horizon).min(horizon);
+        let need = horizon;
         let (survival, m) = self.survival(level, state, true, pass);
         if survival >= pass {
             state.hint = m;
@@ -675,18 +676,7 @@ impl Shield {
         strict: bool,
         need: usize,
     ) -> (usize, Option<usize>) {
-        let at_least = 2 * state.epoch + u32::from(!strict);
-        let check_seen = !self.params.unseen_is_free;
-        let blocked = |c: u32| {
-            c == u32::MAX || {
-                let c = c as usize;
-                state.grid[c] >= at_least
-                    || (check_seen && {
-                        let (far, ray) = self.cell_rays[c];
-                        f64::from(far) > state.seen[usize::from(ray)]
-                    })
-            }
-        };
+        let blocked = |c: u32| self.blocked(state, strict, c);
         let horizon = self.params.horizon;
         let m_count = self.rates.len();
         let path = |m: usize| {
@@ -702,10 +692,11 @@ impl Shield {
                 .position(|&c| blocked(c))
                 .map_or(horizon, |k| from + k)
         };
-        if let Some(m) = state.hint
-            && clear_from(m, 1) >= need
-        {
-            return (horizon, Some(m));
+        if let Some(m) = state.hint {
+            let k = clear_from(m, 1);
+            if k >= need {
+                return (k, Some(m));
+            }
         }
         // Each candidate held throughout, then the switches after a prefix that is clear.
         let n = self.params.candidates;
@@ -736,5 +727,18 @@ impl Shield {
             }
         }
         best
+    }
+
+    /// Whether grid cell `c` (`u32::MAX`: off the grid) is blocked for new manoeuvres
+    /// (`strict`) or for the one under way.
+    fn blocked(&self, state: &ShieldState, strict: bool, c: u32) -> bool {
+        c == u32::MAX || {
+            let c = c as usize;
+            state.grid[c] >= 2 * state.epoch + u32::from(!strict)
+                || (!self.params.unseen_is_free && {
+                    let (far, ray) = self.cell_rays[c];
+                    f64::from(far) > state.seen[usize::from(ray)]
+                })
+        }
     }
 }

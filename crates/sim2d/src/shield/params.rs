@@ -36,11 +36,17 @@ pub struct ShieldParams {
     /// that nothing hidden behind an obstacle can block it later. `true`: space no ray
     /// reached counts as free.
     pub unseen_is_free: bool,
-    /// Look-ahead of the check a command must pass, in steps (`None`: the horizon).
+    /// Look-ahead of the check the command itself must pass, in steps, at most the horizon
+    /// (default `None`: the horizon). Shorter passes more commands (replacements must still
+    /// clear the whole horizon) and is less safe: on the validation worlds, 150 steps cut the
+    /// generalist composite's replaced commands from 34% to 13% but dropped a pair, and 100
+    /// steps dropped 17 (README, "The scan shield").
     pub pass_horizon: Option<usize>,
-    /// Look-ahead a replacement must clear (`None`: the horizon).
-    pub replace_horizon: Option<usize>,
-    /// `true`: replacements are searched over every first-step level, nearest the command first.
+    /// `true`: a replacement is the nearest passing turn rate of the filter's first-step
+    /// levels (four per gap between candidates: 33 by default) rather than of the candidates,
+    /// so it changes the command less (default `false`: on the validation worlds it replaced
+    /// as many commands, took twice the time and left straight ahead one pair fewer under
+    /// noise).
     pub fine: bool,
 }
 
@@ -55,7 +61,6 @@ impl Default for ShieldParams {
             cell: 0.03,
             unseen_is_free: false,
             pass_horizon: None,
-            replace_horizon: None,
             fine: false,
         }
     }
@@ -69,7 +74,8 @@ impl ShieldParams {
     ///
     /// # Errors
     /// [`crate::Error::InvalidParam`] naming the setting: `shield rays`, `shield candidates`,
-    /// `shield horizon`, `shield cell`, `shield max_range` or `shield margin`.
+    /// `shield horizon`, `shield cell`, `shield max_range`, `shield margin` or
+    /// `shield pass_horizon` (1 to the horizon).
     pub fn validate(&self) -> crate::Result<()> {
         if self.rays == 0 {
             return Err(ParamProblem::Empty {
@@ -95,6 +101,9 @@ impl ShieldParams {
         positive("shield cell", self.cell)?;
         positive("shield max_range", self.max_range)?;
         non_negative("shield margin", self.margin)?;
+        if let Some(p) = self.pass_horizon {
+            count("shield pass_horizon", p, 1, self.horizon)?;
+        }
         Ok(())
     }
 }

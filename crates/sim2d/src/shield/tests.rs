@@ -152,3 +152,60 @@ fn bad_settings_are_named() {
         .to_string();
     assert!(e.contains("obstacle grid"), "{e}");
 }
+
+/// A dead-end lane 1.2 m wide (inner faces at y = +-0.6), closed 2 m ahead of the robot at
+/// the origin facing +x and open 3 m behind it: too narrow to turn round in.
+fn lane() -> World {
+    let mut text = String::from("name = \"lane\"\nspawn = { x = 0.0, y = 0.0, yaw = 0.0 }\n");
+    for (cx, cy, length, thickness) in [
+        (0.0, 0.7, 6.0, 0.2),
+        (0.0, -0.7, 6.0, 0.2),
+        (2.1, 0.0, 0.2, 1.6),
+    ] {
+        text +=
+            &format!("[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n");
+    }
+    World::from_toml_str(&text, "test").unwrap()
+}
+
+/// The verdicts on `command` at the lane's spawn under the defaults changed by `change`.
+fn in_lane(command: f64, change: impl Fn(&mut ShieldParams)) -> Verdict {
+    let mut p = ShieldParams::default();
+    change(&mut p);
+    let s = Shield::new(&p, &RobotParams::default(), 0.2).unwrap();
+    let w = lane();
+    let scan = s.lidar().scan(&w, w.spawn());
+    s.filter(&scan, command, &mut s.state())
+}
+
+#[test]
+fn a_shorter_pass_horizon_passes_what_is_clear_that_long() {
+    // No manoeuvre clears 20 s in the lane (the best, 12.4 s); straight ahead's more than 5.
+    let full = in_lane(0.0, |_| {});
+    assert!(full.overridden && full.survival < 200, "{full:?}");
+    let short = in_lane(0.0, |p| p.pass_horizon = Some(50));
+    assert!(!short.overridden && short.survival >= 50, "{short:?}");
+    // Not a pass for everything: nothing clears 13 s.
+    let longer = in_lane(0.0, |p| p.pass_horizon = Some(130));
+    assert!(longer.overridden, "{longer:?}");
+}
+
+#[test]
+fn a_fine_replacement_changes_the_command_less() {
+    let coarse = in_lane(-0.2, |_| {});
+    let fine = in_lane(-0.2, |p| p.fine = true);
+    assert!(coarse.overridden && fine.overridden);
+    // The candidates are multiples of 0.075 rad/s: -0.3 is the nearest that lasts longest;
+    // a level between candidates, -0.28125, lasts as long.
+    assert_eq!(coarse.action, -0.3);
+    assert!((fine.action + 0.28125).abs() < 1e-12, "{fine:?}");
+    assert_eq!(fine.survival, coarse.survival);
+}
+
+#[test]
+fn a_pass_horizon_beyond_the_horizon_is_refused() {
+    let mut p = ShieldParams::default();
+    p.pass_horizon = Some(201);
+    let e = p.validate().unwrap_err().to_string();
+    assert!(e.contains("shield pass_horizon"), "{e}");
+}
