@@ -21,8 +21,15 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
+    /// Behind a shield, the share of the test's commands it replaced, in [0, 1].
+    pub fn shield_replaced_share(&self) -> Option<f64> {
+        self.shield_replaced
+            .map(|n| n as f64 / self.result.steps.max(1) as f64)
+    }
+
     /// The figures as one JSON object: `reward`, `crashes`, `steps`, `coverage` (distinct 0.5
-    /// m cells visited) and, behind a shield, `shield_replaced`.
+    /// m cells visited) and, behind a shield, `shield_replaced` and `shield_replaced_share`
+    /// (of the steps).
     pub fn json(&self) -> serde_json::Value {
         let r = &self.result;
         let mut j = serde_json::json!({
@@ -31,8 +38,9 @@ impl Evaluation {
             "steps": r.steps,
             "coverage": r.coverage,
         });
-        if let Some(n) = self.shield_replaced {
+        if let (Some(n), Some(share)) = (self.shield_replaced, self.shield_replaced_share()) {
             j["shield_replaced"] = n.into();
+            j["shield_replaced_share"] = share.into();
         }
         j
     }
@@ -44,8 +52,11 @@ impl Evaluation {
             "reward {:.0}, crashes {}, over {} steps, {} cells of 0.5 m visited",
             r.reward, r.crashes, r.steps, r.coverage
         );
-        if let Some(n) = self.shield_replaced {
-            t.push_str(&format!("; the shield replaced {n} commands"));
+        if let (Some(n), Some(share)) = (self.shield_replaced, self.shield_replaced_share()) {
+            t.push_str(&format!(
+                "; the shield replaced {n} commands ({:.1}%)",
+                100.0 * share
+            ));
         }
         t
     }

@@ -388,6 +388,8 @@ impl Summary {
 pub struct Outcome {
     /// The controllers' names, by index.
     pub names: Vec<String>,
+    /// Whether each controller ran behind a shield, by index.
+    pub shielded: Vec<bool>,
     /// The conditions, by index.
     pub conditions: Vec<Condition>,
     /// The worlds, by index.
@@ -454,6 +456,7 @@ impl Outcome {
         self.cells
             .sort_by_key(|c| (c.controller, c.condition, c.world, c.start));
         self.names.splice(at..at, other.names);
+        self.shielded.splice(at..at, other.shielded);
         let worst = other.worst.into_iter().map(|w| {
             w.map(|mut w| {
                 w.cell.controller += at;
@@ -620,6 +623,7 @@ pub fn run(
         .collect::<Result<Vec<Cell>>>()?;
     Ok(Outcome {
         names: entries.iter().map(|e| e.name.to_string()).collect(),
+        shielded: entries.iter().map(|e| e.shield.is_some()).collect(),
         conditions: conditions.to_vec(),
         worlds: worlds.to_vec(),
         cells,

@@ -236,7 +236,7 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             "## {} (range noise {} m, turn-rate noise {} rad/s)\n",
             cond.name, cond.range_noise, cond.turn_noise
         );
-        md.push_str("| controller | held-out: mean | worst | driven | cells visited | control: mean | driven | held-out steps the shield replaced |\n|---|---|---|---|---|---|---|---|\n");
+        md.push_str("| controller | held-out: mean | worst | driven | cells visited | control: mean | driven | steps the shield replaced: held-out / control |\n|---|---|---|---|---|---|---|---|\n");
         for (c, name) in out.names.iter().enumerate() {
             let h = out.summary(c, k, held);
             let p = out.summary(c, k, paper);
@@ -256,12 +256,19 @@ pub fn heldout(out: &crate::heldout::Outcome) -> (String, String) {
             let paper_cols = p.map_or("- | -".into(), |s| {
                 format!("{:.0} | {} of {}", s.mean, s.driven, s.pairs)
             });
-            let replaced = h.filter(|s| s.overridden > 0).map_or("-".into(), |s| {
-                format!(
-                    "{:.1}%",
-                    100.0 * s.overridden as f64 / (s.pairs as f64 * out.protocol.steps as f64)
-                )
-            });
+            let share = |s: Option<crate::heldout::Summary>| {
+                s.map_or("-".into(), |s| {
+                    format!(
+                        "{:.1}%",
+                        100.0 * s.overridden as f64 / (s.pairs as f64 * out.protocol.steps as f64)
+                    )
+                })
+            };
+            let replaced = if out.shielded[c] {
+                format!("{} / {}", share(h), share(p))
+            } else {
+                "-".into()
+            };
             let _ = writeln!(md, "| {name} | {held_cols} | {paper_cols} | {replaced} |");
         }
         md.push('\n');

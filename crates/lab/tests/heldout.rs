@@ -195,6 +195,7 @@ fn summaries_count_driven_pairs_per_controller_and_condition() {
     };
     let out = Outcome {
         names: vec!["a".into(), "b".into()],
+        shielded: vec![false, false],
         conditions: CONDITIONS[..1].to_vec(),
         worlds: vec![w("x", "open-room"), w("y", "paper")],
         cells: vec![
@@ -335,7 +336,19 @@ fn behind_the_shield_straight_ahead_never_crashes_and_the_overrides_are_counted(
     }
     // The report names the share replaced and the cells visited.
     let (md, csv) = lab::report::heldout(&out);
-    assert!(md.contains("held-out steps the shield replaced"), "{md}");
+    assert!(
+        md.contains("steps the shield replaced: held-out / control"),
+        "{md}"
+    );
+    // A share for the shielded controller (held-out / control), none for the other.
+    let row = |name: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap()
+            .to_string()
+    };
+    assert!(row("straight+shield").contains("% / "), "{md}");
+    assert!(row("straight").ends_with("| - |"), "{md}");
     assert!(md.contains("| cells visited |"), "{md}");
     assert!(
         csv.lines()

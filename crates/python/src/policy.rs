@@ -188,7 +188,8 @@ impl Policy {
     /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
     /// {"reward", "crashes", "steps", "coverage"} (coverage: distinct 0.5 m cells visited).
     /// `shield` tests the policy behind a scan shield and adds
-    /// "shield_replaced", the commands it replaced: `True` for the settings of the policy's
+    /// "shield_replaced", the commands it replaced, and "shield_replaced_share", their share
+    /// of the steps: `True` for the settings of the policy's
     /// config's `[shield]` table (or the defaults), as `cargo xtask eval --shield` does, or a
     /// dict of settings.
     #[pyo3(signature = (world, steps = 1000, seed = 0, sim = None, shield = None))]
@@ -222,8 +223,9 @@ impl Policy {
         d.set_item("crashes", e.result.crashes)?;
         d.set_item("steps", e.result.steps)?;
         d.set_item("coverage", e.result.coverage)?;
-        if let Some(n) = e.shield_replaced {
+        if let (Some(n), Some(share)) = (e.shield_replaced, e.shield_replaced_share()) {
             d.set_item("shield_replaced", n)?;
+            d.set_item("shield_replaced_share", share)?;
         }
         Ok(d)
     }

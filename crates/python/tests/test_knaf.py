@@ -129,7 +129,9 @@ def test_evaluate_behind_the_shield_follows_the_protocol(trained, repo):
     _, maze, _ = trained
     sim = {"range_noise": 0.02}
     r = maze.evaluate(repo / "worlds" / "maze.toml", steps=300, seed=0, sim=sim, shield=True)
-    assert set(r) == {"reward", "crashes", "steps", "coverage", "shield_replaced"}
+    assert set(r) == {
+        "reward", "crashes", "steps", "coverage", "shield_replaced", "shield_replaced_share"
+    }
     # the same drive by hand through the shielded Gymnasium env: the same noise streams (the
     # robot's and the shield's scan's), so the same commands replaced
     env = KernelNavEnv("maze", range_noise=0.02, shield=True)
@@ -143,6 +145,7 @@ def test_evaluate_behind_the_shield_follows_the_protocol(trained, repo):
             crashes += int(term)
             obs, _ = env.reset()
     assert (total, crashes, replaced) == (r["reward"], r["crashes"], r["shield_replaced"])
+    assert r["shield_replaced_share"] == replaced / 300
     assert replaced > 0
 
 

@@ -191,7 +191,8 @@ class Policy:
     ) -> dict[str, Any]:
         """The authors' test protocol (as ``cargo xtask eval``): reward, crashes, steps,
         coverage (distinct 0.5 m cells visited); behind a scan shield (True: the policy's
-        ``[shield]`` table or the defaults; or a dict of settings) also shield_replaced."""
+        ``[shield]`` table or the defaults; or a dict of settings) also shield_replaced and
+        shield_replaced_share (of the steps)."""
 
 class Shield:
     """The scan shield (sim2d::Shield) for scans from anywhere: replaces a turn rate when no
@@ -201,7 +202,8 @@ class Shield:
         self, settings: Optional[dict[str, Any]] = None, sim: Optional[dict[str, Any]] = None
     ) -> None:
         """``settings``: horizon (steps), margin (m), cell (m), rays, candidates, max_range (m),
-        unseen_is_free; ``sim``: the ``[sim]`` keys of the robot and crash distance."""
+        unseen_is_free, pass_horizon (steps), fine; ``sim``: the ``[sim]`` keys of the robot and
+        crash distance."""
     @property
     def angles(self) -> npt.NDArray[np.float64]:
         """The ray angles of the scan ``filter`` takes (radians, robot frame)."""
