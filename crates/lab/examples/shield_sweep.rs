@@ -46,7 +46,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             "cell" => p.cell = v.parse()?,
             "rays" => p.rays = v.parse()?,
             "unseen" => p.unseen_is_free = v == "free",
-            "pass" => p.pass_horizon = Some(v.parse()?),
+            "pass" => p.pass_fraction = v.parse()?,
             "fine" => p.fine = v == "1",
             "cond" => condition = v.parse()?,
             "noshield" => shielded = v != "1",

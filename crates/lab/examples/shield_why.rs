@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "margin" => p.margin = v.parse()?,
                 "cell" => p.cell = v.parse()?,
                 "unseen" => p.unseen_is_free = v == "free",
-                "pass" => p.pass_horizon = Some(v.parse()?),
+                "pass" => p.pass_fraction = v.parse()?,
                 "fine" => p.fine = v == "1",
                 _ => return Err(format!("unknown {k}").into()),
             }

@@ -12,7 +12,7 @@ use crate::world::PyWorld;
 
 /// The shield settings a dict may set, as the error messages list them.
 const KEYS: &str =
-    "horizon, margin, cell, rays, candidates, max_range, unseen_is_free, pass_horizon, fine";
+    "horizon, margin, cell, rays, candidates, max_range, unseen_is_free, pass_fraction, fine";
 
 /// Shield settings from a dict of [`sim2d::ShieldParams`]' fields (missing or `None` keys
 /// take their defaults).
@@ -34,7 +34,7 @@ fn shield_params(d: &Bound<'_, PyDict>) -> PyResult<sim2d::ShieldParams> {
             "cell" => p.cell = v.extract().map_err(bad)?,
             "max_range" => p.max_range = v.extract().map_err(bad)?,
             "unseen_is_free" => p.unseen_is_free = v.extract().map_err(bad)?,
-            "pass_horizon" => p.pass_horizon = Some(v.extract().map_err(bad)?),
+            "pass_fraction" => p.pass_fraction = v.extract().map_err(bad)?,
             "fine" => p.fine = v.extract().map_err(bad)?,
             _ => {
                 return Err(value_error(format!(
@@ -129,7 +129,7 @@ impl PyShield {
                 candidates,
                 max_range,
                 unseen_is_free,
-                pass_horizon,
+                pass_fraction,
                 fine,
             ]
         ))

@@ -8,13 +8,14 @@
 //! a random pose of the room's viability kernel (jittered within its lattice cell and yaw bin)
 //! the robot drives 80 steps behind the default shield, with fresh state at the start, under
 //! seeded random commands (straight ahead most of the time, so that it meets walls and the
-//! shield acts). At every step whose verdict's manoeuvre clears the horizon (`survival ==
-//! horizon`: the command, or the candidate that replaced it, passed with the wide margin), the
-//! robot drives that verdict's turn rate, and at the next step, whatever the command, the
-//! filter still finds a manoeuvre clear of the narrow margin for at least `horizon - 1` steps
-//! (the one under way, whose turn rates after its first step the state keeps: the wide discs
-//! are 2 sqrt 2 cells larger than the narrow ones, which covers the grid lying differently at
-//! the next pose); and the robot never crashes.
+//! shield acts). At every step whose verdict's manoeuvre clears the pass check (`survival >=
+//! pass`, `pass` the [`ShieldParams::pass_fraction`] of the horizon: the command passed, or a
+//! candidate that clears the whole horizon replaced it, with the wide margin), the robot
+//! drives that verdict's turn rate, and at the next step, whatever the command, the filter
+//! still finds a manoeuvre clear for at least `min(pass, survival - 1)` steps (a new one that
+//! passes, or the one under way, whose turn rates after its first step the state keeps,
+//! clear of the narrow margin: the wide discs are 2 sqrt 2 cells larger than the narrow ones,
+//! which covers the grid lying differently at the next pose); and the robot never crashes.
 //!
 //! With wide discs as large as the narrow ones this fails within a few cases. (Among
 //! obstacles that hide others, pillars or convex corners, the scan does show new things: about
@@ -85,6 +86,7 @@ proptest! {
         let p = poses[index % poses.len()];
         let mut pose = Pose::new(p.x + dx, p.y + dy, p.yaw + dyaw);
         let horizon = shield.params().horizon;
+        let pass = (shield.params().pass_fraction * horizon as f64).ceil() as usize;
         let robot: RobotParams = *shield.robot();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut state = shield.state();
@@ -94,11 +96,11 @@ proptest! {
             let v = shield.filter(&shield.lidar().scan(world, pose), command, &mut state);
             if let Some(before) = passed {
                 prop_assert!(
-                    v.survival + 1 >= horizon,
+                    v.survival >= pass.min(before.survival - 1),
                     "step {step} at {pose:?}: {before:?} passed before, now {command} gives {v:?}"
                 );
             }
-            passed = (v.survival == horizon).then_some(v);
+            passed = (v.survival >= pass).then_some(v);
             pose = robot.step(pose, v.action);
             prop_assert!(!world.is_within(pose.x, pose.y, shield.crash_distance()), "{pose:?}");
             prop_assert!((-PI..=PI).contains(&pose.yaw));

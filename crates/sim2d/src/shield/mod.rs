@@ -1,7 +1,8 @@
 //! A safety filter that reads a range scan: before each step it checks, with the robot's own
 //! dynamics, that the commanded turn rate leads to a pose from which some manoeuvre stays clear
-//! of every obstacle the scan shows for a look-ahead horizon, and replaces the command with the
-//! nearest turn rate that does when it does not.
+//! of every obstacle the scan shows for most of a look-ahead horizon
+//! ([`ShieldParams::pass_fraction`]), and when it does not, replaces the command with the
+//! nearest turn rate from which one stays clear for the whole horizon.
 //!
 //! The filter knows only what the scan shows: it never reads the world. Obstacles are the
 //! scan's hit points, each grown into two discs on a grid in the robot's frame: a narrow one of
@@ -386,7 +387,7 @@ impl Shield {
     /// [`Shield::lidar`] at the robot's pose, and returns the turn rate to apply:
     ///
     /// 1. `action` itself when some manoeuvre from the pose it leads to stays clear of the
-    ///    wide discs for the horizon (for [`ShieldParams::pass_horizon`] when set);
+    ///    wide discs for the horizon (its [`ShieldParams::pass_fraction`]);
     /// 2. else the candidate turn rate (with [`ShieldParams::fine`], first-step level)
     ///    nearest `action` for which one does for the horizon;
     /// 3. else the rest of the manoeuvre kept from an earlier step (its last turn rate held
@@ -430,7 +431,7 @@ impl Shield {
         let horizon = self.params.horizon;
         let nl = self.levels.len();
         let level = (((action + w) / (2.0 * w) * (nl - 1) as f64).round() as usize).min(nl - 1);
-        let pass = self.params.pass_horizon.unwrap_or(horizon).min(horizon);
+        let pass = ((self.params.pass_fraction * horizon as f64).ceil() as usize).clamp(1, horizon);
         let need = horizon;
         let (survival, m) = self.survival(level, state, true, pass);
         if survival >= pass {

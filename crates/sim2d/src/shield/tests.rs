@@ -179,14 +179,16 @@ fn in_lane(command: f64, change: impl Fn(&mut ShieldParams)) -> Verdict {
 }
 
 #[test]
-fn a_shorter_pass_horizon_passes_what_is_clear_that_long() {
+fn a_shorter_pass_fraction_passes_what_is_clear_that_long() {
     // No manoeuvre clears 20 s in the lane (the best, 12.4 s); straight ahead's more than 5.
-    let full = in_lane(0.0, |_| {});
+    let full = in_lane(0.0, |p| p.pass_fraction = 1.0);
     assert!(full.overridden && full.survival < 200, "{full:?}");
-    let short = in_lane(0.0, |p| p.pass_horizon = Some(50));
+    let default = in_lane(0.0, |_| {});
+    assert!(default.overridden && default.survival < 150, "{default:?}");
+    let short = in_lane(0.0, |p| p.pass_fraction = 0.25);
     assert!(!short.overridden && short.survival >= 50, "{short:?}");
     // Not a pass for everything: nothing clears 13 s.
-    let longer = in_lane(0.0, |p| p.pass_horizon = Some(130));
+    let longer = in_lane(0.0, |p| p.pass_fraction = 0.65);
     assert!(longer.overridden, "{longer:?}");
 }
 
@@ -203,9 +205,14 @@ fn a_fine_replacement_changes_the_command_less() {
 }
 
 #[test]
-fn a_pass_horizon_beyond_the_horizon_is_refused() {
+fn a_pass_fraction_outside_0_1_is_refused() {
+    for bad in [0.0, -0.5, 1.01, f64::NAN, f64::INFINITY] {
+        let mut p = ShieldParams::default();
+        p.pass_fraction = bad;
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("shield pass_fraction"), "{bad}: {e}");
+    }
     let mut p = ShieldParams::default();
-    p.pass_horizon = Some(201);
-    let e = p.validate().unwrap_err().to_string();
-    assert!(e.contains("shield pass_horizon"), "{e}");
+    p.pass_fraction = 1.0;
+    assert!(p.validate().is_ok());
 }
