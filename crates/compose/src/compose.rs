@@ -306,8 +306,33 @@ fn wins(policies: &[&Knaf], p: &Pooled, resolution: Resolution) -> bool {
 /// Composes `policies` into one complete KNAF model (the whole [V, pi, L] output, and the sum
 /// of the densities), which can be evaluated, composed again and trained further.
 pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
+    compose_weighted(policies, opts, &vec![1.0; policies.len()])
+}
+
+/// [`compose`] with a prior weight per policy in the blend's shares: g_i(s) ∝ w_i rho_i(s)
+/// exp(V_i(s) / T), for instance each policy's measured skill, so that a policy that covers
+/// much of the state space but drives little of it speaks less. Weights of 1 give
+/// [`compose`] bit for bit.
+///
+/// # Errors
+/// As [`compose`], and [`Error::InvalidWeights`] for weights that are not one finite value
+/// `>= 0` per policy, all zero, or not all equal with a method other than [`Method::Blend`].
+pub fn compose_weighted(policies: &[&Knaf], opts: &ComposeOptions, weights: &[f64]) -> Result<Knaf> {
     opts.validate()?;
     check_compatible(policies)?;
+    let bad = |message: String| Err(Error::InvalidWeights { message });
+    if weights.len() != policies.len() {
+        return bad(format!("{} weights for {} policies", weights.len(), policies.len()));
+    }
+    if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+        return bad(format!("each must be finite and >= 0, got {w}"));
+    }
+    if weights.iter().all(|&w| w == 0.0) {
+        return bad("all are 0".into());
+    }
+    if !matches!(opts.method, Method::Blend(_)) && weights.iter().any(|&w| w != weights[0]) {
+        return bad("only the blend weighs its policies".into());
+    }
     let first = policies[0];
     let kernel = first.kernel().clone();
     let m = first.expansion().outputs();
@@ -348,7 +373,7 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
             Ok(match opts.method {
                 Method::Blend(shares) => {
                     let all: Vec<&Pooled> = pooled.iter().collect();
-                    fit(&all, Some(blend_targets(policies, &pooled, &shares)))?
+                    fit(&all, Some(blend_targets(policies, &pooled, &shares, weights)))?
                 }
                 Method::Sequential {
                     resolution, refine, ..
@@ -407,7 +432,12 @@ fn mix(d: &[f64], v: &[f64], t: f64, g: &mut [f64]) {
 
 /// [`Method::Blend`]'s targets at the pooled atoms (in pool order): sum_i g_i(s) f_i(s), with
 /// each policy's outputs and dictionary density from one pass over its atoms.
-fn blend_targets(policies: &[&Knaf], pooled: &[Pooled], shares: &Shares) -> Mat<f64> {
+fn blend_targets(
+    policies: &[&Knaf],
+    pooled: &[Pooled],
+    shares: &Shares,
+    weights: &[f64],
+) -> Mat<f64> {
     use rayon::prelude::*;
     let m = policies[0].expansion().outputs();
     let q = policies.len();
@@ -423,11 +453,12 @@ fn blend_targets(policies: &[&Knaf], pooled: &[Pooled], shares: &Shares) -> Mat<
                 e.similarities_into(&p.atom, &mut sims);
                 let fb = &mut f[b * m..(b + 1) * m];
                 e.eval_from_similarities(&sims, fb);
-                d[b] = if shares.resolution == Resolution::Dictionary {
-                    sims.iter().sum()
-                } else {
-                    density(policy, &p.atom, shares.resolution)
-                };
+                d[b] = weights[b]
+                    * if shares.resolution == Resolution::Dictionary {
+                        sims.iter().sum()
+                    } else {
+                        density(policy, &p.atom, shares.resolution)
+                    };
                 v[b] = fb[0];
             }
             mix(&d, &v, shares.temperature, &mut g);

@@ -7,6 +7,12 @@ pub enum Error {
     /// No policies were given.
     #[error("no policies to compose")]
     Empty,
+    /// Weights of [`crate::compose_weighted`] that do not fit the policies or the method.
+    #[error("composition weights: {message}")]
+    InvalidWeights {
+        /// What is wrong.
+        message: String,
+    },
     /// Two policies disagree on something that must be shared.
     #[error("policy {index} differs from policy 0 in {what}: {first} vs {other}")]
     Mismatch {

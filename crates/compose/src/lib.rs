@@ -29,6 +29,8 @@ mod compose;
 mod error;
 mod switching;
 
-pub use compose::{ComposeOptions, Method, Resolution, Shares, check_compatible, compose, density};
+pub use compose::{
+    ComposeOptions, Method, Resolution, Shares, check_compatible, compose, compose_weighted, density,
+};
 pub use error::{Error, Result};
 pub use switching::{Mixture, Switching};

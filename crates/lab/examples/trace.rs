@@ -1,7 +1,7 @@
 //! Why a composite fails where one of its specialists drives: for every clean (world, start)
 //! pair of a suite that the composite does not drive and some specialist does, the 20 steps
-//! before the composite's first crash, with which specialist "speaks" there (the largest
-//! share of the blend's dictionary density) and what each proposes.
+//! before the composite's first crash, with which specialist "speaks" there (the largest of
+//! the default blend's shares, dictionary density times exp(V / 100)) and what each proposes.
 //!
 //! ```text
 //! cargo run --release -p lab --example trace -- COMPOSITE.knaf MANIFEST.toml SPECIALIST.knaf...
@@ -13,7 +13,7 @@
 
 use std::sync::Mutex;
 
-use compose::{Resolution, density};
+use compose::Shares;
 use knaf::{Controller, Knaf, PolicyFile};
 use lab::heldout::{CONDITIONS, driven_threshold, test_from};
 use lab::{Protocol, suite};
@@ -103,13 +103,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let states = rec.states.into_inner()?;
             let crash = r.crash_indices.first().map_or(states.len(), |&k| k);
             let window = crash.saturating_sub(20)..crash.min(states.len());
+            let models: Vec<&Knaf> = files.iter().map(|f| &f.model).collect();
             let mut speaking = vec![0usize; files.len()];
             let (mut d_speaker, mut d_driver) = (0.0, 0.0);
             for s in &states[window.clone()] {
-                let shares: Vec<f64> = files
-                    .iter()
-                    .map(|f| density(&f.model, s, Resolution::Dictionary))
-                    .collect();
+                let shares = Shares::default().at(&models, s);
                 let top = (0..files.len())
                     .max_by(|&a, &b| shares[a].total_cmp(&shares[b]))
                     .unwrap_or(0);
