@@ -77,6 +77,47 @@ pub struct TrainConfig {
     /// used. A config without the table writes none, so it reads and hashes as before.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shield: Option<sim2d::ShieldParams>,
+    /// Training with the shield in the loop (the `[shielded_training]` table; see
+    /// [`ShieldedTraining`]): the robot executes the commands of the shield of `[shield]` (or
+    /// the shield's defaults), built for the run's robot, and the policy also learns a
+    /// penalised transition for each command the shield replaced. Default: none, training
+    /// unshielded. A config without the table writes none, so it reads and hashes as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shielded_training: Option<ShieldedTraining>,
+}
+
+/// Training with the shield in the loop, as intervention-based safe RL does: at every
+/// training step the trainer's own shield ([`sim2d::Shield`], built for the environment's
+/// robot from the config's `[shield]` table) filters the exploring command a_p; the
+/// environment executes what the shield returns, a_e, and the model learns (s, a_e, r, s') as
+/// usual. When the shield replaced the command it also learns (s, a_p, `penalty`) as a
+/// terminal transition (nothing bootstrapped), so that Q falls where the policy's own
+/// commands are unsafe without the robot having to crash there.
+///
+/// The periodic tests (and lab's checkpoint selection) test the policy alone, unshielded: the
+/// aim is a policy that drives without the shield.
+///
+/// As a table (every key optional):
+///
+/// ```toml
+/// [shielded_training]
+/// penalty = -200.0
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShieldedTraining {
+    /// Reward of the penalised transition of a replaced command, finite and <= 0. Default
+    /// -200, a crash's reward in the paper's task: the shield replaces a command when no
+    /// manoeuvre from where it leads stays clear for the shield's horizon, that is when the
+    /// command leads to a crash as far as the shield can tell, and the unshielded tests count
+    /// it as one.
+    pub penalty: f64,
+}
+
+impl Default for ShieldedTraining {
+    fn default() -> Self {
+        ShieldedTraining { penalty: -200.0 }
+    }
 }
 
 impl Default for TrainConfig {
@@ -106,6 +147,7 @@ impl Default for TrainConfig {
             seed: 0,
             sim: SimSettings::default(),
             shield: None,
+            shielded_training: None,
         }
     }
 }
@@ -225,6 +267,18 @@ impl TrainConfig {
         )?;
         if let Some(shield) = &self.shield {
             shield.validate()?;
+        }
+        if let Some(st) = &self.shielded_training
+            && !(st.penalty.is_finite() && st.penalty <= 0.0)
+        {
+            return Err(invalid(
+                "shielded_training.penalty",
+                format!(
+                    "must be finite and <= 0 (the reward learned for a command the shield \
+                     replaced), got {}",
+                    num(st.penalty)
+                ),
+            ));
         }
         self.sim.validate()
     }

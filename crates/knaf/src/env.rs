@@ -31,6 +31,13 @@ pub trait Environment: Send {
     fn position(&self) -> Option<(f64, f64)> {
         None
     }
+    /// The robot in a world that this environment drives, if it has one: what the trainer's
+    /// shield scans when the config asks for training with the shield in the loop
+    /// ([`crate::ShieldedTraining`]). `None` by default; a `sim2d::Env` is its own robot, and
+    /// wrappers give their inner environment's.
+    fn robot(&self) -> Option<&dyn crate::Robot> {
+        None
+    }
 }
 
 impl Environment for sim2d::Env {
@@ -59,5 +66,9 @@ impl Environment for sim2d::Env {
     fn position(&self) -> Option<(f64, f64)> {
         let p = self.pose();
         Some((p.x, p.y))
+    }
+
+    fn robot(&self) -> Option<&dyn crate::Robot> {
+        Some(self)
     }
 }

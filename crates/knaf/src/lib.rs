@@ -33,6 +33,7 @@ mod config;
 mod density;
 mod env;
 mod error;
+mod guard;
 mod model;
 mod policy;
 mod schedule;
@@ -41,7 +42,9 @@ mod train;
 mod trajectory;
 mod wrap;
 
-pub use config::{BANDWIDTH_RANGE, MAX_BELLMAN_WINDOW, MAX_TEST_STEPS, TrainConfig};
+pub use config::{
+    BANDWIDTH_RANGE, MAX_BELLMAN_WINDOW, MAX_TEST_STEPS, ShieldedTraining, TrainConfig,
+};
 pub use density::Density;
 pub use env::{Environment, Transition};
 pub use error::{Divergence, Error, Result};

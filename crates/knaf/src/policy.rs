@@ -9,7 +9,7 @@ use crate::config::TrainConfig;
 use crate::error::{Error, Result};
 use crate::model::Knaf;
 use crate::sim::SimSettings;
-use crate::train::Checkpoint;
+use crate::train::{Checkpoint, CheckpointV3};
 
 /// The kind tag of policy files.
 pub const POLICY_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFPOL");
@@ -20,10 +20,11 @@ pub const POLICY_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFPOL");
 pub const POLICY_VERSION: u32 = 3;
 /// The kind tag of checkpoint files.
 pub const CHECKPOINT_KIND: rkhs::file::Kind = rkhs::file::Kind::new("KNAFCKPT");
-/// The payload version of checkpoint files. Version 3 holds one [`crate::TrainerState`]
-/// (the exploration generator's whole state included) and the environment's state; older
-/// versions are refused.
-pub const CHECKPOINT_VERSION: u32 = 3;
+/// The payload version of checkpoint files. Version 4 holds one [`crate::TrainerState`]
+/// (the exploration generator's whole state included, and the commands a shield replaced,
+/// [`crate::EpisodeRecord::interventions`]) and the environment's state; version 3 (the same
+/// without the intervention counts) is still read, older versions are refused.
+pub const CHECKPOINT_VERSION: u32 = 4;
 
 /// Where a policy came from.
 ///
@@ -213,12 +214,19 @@ impl Checkpoint {
         )?)
     }
 
-    /// Reads a checkpoint. Only the current payload version resumes: an older one has another
-    /// layout, and reading it as the current one would misplace every field.
+    /// Reads a checkpoint: the current payload version, or version 3 (no command replaced
+    /// by a shield). An older one has another layout, and reading it as the current one would
+    /// misplace every field.
     pub fn load(path: &Path) -> Result<Self> {
+        let bytes = read(path)?;
+        let is_v3 = rkhs::file::split(&bytes)
+            .is_ok_and(|(h, _)| h.kind == CHECKPOINT_KIND && h.version == 3);
+        if is_v3 {
+            return Ok(decode::<CheckpointV3>(path, &bytes, CHECKPOINT_KIND, 3)?.into());
+        }
         decode_current(
             path,
-            &read(path)?,
+            &bytes,
             CHECKPOINT_KIND,
             CHECKPOINT_VERSION,
             "checkpoint",

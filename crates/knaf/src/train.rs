@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::TrainConfig;
 use crate::env::Environment;
 use crate::error::{Divergence, Error, Result};
+use crate::guard::Guard;
 use crate::model::Knaf;
 use crate::trajectory::Recorder;
 
@@ -67,6 +68,8 @@ pub struct EpisodeRecord {
     pub model_order: usize,
     /// Atoms of the density rho.
     pub density_order: usize,
+    /// Commands the shield replaced in the episode (0 without `[shielded_training]`).
+    pub interventions: u64,
 }
 
 /// One periodic deterministic test.
@@ -220,6 +223,8 @@ pub struct Progress {
     pub model_order: usize,
     /// The last test's reward, if any.
     pub last_test: Option<f64>,
+    /// Commands the shield replaced so far (0 without `[shielded_training]`).
+    pub interventions: u64,
 }
 
 /// Watches a training run. Every method has a default that does nothing; returning `false`
@@ -288,6 +293,10 @@ pub struct TrainerState {
     pub episode_steps: u64,
     /// Reward so far in the episode in progress.
     pub episode_reward: f64,
+    /// Commands the shield replaced so far in the episode in progress.
+    pub episode_interventions: u64,
+    /// Commands the shield replaced in the whole run.
+    pub interventions: u64,
     /// The ring of the last `bellman_window` values of 0.5 delta^2, indexed by step modulo
     /// the window.
     pub bellman_ring: Vec<f64>,
@@ -447,10 +456,16 @@ pub enum Finish {
 pub struct Trainer<E> {
     state: TrainerState,
     env: E,
+    /// The environment of the periodic tests: never behind the guard, so that they test the
+    /// policy alone.
     test_env: E,
-    /// Scratch: the next observation and the action of the step in progress.
+    /// The shield in front of the training commands (`[shielded_training]`).
+    guard: Option<Guard>,
+    /// Scratch: the next observation, the action of the step in progress and the command the
+    /// guard replaced.
     next_obs: Vec<f64>,
     action: Vec<f64>,
+    proposed: Vec<f64>,
     /// The model order beyond which a runaway order is looked for (the starting order plus
     /// [`ORDER_BOUND`]).
     order_bound: usize,
@@ -472,8 +487,16 @@ fn check_model<E: Environment>(model: &Knaf, env: &E, what: &'static str) -> Res
 
 impl<E: Resumable + Clone> Trainer<E> {
     /// A new run from the zero model (or from `init`, e.g. an existing or composed policy).
+    /// With `[shielded_training]` in `cfg`, the training commands pass a shield built for
+    /// `env`'s robot ([`Environment::robot`]); the tests run in an unshielded copy of `env`.
+    ///
+    /// # Errors
+    /// The config's validation error; a model or `init` that does not fit `env`;
+    /// [`Error::Config`] naming `shielded_training` if the config asks for a shield and `env`
+    /// has no robot to shield.
     pub fn new(cfg: TrainConfig, env: E, init: Option<Knaf>) -> Result<Self> {
         cfg.validate()?;
+        let guard = Guard::of(&cfg, &env)?;
         let p = env.observation_dim();
         let (low, high) = env.action_bounds();
         let model = match init {
@@ -504,31 +527,44 @@ impl<E: Resumable + Clone> Trainer<E> {
             noise_state: vec![0.0; q],
             episode_steps: 0,
             episode_reward: 0.0,
+            episode_interventions: 0,
+            interventions: 0,
             bellman_sum: 0.0,
             passes: 0,
             episodes: Vec::new(),
             tests: Vec::new(),
         };
-        Ok(Self::from_parts(state, env, test_env))
+        Ok(Self::from_parts(state, env, test_env, guard))
     }
 
     /// A trainer over `state`, with the model-order bound and the step buffers for its model.
-    fn from_parts(state: TrainerState, env: E, test_env: E) -> Self {
+    fn from_parts(state: TrainerState, env: E, test_env: E, guard: Option<Guard>) -> Self {
         let (p, q) = (state.model.state_dim(), state.model.action_dim());
         Trainer {
             order_bound: state.model.model_order() + ORDER_BOUND,
             state,
             env,
             test_env,
+            guard,
             next_obs: vec![0.0; p],
             action: vec![0.0; q],
+            proposed: vec![0.0; q],
         }
     }
 
-    /// Continues a run from a checkpoint, in an environment built like the original.
+    /// Continues a run from a checkpoint, in an environment built like the original (behind
+    /// the shield again if the checkpoint's config has `[shielded_training]`).
+    ///
+    /// # Errors
+    /// As [`Trainer::new`], and a checkpoint whose sizes or environment state do not fit.
     pub fn resume(ck: Checkpoint, env: E) -> Result<Self> {
         let Checkpoint { state, env_state } = ck;
         state.config.validate()?;
+        let mut guard = Guard::of(&state.config, &env)?;
+        if let Some(g) = &mut guard {
+            // As the uninterrupted run restarted its scan when it handed this checkpoint over.
+            g.restart(state.step);
+        }
         check_model(
             &state.model,
             &env,
@@ -550,7 +586,7 @@ impl<E: Resumable + Clone> Trainer<E> {
         let test_env = env.clone();
         env.reset(Some(state.config.seed), &mut vec![0.0; p]);
         env.restore_state(&env_state)?;
-        Ok(Self::from_parts(state, env, test_env))
+        Ok(Self::from_parts(state, env, test_env, guard))
     }
 
     /// A checkpoint of the current state.
@@ -623,14 +659,24 @@ impl<E: Resumable + Clone> Trainer<E> {
     }
 
     /// Hands a checkpoint to the observer. The model's factorisations are first recomputed
-    /// from scratch, exactly as loading the checkpoint recomputes them, so that a resumed run
-    /// continues bit for bit like the uninterrupted one.
+    /// from scratch, exactly as loading the checkpoint recomputes them, and the shield's scan
+    /// (if any) restarted as resuming restarts it, so that a resumed run continues bit for
+    /// bit like the uninterrupted one.
     fn checkpoint_to(&mut self, observer: &mut dyn Observer) -> Result<()> {
         self.state.model.refresh()?;
+        if let Some(g) = &mut self.guard {
+            g.restart(self.state.step);
+        }
         observer.checkpoint(&self.checkpoint())
     }
 
     /// Trains until solved or the step cap, reporting to `observer`.
+    ///
+    /// Each step acts with pi(s) plus exploration noise and learns (s, a, r, s'). Behind a
+    /// shield (`[shielded_training]`) the environment executes the shield's command a_e
+    /// instead of the proposal a_p; the model learns (s, a_e, r, s') and, when the shield
+    /// replaced a_p, first the terminal transition (s, a_p, penalty) too. The Bellman-error
+    /// window holds the executed transitions' errors.
     pub fn run(&mut self, observer: &mut dyn Observer) -> Result<Finish> {
         let q = self.state.model.action_dim();
         let (low, high) = {
@@ -656,21 +702,39 @@ impl<E: Resumable + Clone> Trainer<E> {
                 st.noise_state[i] = n;
                 self.action[i] = (self.action[i] + sd * n).clamp(low[i], high[i]);
             }
+            let mut penalty = None;
+            if let Some(g) = &mut self.guard {
+                let v = g.filter(&self.env, self.action[0]);
+                if v.overridden {
+                    self.proposed.copy_from_slice(&self.action);
+                    self.action[0] = v.action.clamp(low[0], high[0]);
+                    penalty = Some(g.penalty());
+                }
+            }
             let tr = self.env.step(&self.action, &mut self.next_obs);
+            let diverged = |e| match e {
+                Error::NonFinite { what, value } => Error::Diverged {
+                    step: t,
+                    reason: Divergence::NonFinite { what, value },
+                },
+                e => e,
+            };
+            if let Some(r) = penalty {
+                // Before the executed transition: this update reuses the similarities of s
+                // that acting cached, and the executed one then caches those of s' for the
+                // next step.
+                st.model
+                    .update(&st.obs, &self.proposed, r, None, &rates)
+                    .map_err(diverged)?;
+                st.episode_interventions += 1;
+                st.interventions += 1;
+            }
             let s_next = (!tr.terminated).then_some(&self.next_obs[..]);
-            let loss = match st
+            let loss = st
                 .model
                 .update(&st.obs, &self.action, tr.reward, s_next, &rates)
-            {
-                Ok(info) => info.loss,
-                Err(Error::NonFinite { what, value }) => {
-                    return Err(Error::Diverged {
-                        step: t,
-                        reason: Divergence::NonFinite { what, value },
-                    });
-                }
-                Err(e) => return Err(e),
-            };
+                .map_err(diverged)?
+                .loss;
             let order = st.model.model_order();
             let runaway = weight_runaway(&st.model).or_else(|| {
                 (order > self.order_bound && 2 * order as u64 > t + 1).then_some(
@@ -703,11 +767,16 @@ impl<E: Resumable + Clone> Trainer<E> {
                     bellman_error: st.bellman_error(),
                     model_order: st.model.model_order(),
                     density_order: st.model.density().len(),
+                    interventions: st.episode_interventions,
                 };
                 st.episodes.push(rec);
                 observer.episode(&rec);
                 st.episode_steps = 0;
                 st.episode_reward = 0.0;
+                st.episode_interventions = 0;
+                if let Some(g) = &mut self.guard {
+                    g.new_episode();
+                }
                 self.env.reset(None, &mut st.obs);
             } else {
                 std::mem::swap(&mut st.obs, &mut self.next_obs);
@@ -721,6 +790,7 @@ impl<E: Resumable + Clone> Trainer<E> {
                     bellman_error: st.bellman_error(),
                     model_order: st.model.model_order(),
                     last_test: st.tests.last().map(|t| t.reward),
+                    interventions: st.interventions,
                 };
                 if !observer.progress(&p) {
                     return Err(Error::Stopped { step: st.step });
@@ -764,6 +834,90 @@ impl<E: Resumable + Clone> Trainer<E> {
     }
 }
 
+/// Version 3's checkpoint: [`Checkpoint`] before shielded training (no intervention counts),
+/// still read so that a run checkpointed by an earlier build resumes.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+pub(crate) struct CheckpointV3 {
+    state: TrainerStateV3,
+    env_state: Vec<f64>,
+}
+
+/// Version 3's [`TrainerState`]: without `episode_interventions` and `interventions`.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct TrainerStateV3 {
+    #[serde(with = "crate::config::as_toml")]
+    config: TrainConfig,
+    model: Knaf,
+    step: u64,
+    #[serde(with = "rng_state")]
+    rng: ChaCha8Rng,
+    obs: Vec<f64>,
+    noise_state: Vec<f64>,
+    episode_steps: u64,
+    episode_reward: f64,
+    bellman_ring: Vec<f64>,
+    bellman_sum: f64,
+    passes: u32,
+    episodes: Vec<EpisodeRecordV3>,
+    tests: Vec<TestRecord>,
+}
+
+/// Version 3's [`EpisodeRecord`]: without `interventions`.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct EpisodeRecordV3 {
+    step: u64,
+    episode: u64,
+    reward: f64,
+    length: u64,
+    bellman_error: f64,
+    model_order: usize,
+    density_order: usize,
+}
+
+impl From<CheckpointV3> for Checkpoint {
+    /// A version-3 run was never shielded: no command was replaced.
+    fn from(c: CheckpointV3) -> Self {
+        let v = c.state;
+        let episodes = v
+            .episodes
+            .into_iter()
+            .map(|e| EpisodeRecord {
+                step: e.step,
+                episode: e.episode,
+                reward: e.reward,
+                length: e.length,
+                bellman_error: e.bellman_error,
+                model_order: e.model_order,
+                density_order: e.density_order,
+                interventions: 0,
+            })
+            .collect();
+        Checkpoint {
+            state: TrainerState {
+                config: v.config,
+                model: v.model,
+                step: v.step,
+                rng: v.rng,
+                obs: v.obs,
+                noise_state: v.noise_state,
+                episode_steps: v.episode_steps,
+                episode_reward: v.episode_reward,
+                episode_interventions: 0,
+                interventions: 0,
+                bellman_ring: v.bellman_ring,
+                bellman_sum: v.bellman_sum,
+                passes: v.passes,
+                episodes,
+                tests: v.tests,
+            },
+            env_state: c.env_state,
+        }
+    }
+}
+
 /// Serde for the exploration generator: its seed, stream and word position.
 mod rng_state {
     use rand::SeedableRng;
@@ -780,5 +934,90 @@ mod rng_state {
         rng.set_stream(stream);
         rng.set_word_pos(word_pos);
         Ok(rng)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `c` in version 3's layout (its intervention counts dropped).
+    fn as_v3(c: &Checkpoint) -> CheckpointV3 {
+        let s = c.state.clone();
+        CheckpointV3 {
+            state: TrainerStateV3 {
+                config: s.config,
+                model: s.model,
+                step: s.step,
+                rng: s.rng,
+                obs: s.obs,
+                noise_state: s.noise_state,
+                episode_steps: s.episode_steps,
+                episode_reward: s.episode_reward,
+                bellman_ring: s.bellman_ring,
+                bellman_sum: s.bellman_sum,
+                passes: s.passes,
+                episodes: s
+                    .episodes
+                    .iter()
+                    .map(|e| EpisodeRecordV3 {
+                        step: e.step,
+                        episode: e.episode,
+                        reward: e.reward,
+                        length: e.length,
+                        bellman_error: e.bellman_error,
+                        model_order: e.model_order,
+                        density_order: e.density_order,
+                    })
+                    .collect(),
+                tests: s.tests,
+            },
+            env_state: c.env_state.clone(),
+        }
+    }
+
+    /// A checkpoint written by a build before shielded training (payload version 3) still
+    /// loads, with no command replaced, and resumes to the bytes of the uninterrupted run.
+    #[test]
+    fn version_3_checkpoints_still_load_and_resume() {
+        let world =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml");
+        let env = || sim2d::Env::from_file(&world, sim2d::EnvParams::default()).unwrap();
+        let cfg = TrainConfig {
+            max_steps: 2_500,
+            checkpoint_interval: 1_000,
+            test_interval: 1_000,
+            ..TrainConfig::default()
+        };
+        struct First(Option<Checkpoint>);
+        impl Observer for First {
+            fn checkpoint(&mut self, c: &Checkpoint) -> Result<()> {
+                self.0.get_or_insert_with(|| c.clone());
+                Ok(())
+            }
+        }
+        let mut full = Trainer::new(cfg, env(), None).unwrap();
+        let mut first = First(None);
+        full.run(&mut first).unwrap();
+        let ck = first.0.unwrap();
+        assert!(!ck.state.episodes.is_empty());
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("v3.knaf");
+        rkhs::file::save(&path, crate::CHECKPOINT_KIND, 3, &as_v3(&ck)).unwrap();
+        let loaded = Checkpoint::load(&path).unwrap();
+        assert_eq!(loaded.state.episodes, ck.state.episodes);
+        assert_eq!(loaded.state.interventions, 0);
+        let mut resumed = Trainer::resume(loaded, env()).unwrap();
+        resumed.run(&mut Silent).unwrap();
+        assert_eq!(resumed.episodes(), full.episodes());
+        assert_eq!(
+            resumed.model().expansion().expansion().weights(),
+            full.model().expansion().expansion().weights()
+        );
+        // Version 2 is still refused, naming both versions.
+        let path2 = dir.path().join("v2.knaf");
+        rkhs::file::save(&path2, crate::CHECKPOINT_KIND, 2, &as_v3(&ck)).unwrap();
+        let e = Checkpoint::load(&path2).unwrap_err().to_string();
+        assert!(e.contains("version 2 predates this build's version 4"), "{e}");
     }
 }

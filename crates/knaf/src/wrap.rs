@@ -57,14 +57,20 @@ impl<E: Environment> Environment for ActuationNoise<E> {
     fn position(&self) -> Option<(f64, f64)> {
         self.inner.position()
     }
+    fn robot(&self) -> Option<&dyn Robot> {
+        self.inner.robot()
+    }
 }
 
-/// An environment with a robot in a world: what [`Shielded`] scans.
+/// An environment with a robot in a world: what [`Shielded`] and the trainer's shield
+/// ([`crate::ShieldedTraining`]) scan.
 pub trait Robot: Environment {
     /// The world.
     fn world(&self) -> &World;
     /// The robot's pose.
     fn pose(&self) -> Pose;
+    /// The environment's parameters (the robot, crash rule and lidar a shield is built for).
+    fn params(&self) -> &sim2d::EnvParams;
 }
 
 impl Robot for sim2d::Env {
@@ -74,6 +80,9 @@ impl Robot for sim2d::Env {
     fn pose(&self) -> Pose {
         sim2d::Env::pose(self)
     }
+    fn params(&self) -> &sim2d::EnvParams {
+        sim2d::Env::params(self)
+    }
 }
 
 impl<E: Robot> Robot for ActuationNoise<E> {
@@ -82,6 +91,9 @@ impl<E: Robot> Robot for ActuationNoise<E> {
     }
     fn pose(&self) -> Pose {
         self.inner.pose()
+    }
+    fn params(&self) -> &sim2d::EnvParams {
+        self.inner.params()
     }
 }
 
@@ -159,5 +171,8 @@ impl<E: Robot> Environment for Shielded<'_, E> {
     }
     fn position(&self) -> Option<(f64, f64)> {
         self.inner.position()
+    }
+    fn robot(&self) -> Option<&dyn Robot> {
+        self.inner.robot()
     }
 }

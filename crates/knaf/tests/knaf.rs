@@ -421,7 +421,7 @@ fn bad_policy_files_are_clear_errors() {
         let e = Checkpoint::load(&old).unwrap_err().to_string();
         assert!(
             e.contains("old-checkpoint.knaf")
-                && e.contains(&format!("version {v} predates this build's version 3")),
+                && e.contains(&format!("version {v} predates this build's version 4")),
             "{e}"
         );
     }

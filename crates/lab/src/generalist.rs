@@ -195,6 +195,7 @@ pub fn train_randomized(
         test_reward: test.reward,
         wall_s,
         finish,
+        interventions: t.state().interventions,
     };
     let (_, selected) = selecting.into_parts();
     match &selected {
@@ -402,8 +403,16 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                     what: "baseline",
                     message: "the domain-randomised baseline's training panicked".into(),
                 })??;
+                let shield = if dr.interventions > 0 {
+                    format!(
+                        ", the shield replaced {:.1}% of its commands",
+                        100.0 * dr.intervention_share()
+                    )
+                } else {
+                    String::new()
+                };
                 reporter.note(&format!(
-                    "domain randomisation: {} steps, model order {}",
+                    "domain randomisation: {} steps, model order {}{shield}",
                     dr.steps, dr.model_order
                 ));
                 if let Some(s) = selected {

@@ -91,6 +91,11 @@ impl Environment for MultiWorld {
     fn position(&self) -> Option<(f64, f64)> {
         Environment::position(&self.envs[self.current])
     }
+    /// The robot of the episode's world (what a shield in front of the training commands
+    /// scans).
+    fn robot(&self) -> Option<&dyn knaf::Robot> {
+        Some(&self.envs[self.current])
+    }
 }
 
 impl Resumable for MultiWorld {

@@ -478,6 +478,7 @@ mod tests {
                 bellman_error: 0.3 / (scale * k as f64),
                 model_order: 40 * k as usize + 3,
                 density_order: 10,
+                interventions: 0,
             })
             .collect()
     }

@@ -40,10 +40,13 @@ pub fn test_drive_svg(world: &sim2d::World, r: &knaf::TestResult, title: &str) -
 }
 
 /// `metrics.csv`: one row per episode; `rates` holds the steps per second of wall time of
-/// episodes timed by the caller (by the step at which each ended), blank for the others.
+/// episodes timed by the caller (by the step at which each ended), blank for the others. The
+/// last column counts the episode's commands a shield replaced (`[shielded_training]`; 0
+/// without it).
 pub fn metrics_csv(episodes: &[EpisodeRecord], rates: &HashMap<u64, f64>) -> String {
     let mut s = String::from(
-        "step,episode,reward,length,bellman_error,model_order,density_order,steps_per_s\n",
+        "step,episode,reward,length,bellman_error,model_order,density_order,steps_per_s,\
+         interventions\n",
     );
     for e in episodes {
         let rate = rates
@@ -51,11 +54,35 @@ pub fn metrics_csv(episodes: &[EpisodeRecord], rates: &HashMap<u64, f64>) -> Str
             .map_or(String::new(), |r| format!("{r:.0}"));
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{},{},{rate}",
-            e.step, e.episode, e.reward, e.length, e.bellman_error, e.model_order, e.density_order
+            "{},{},{},{},{:.6},{},{},{rate},{}",
+            e.step,
+            e.episode,
+            e.reward,
+            e.length,
+            e.bellman_error,
+            e.model_order,
+            e.density_order,
+            e.interventions
         );
     }
     s
+}
+
+/// The share of the training commands a shield replaced (`[shielded_training]`) in each of
+/// `parts` stretches of equal steps of a run, by the episodes that ended in each (`None` for a
+/// stretch where none ended): how the shield's share falls as the policy learns.
+pub fn intervention_shares(episodes: &[EpisodeRecord], parts: usize) -> Vec<Option<f64>> {
+    let last = episodes.last().map_or(0, |e| e.step).max(1);
+    let mut sums = vec![(0u64, 0u64); parts];
+    for e in episodes {
+        let k = ((e.step.saturating_sub(1) as u128 * parts as u128) / last as u128) as usize;
+        let (replaced, steps) = &mut sums[k.min(parts.saturating_sub(1))];
+        *replaced += e.interventions;
+        *steps += e.length;
+    }
+    sums.into_iter()
+        .map(|(r, n)| (n > 0).then(|| r as f64 / n as f64))
+        .collect()
 }
 
 /// `tests.csv`: one row per periodic test.

@@ -154,6 +154,16 @@ pub struct RunSummary {
     pub wall_s: f64,
     /// Why it stopped.
     pub finish: Finish,
+    /// Training commands the shield replaced (`[shielded_training]`; 0 without it), over the
+    /// whole run (a resumed run's earlier stretches included).
+    pub interventions: u64,
+}
+
+impl RunSummary {
+    /// The share of the training commands the shield replaced, in [0, 1] (0 without a step).
+    pub fn intervention_share(&self) -> f64 {
+        self.interventions as f64 / self.steps.max(1) as f64
+    }
 }
 
 /// A finished run: its summary and everything a report draws.
@@ -399,6 +409,7 @@ pub fn run(prepared: Prepared, observer: &mut dyn Observer) -> Result<RunOutput>
         test_reward: final_test.reward,
         wall_s,
         finish,
+        interventions: trainer.state().interventions,
     };
     let episodes = trainer.episodes().to_vec();
     let tests = trainer.tests().to_vec();
