@@ -176,7 +176,8 @@ impl Observer for BarObserver {
         // The share of the commands the shield replaced since the last report.
         let (step, replaced) = std::mem::replace(&mut self.shield, (p.step, p.interventions));
         let shield = if p.interventions > 0 {
-            let share = (p.interventions - replaced) as f64 / p.step.saturating_sub(step).max(1) as f64;
+            let share =
+                (p.interventions - replaced) as f64 / p.step.saturating_sub(step).max(1) as f64;
             format!("  shield {:>5.1}%", 100.0 * share)
         } else {
             String::new()

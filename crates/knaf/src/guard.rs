@@ -94,3 +94,64 @@ impl Guard {
             .reseed(self.seed ^ step.wrapping_add(1).wrapping_mul(RESTART_MIX));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ShieldedTraining;
+
+    /// A guard restarted mid-episode (a manoeuvre under way, its noise stream advanced)
+    /// filters exactly as a freshly built one restarted at the same step: what resuming a
+    /// shielded run relies on, since the scan's state is not saved.
+    #[test]
+    fn a_restarted_guard_filters_as_a_new_one() {
+        let world =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds/round.toml");
+        let params = sim2d::EnvParams::builder()
+            .range_noise(0.05, 1)
+            .build()
+            .unwrap();
+        let mut env = sim2d::Env::from_file(world, params).unwrap();
+        let cfg = TrainConfig {
+            seed: 3,
+            shielded_training: Some(ShieldedTraining::default()),
+            ..TrainConfig::default()
+        };
+        let mut obs = vec![0.0; env.observation_dim()];
+        env.reset_into(Some(3), &mut obs);
+        // Straight ahead, into the wall, whatever the shield says.
+        let mut drive = |env: &mut sim2d::Env, guards: &mut [&mut Guard]| {
+            let v: Vec<Verdict> = guards.iter_mut().map(|g| g.filter(&*env, 0.0)).collect();
+            let o = env.step_into(v[0].action, &mut obs);
+            if o.terminated {
+                env.reset_into(None, &mut obs);
+                for g in guards.iter_mut() {
+                    g.new_episode();
+                }
+            }
+            v
+        };
+        let mut a = Guard::of(&cfg, &env).unwrap().unwrap();
+        let mut replaced = 0;
+        for _ in 0..400 {
+            replaced += u32::from(drive(&mut env, &mut [&mut a])[0].overridden);
+        }
+        assert!(replaced > 0, "the first stretch never met the shield");
+        let mut kept = a.clone();
+        a.restart(400);
+        let mut b = Guard::of(&cfg, &env).unwrap().unwrap();
+        b.restart(400);
+        let (mut replaced, mut apart) = (0, 0);
+        for _ in 0..400 {
+            let v = drive(&mut env, &mut [&mut a, &mut b, &mut kept]);
+            assert_eq!(v[0], v[1]);
+            replaced += u32::from(v[0].overridden);
+            apart += u32::from(v[0] != v[2]);
+        }
+        assert!(replaced > 0, "the second stretch never met the shield");
+        assert!(
+            apart > 0,
+            "restarting changed nothing: the test tells nothing apart"
+        );
+    }
+}

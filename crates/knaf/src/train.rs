@@ -1018,6 +1018,9 @@ mod tests {
         let path2 = dir.path().join("v2.knaf");
         rkhs::file::save(&path2, crate::CHECKPOINT_KIND, 2, &as_v3(&ck)).unwrap();
         let e = Checkpoint::load(&path2).unwrap_err().to_string();
-        assert!(e.contains("version 2 predates this build's version 4"), "{e}");
+        assert!(
+            e.contains("version 2 predates this build's version 4"),
+            "{e}"
+        );
     }
 }

@@ -78,7 +78,10 @@ fn the_table_is_optional_its_penalty_checked_and_written_only_when_given() {
         TrainConfig::load(&path)
     };
     let c = load("[shielded_training]\n").unwrap();
-    assert_eq!(c.shielded_training, Some(ShieldedTraining { penalty: -200.0 }));
+    assert_eq!(
+        c.shielded_training,
+        Some(ShieldedTraining { penalty: -200.0 })
+    );
     assert!(c.to_toml().contains("[shielded_training]"));
     assert_eq!(load(&c.to_toml()).unwrap(), c);
     let c = load("[shielded_training]\npenalty = -50.0\n").unwrap();
@@ -144,7 +147,10 @@ fn replaced_commands_are_learned_with_the_penalty_and_counted() {
             lo = mid;
         }
     }
-    assert!(hi > 1, "the first command was replaced: the world does not test this");
+    assert!(
+        hi > 1,
+        "the first command was replaced: the world does not test this"
+    );
     let before = [None, Some(-200.0), Some(-20.0)].map(|p| encode(run(hi - 1, p).model()));
     assert!(before[0] == before[1] && before[1] == before[2]);
     let s = run(hi - 1, None).state().obs.clone();
@@ -187,8 +193,9 @@ fn the_tests_run_the_policy_without_the_shield() {
     assert_eq!((last.reward, last.crashes), (alone.reward, alone.crashes));
 }
 
-/// A checkpoint taken mid-episode (the shield's manoeuvre under way) resumes to the bytes of
-/// the uninterrupted run, intervention counts included.
+/// Checkpoints taken mid-episode, the shield's manoeuvre under way, resume to the bytes of
+/// the uninterrupted run, intervention counts included: in the Round world and in a box with
+/// a wall where the shield replaces commands all the time.
 #[test]
 fn a_shielded_run_resumes_bit_for_bit() {
     struct Grab(Option<Checkpoint>);
@@ -200,25 +207,35 @@ fn a_shielded_run_resumes_bit_for_bit() {
             Ok(())
         }
     }
-    let cfg = TrainConfig {
-        checkpoint_interval: 1_500,
-        ..config(4_000, Some(-200.0))
-    };
-    let mut full = Trainer::new(cfg, round_env(), None).unwrap();
-    let mut grab = Grab(None);
-    full.run(&mut grab).unwrap();
-    assert!(full.state().interventions > 0);
-    let ck = grab.0.unwrap();
-    assert!(ck.state.episode_steps > 0, "the checkpoint is at an episode's start");
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("ck.knaf");
-    ck.save(&path).unwrap();
-    let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), round_env()).unwrap();
-    resumed.run(&mut knaf::Silent).unwrap();
-    assert_eq!(resumed.step(), full.step());
-    assert!(encode(resumed.model()) == encode(full.model()));
-    assert_eq!(resumed.episodes(), full.episodes());
-    assert_eq!(resumed.state().interventions, full.state().interventions);
+    let walled = env_of(&boxed_world(dir.path(), "walled", 3.0, Some(1.0)));
+    let cases = [(round_env(), 1_500), (walled.clone(), 300), (walled, 1_100)];
+    for (env, interval) in cases {
+        let cfg = TrainConfig {
+            checkpoint_interval: interval,
+            ..config(3_000, Some(-200.0))
+        };
+        let mut full = Trainer::new(cfg, env.clone(), None).unwrap();
+        let mut grab = Grab(None);
+        full.run(&mut grab).unwrap();
+        assert!(full.state().interventions > 0);
+        let ck = grab.0.unwrap();
+        assert!(
+            ck.state.episode_steps > 0,
+            "the checkpoint is at an episode's start"
+        );
+        let path = dir.path().join("ck.knaf");
+        ck.save(&path).unwrap();
+        let mut resumed = Trainer::resume(Checkpoint::load(&path).unwrap(), env).unwrap();
+        resumed.run(&mut knaf::Silent).unwrap();
+        assert_eq!(resumed.step(), full.step());
+        assert!(
+            encode(resumed.model()) == encode(full.model()),
+            "resumed at {interval}: the model differs"
+        );
+        assert_eq!(resumed.episodes(), full.episodes());
+        assert_eq!(resumed.state().interventions, full.state().interventions);
+    }
 }
 
 /// An environment with no robot has nothing for a shield to scan.
@@ -264,4 +281,19 @@ fn an_environment_without_a_robot_is_refused_naming_the_table() {
         }
         other => panic!("expected a config error, got {:?}", other.map(|_| ())),
     }
+}
+
+/// `configs/generalist-shielded.toml` is `configs/generalist.toml` plus the table.
+#[test]
+fn the_shielded_generalist_config_is_the_generalist_one_with_the_table() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let plain = TrainConfig::load(&dir.join("generalist.toml")).unwrap();
+    let shielded = TrainConfig::load(&dir.join("generalist-shielded.toml")).unwrap();
+    assert_eq!(
+        shielded,
+        TrainConfig {
+            shielded_training: Some(ShieldedTraining::default()),
+            ..plain
+        }
+    );
 }

@@ -159,7 +159,8 @@ impl Policy {
     }
 
     /// For a policy returned by `train`: steps, finish ("solved" or "step-cap"), model order,
-    /// loss, the final test's reward and wall time; else None.
+    /// loss, the final test's reward, wall time and the training commands the shield replaced
+    /// (`interventions`, 0 without `[shielded_training]`); else None.
     #[getter]
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(s) = &self.summary else {
@@ -180,6 +181,7 @@ impl Policy {
         d.set_item("loss", s.loss)?;
         d.set_item("test_reward", s.test_reward)?;
         d.set_item("wall_s", s.wall_s)?;
+        d.set_item("interventions", s.interventions)?;
         Ok(Some(d))
     }
 

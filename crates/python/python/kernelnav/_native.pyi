@@ -180,7 +180,8 @@ class Policy:
     @property
     def summary(self) -> Optional[dict[str, Any]]:
         """For a policy returned by train: world, seed, steps, finish, model_order, loss,
-        test_reward, wall_s."""
+        test_reward, wall_s, interventions (training commands the shield replaced, with a
+        [shielded_training] table; else 0)."""
     def evaluate(
         self,
         world: _Path,
