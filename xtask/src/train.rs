@@ -238,7 +238,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         args.out.display()
     );
     if s.interventions > 0 {
-        let tenths: Vec<String> = lab::report::intervention_shares(&out.episodes, 10)
+        let tenths: Vec<String> = lab::report::intervention_shares(&out.tests, 10)
             .into_iter()
             .map(|x| x.map_or("-".into(), |x| format!("{:.1}%", 100.0 * x)))
             .collect();

@@ -85,6 +85,10 @@ pub struct TestRecord {
     pub model_order: usize,
     /// Bellman error at the test.
     pub bellman_error: f64,
+    /// Training commands the shield replaced since the previous test (since the start for
+    /// the first; 0 without `[shielded_training]`): the shield's share over the run even
+    /// when it keeps the robot from ever crashing, so that no episode ends.
+    pub interventions: u64,
 }
 
 /// The result of the test protocol.
@@ -799,12 +803,14 @@ impl<E: Resumable + Clone> Trainer<E> {
             if st.step.is_multiple_of(st.config.test_interval) {
                 let r = self.test_now()?;
                 let st = &mut self.state;
+                let before: u64 = st.tests.iter().map(|t| t.interventions).sum();
                 let rec = TestRecord {
                     step: st.step,
                     reward: r.reward,
                     crashes: r.crashes,
                     model_order: st.model.model_order(),
                     bellman_error: st.bellman_error(),
+                    interventions: st.interventions - before,
                 };
                 st.tests.push(rec);
                 observer.test(&rec);
@@ -861,7 +867,18 @@ struct TrainerStateV3 {
     bellman_sum: f64,
     passes: u32,
     episodes: Vec<EpisodeRecordV3>,
-    tests: Vec<TestRecord>,
+    tests: Vec<TestRecordV3>,
+}
+
+/// Version 3's [`TestRecord`]: without `interventions`.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct TestRecordV3 {
+    step: u64,
+    reward: f64,
+    crashes: u64,
+    model_order: usize,
+    bellman_error: f64,
 }
 
 /// Version 3's [`EpisodeRecord`]: without `interventions`.
@@ -911,7 +928,18 @@ impl From<CheckpointV3> for Checkpoint {
                 bellman_sum: v.bellman_sum,
                 passes: v.passes,
                 episodes,
-                tests: v.tests,
+                tests: v
+                    .tests
+                    .into_iter()
+                    .map(|t| TestRecord {
+                        step: t.step,
+                        reward: t.reward,
+                        crashes: t.crashes,
+                        model_order: t.model_order,
+                        bellman_error: t.bellman_error,
+                        interventions: 0,
+                    })
+                    .collect(),
             },
             env_state: c.env_state,
         }
@@ -970,7 +998,17 @@ mod tests {
                         density_order: e.density_order,
                     })
                     .collect(),
-                tests: s.tests,
+                tests: s
+                    .tests
+                    .iter()
+                    .map(|t| TestRecordV3 {
+                        step: t.step,
+                        reward: t.reward,
+                        crashes: t.crashes,
+                        model_order: t.model_order,
+                        bellman_error: t.bellman_error,
+                    })
+                    .collect(),
             },
             env_state: c.env_state.clone(),
         }
@@ -1006,6 +1044,8 @@ mod tests {
         rkhs::file::save(&path, crate::CHECKPOINT_KIND, 3, &as_v3(&ck)).unwrap();
         let loaded = Checkpoint::load(&path).unwrap();
         assert_eq!(loaded.state.episodes, ck.state.episodes);
+        assert_eq!(loaded.state.tests, ck.state.tests);
+        assert!(!ck.state.tests.is_empty());
         assert_eq!(loaded.state.interventions, 0);
         let mut resumed = Trainer::resume(loaded, env()).unwrap();
         resumed.run(&mut Silent).unwrap();

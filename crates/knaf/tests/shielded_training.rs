@@ -169,6 +169,10 @@ fn replaced_commands_are_learned_with_the_penalty_and_counted() {
     assert!(st.interventions > 0);
     let per_episode: u64 = shielded.episodes().iter().map(|e| e.interventions).sum();
     assert_eq!(per_episode + st.episode_interventions, st.interventions);
+    // The tests count them too, each since the one before (the last test is the last step).
+    let per_test: u64 = shielded.tests().iter().map(|t| t.interventions).sum();
+    assert_eq!(per_test, st.interventions);
+    assert!(plain.tests().iter().all(|t| t.interventions == 0));
     assert!(plain.episodes().iter().all(|e| e.interventions == 0));
     assert_eq!(plain.state().interventions, 0);
 }

@@ -69,30 +69,34 @@ pub fn metrics_csv(episodes: &[EpisodeRecord], rates: &HashMap<u64, f64>) -> Str
 }
 
 /// The share of the training commands a shield replaced (`[shielded_training]`) in each of
-/// `parts` stretches of equal steps of a run, by the episodes that ended in each (`None` for a
-/// stretch where none ended): how the shield's share falls as the policy learns.
-pub fn intervention_shares(episodes: &[EpisodeRecord], parts: usize) -> Vec<Option<f64>> {
-    let last = episodes.last().map_or(0, |e| e.step).max(1);
+/// `parts` stretches of equal steps up to the last periodic test, by the tests in each (each
+/// counts the replacements since the one before; `None` for a stretch without a test): how the
+/// shield's share falls as the policy learns.
+pub fn intervention_shares(tests: &[TestRecord], parts: usize) -> Vec<Option<f64>> {
+    let last = tests.last().map_or(0, |t| t.step).max(1);
     let mut sums = vec![(0u64, 0u64); parts];
-    for e in episodes {
-        let k = ((e.step.saturating_sub(1) as u128 * parts as u128) / last as u128) as usize;
+    let mut prev = 0;
+    for t in tests {
+        let k = ((t.step.saturating_sub(1) as u128 * parts as u128) / last as u128) as usize;
         let (replaced, steps) = &mut sums[k.min(parts.saturating_sub(1))];
-        *replaced += e.interventions;
-        *steps += e.length;
+        *replaced += t.interventions;
+        *steps += t.step.saturating_sub(prev);
+        prev = t.step;
     }
     sums.into_iter()
         .map(|(r, n)| (n > 0).then(|| r as f64 / n as f64))
         .collect()
 }
 
-/// `tests.csv`: one row per periodic test.
+/// `tests.csv`: one row per periodic test; the last column counts the training commands a
+/// shield replaced since the previous test (`[shielded_training]`; 0 without it).
 pub fn tests_csv(tests: &[TestRecord]) -> String {
-    let mut t = String::from("step,test_reward,crashes,model_order,bellman_error\n");
+    let mut t = String::from("step,test_reward,crashes,model_order,bellman_error,interventions\n");
     for r in tests {
         let _ = writeln!(
             t,
-            "{},{},{},{},{:.6}",
-            r.step, r.reward, r.crashes, r.model_order, r.bellman_error
+            "{},{},{},{},{:.6},{}",
+            r.step, r.reward, r.crashes, r.model_order, r.bellman_error, r.interventions
         );
     }
     t

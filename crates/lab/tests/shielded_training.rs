@@ -126,9 +126,26 @@ fn a_resumed_shielded_run_writes_the_uninterrupted_runs_policy_and_metrics() {
     let finished: u64 = full.episodes.iter().map(|e| e.interventions).sum();
     assert_eq!(replaced, finished);
     assert!(finished <= full.summary.interventions);
-    let shares = lab::report::intervention_shares(&full.episodes, 4);
+    // tests.csv ends each test's row with the replaced commands since the previous test: in
+    // all, the run's (its last test is at its last step).
+    let csv = std::fs::read_to_string(a.tests()).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",interventions"));
+    let replaced: u64 = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse::<u64>().unwrap())
+        .sum();
+    assert_eq!(replaced, full.summary.interventions);
+    let shares = lab::report::intervention_shares(&full.tests, 4);
     assert_eq!(shares.len(), 4);
-    assert!(shares.iter().flatten().all(|s| (0.0..=1.0).contains(s)));
+    assert!(
+        shares
+            .iter()
+            .all(|s| s.is_some_and(|s| (0.0..=1.0).contains(&s)))
+    );
+    let steps_tested: u64 = full.tests.last().unwrap().step;
+    let mean = shares.iter().flatten().sum::<f64>() / 4.0;
+    assert!((mean * steps_tested as f64 - replaced as f64).abs() < 1e-6);
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&parts);
 }
