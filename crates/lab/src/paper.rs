@@ -64,10 +64,11 @@ impl Protocol {
 }
 
 impl Protocol {
-    /// `sim` as the protocol tests with it: resets to the spawn.
+    /// `sim` as the protocol tests with it: resets to the spawn, no episode limit.
     pub fn test_settings(&self, sim: &SimSettings) -> SimSettings {
         SimSettings {
             reset: sim2d::ResetMode::Spawn,
+            episode_steps: None,
             ..sim.clone()
         }
     }
