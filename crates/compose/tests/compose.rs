@@ -495,3 +495,54 @@ fn the_composite_density_is_the_sum_of_the_densities() {
         );
     }
 }
+
+/// The weighted blend: weights of 1 are `compose` bit for bit; at every pooled atom the
+/// composite is the mixture with shares w_i g_i renormalised; bad weights are named errors.
+#[test]
+fn the_weighted_blend_scales_each_policys_shares() {
+    use compose::compose_weighted;
+    let a = policy(1.0, 0.25, 2);
+    let b = policy(2.0, -0.25, 3);
+    let (pa, pb) = (&a, &b);
+    let opts = ComposeOptions::default().eps(0.0);
+    let plain = compose(&[pa, pb], &opts).unwrap();
+    let ones = compose_weighted(&[pa, pb], &opts, &[1.0, 1.0]).unwrap();
+    assert_eq!(
+        plain.expansion().iter().collect::<Vec<_>>(),
+        ones.expansion().iter().collect::<Vec<_>>()
+    );
+    let w = [1.0, 0.1];
+    let c = compose_weighted(&[pa, pb], &opts, &w).unwrap();
+    let mut moved = 0;
+    for (atom, _) in a.expansion().iter().chain(b.expansion().iter()) {
+        let g = Shares::default().at(&[pa, pb], atom);
+        let total = w[0] * g[0] + w[1] * g[1];
+        let h = [w[0] * g[0] / total, w[1] * g[1] / total];
+        let (fa, fb) = (a.expansion().eval(atom), b.expansion().eval(atom));
+        let got = c.expansion().eval(atom);
+        for o in 0..got.len() {
+            let want = h[0] * fa[o] + h[1] * fb[o];
+            assert!(
+                (got[o] - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                "output {o}: {} vs {want}",
+                got[o]
+            );
+        }
+        moved += usize::from((h[0] - g[0]).abs() > 0.05);
+    }
+    assert!(moved > 10, "the weights should move the shares: {moved} atoms");
+    for (bad, what) in [
+        (vec![1.0], "1 weights for 2 policies"),
+        (vec![1.0, -1.0], "finite and >= 0"),
+        (vec![1.0, f64::NAN], "finite and >= 0"),
+        (vec![0.0, 0.0], "all are 0"),
+    ] {
+        let e = compose_weighted(&[pa, pb], &opts, &bad).unwrap_err();
+        assert!(matches!(e, Error::InvalidWeights { .. }), "{e}");
+        assert!(e.to_string().contains(what), "{e}");
+    }
+    let seq = ComposeOptions::default().method(Method::LeastSquares);
+    let e = compose_weighted(&[pa, pb], &seq, &[1.0, 0.5]).unwrap_err();
+    assert!(e.to_string().contains("only the blend"), "{e}");
+    assert!(compose_weighted(&[pa, pb], &seq, &[2.0, 2.0]).is_ok());
+}

@@ -68,6 +68,14 @@ pub struct TrainConfig {
     pub bellman_window: u64,
     /// Seed of the run. Default 0.
     pub seed: u64,
+    /// Training episodes are truncated after this many steps (>= 1), so that the next starts
+    /// where `[sim] reset` puts the robot. Default: none (the paper's): an episode ends only in
+    /// a crash. A policy that does not crash, as behind the shield in training, would
+    /// otherwise drive one episode from one start for the whole run. Tests ignore it (the
+    /// protocol's steps are the test). A config without it writes none, so it reads and
+    /// hashes as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_steps: Option<u64>,
     /// How the simulator is built (the `[sim]` table; domains in [`SimSettings`]). Default: the
     /// paper's robot task.
     pub sim: SimSettings,
@@ -145,6 +153,7 @@ impl Default for TrainConfig {
             checkpoint_interval: 50_000,
             bellman_window: 1_000,
             seed: 0,
+            episode_steps: None,
             sim: SimSettings::default(),
             shield: None,
             shielded_training: None,
@@ -204,6 +213,12 @@ impl TrainConfig {
     /// [`Error::ConfigValue`] naming the first field out of its domain by its dotted path
     /// (`alpha.floor`, `sim.range_noise`, `bandwidth[0]`), with the domain and the value.
     pub fn validate(&self) -> Result<()> {
+        if self.episode_steps == Some(0) {
+            return Err(invalid(
+                "episode_steps",
+                "must be >= 1 (leave it out for episodes that end only in a crash)".into(),
+            ));
+        }
         if self.bandwidth.is_empty() {
             return Err(invalid("bandwidth", "needs at least one value".into()));
         }

@@ -22,7 +22,6 @@ use crate::error::{Error, Result, num};
 /// range_noise = 0.0
 /// max_range = 20.0
 /// reset = "spawn"                                # or "spawn-region"
-/// # episode_steps = 2000                         # training episodes end after so many steps
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -45,14 +44,6 @@ pub struct SimSettings {
     /// Where a reset puts the robot: the world's spawn (default) or a random pose of its
     /// `[spawn_region]` (randomised resets, for training across a world).
     pub reset: sim2d::ResetMode,
-    /// Training episodes are truncated after this many steps (>= 1), so that the next starts
-    /// where `reset` puts the robot; `None` (the default, the paper's): an episode ends only
-    /// in a crash. A policy that does not crash, as behind a shield in training, would
-    /// otherwise drive one episode from one start for the whole run. Tests ignore it (the
-    /// protocol's steps are its test). A config without it writes none, so it reads and
-    /// hashes as before.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub episode_steps: Option<u64>,
 }
 
 impl Default for SimSettings {
@@ -66,7 +57,6 @@ impl Default for SimSettings {
             range_noise: 0.0,
             max_range: 20.0,
             reset: sim2d::ResetMode::Spawn,
-            episode_steps: None,
         }
     }
 }
@@ -102,13 +92,6 @@ impl SimSettings {
         check("dt", self.dt, false)?;
         check("range_noise", self.range_noise, true)?;
         check("max_range", self.max_range, false)?;
-        if self.episode_steps == Some(0) {
-            return Err(Error::ConfigValue {
-                field: "sim.episode_steps".into(),
-                message: "must be >= 1 (leave it out for episodes that end only in a crash)"
-                    .into(),
-            });
-        }
         check("crash.distance", self.crash.distance(), false)
     }
 
@@ -118,6 +101,19 @@ impl SimSettings {
     /// [`Error::ConfigValue`] for a value out of its domain (see [`SimSettings::validate`]),
     /// [`Error::Sim`] for what the simulator rejects.
     pub fn params(&self, seed: u64) -> Result<sim2d::EnvParams> {
+        self.params_with_limit(seed, None)
+    }
+
+    /// [`SimSettings::params`] with episodes truncated after `episode_steps` steps (`None`:
+    /// never), as [`crate::TrainConfig::episode_steps`] has training episodes.
+    ///
+    /// # Errors
+    /// As [`SimSettings::params`]; a limit of 0 is [`Error::Sim`].
+    pub fn params_with_limit(
+        &self,
+        seed: u64,
+        episode_steps: Option<u64>,
+    ) -> Result<sim2d::EnvParams> {
         self.check_fields()?;
         let mut b = sim2d::EnvParams::builder()
             .profile(self.profile)
@@ -127,7 +123,7 @@ impl SimSettings {
             .dt(self.dt)
             .max_range(self.max_range)
             .reset(self.reset)
-            .max_steps(self.episode_steps)
+            .max_steps(episode_steps)
             .seed(seed);
         if self.range_noise > 0.0 {
             b = b.range_noise(self.range_noise, seed);
@@ -137,6 +133,20 @@ impl SimSettings {
 
     /// Loads `world` and builds the environment.
     pub fn env(&self, world: &Path, seed: u64) -> Result<sim2d::Env> {
-        Ok(sim2d::Env::from_file(world, self.params(seed)?)?)
+        self.env_with_limit(world, seed, None)
+    }
+
+    /// [`SimSettings::env`] with episodes truncated after `episode_steps` steps (`None`:
+    /// never).
+    pub fn env_with_limit(
+        &self,
+        world: &Path,
+        seed: u64,
+        episode_steps: Option<u64>,
+    ) -> Result<sim2d::Env> {
+        Ok(sim2d::Env::from_file(
+            world,
+            self.params_with_limit(seed, episode_steps)?,
+        )?)
     }
 }

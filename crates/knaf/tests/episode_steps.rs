@@ -1,4 +1,4 @@
-//! `[sim] episode_steps`: training episodes truncated after so many steps; absent, nothing
+//! `episode_steps`: training episodes truncated after so many steps; absent, nothing
 //! changes in the config's bytes; 0 is refused naming the key.
 
 use knaf::{Environment, SimSettings, TrainConfig};
@@ -9,11 +9,9 @@ fn world() -> std::path::PathBuf {
 
 #[test]
 fn episodes_are_truncated_after_episode_steps() {
-    let sim = SimSettings {
-        episode_steps: Some(30),
-        ..SimSettings::default()
-    };
-    let mut env = sim.env(&world(), 0).unwrap();
+    let mut env = SimSettings::default()
+        .env_with_limit(&world(), 0, Some(30))
+        .unwrap();
     let mut obs = vec![0.0; Environment::observation_dim(&env)];
     Environment::reset(&mut env, Some(0), &mut obs);
     for step in 1..=30 {
@@ -39,14 +37,14 @@ fn episode_steps_zero_is_refused_and_absent_writes_nothing() {
         std::fs::write(&p, text).unwrap();
         p
     };
-    let e = TrainConfig::load(&file("zero.toml", "[sim]\nepisode_steps = 0\n"))
+    let e = TrainConfig::load(&file("zero.toml", "episode_steps = 0\n"))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("zero.toml") && e.contains("sim.episode_steps"), "{e}");
+    assert!(e.contains("zero.toml") && e.contains("episode_steps"), "{e}");
     let text = TrainConfig::default().to_toml();
     assert!(!text.contains("episode_steps"), "{text}");
-    let c = TrainConfig::load(&file("two.toml", "[sim]\nepisode_steps = 2000\n")).unwrap();
-    assert_eq!(c.sim.episode_steps, Some(2000));
+    let c = TrainConfig::load(&file("two.toml", "episode_steps = 2000\n")).unwrap();
+    assert_eq!(c.episode_steps, Some(2000));
     assert!(c.to_toml().contains("episode_steps = 2000"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -170,7 +170,7 @@ pub fn train_randomized(
     let envs = plan
         .worlds
         .iter()
-        .map(|(_, w)| paper::env(w, &config.sim, config.seed))
+        .map(|(_, w)| paper::train_env(w, &config))
         .collect::<Result<Vec<_>>>()?;
     let env = MultiWorld::new(envs, config.seed)?;
     let run = layout.randomized_run();

@@ -64,11 +64,10 @@ impl Protocol {
 }
 
 impl Protocol {
-    /// `sim` as the protocol tests with it: resets to the spawn, no episode limit.
+    /// `sim` as the protocol tests with it: resets to the spawn.
     pub fn test_settings(&self, sim: &SimSettings) -> SimSettings {
         SimSettings {
             reset: sim2d::ResetMode::Spawn,
-            episode_steps: None,
             ..sim.clone()
         }
     }
@@ -83,4 +82,12 @@ impl Default for Protocol {
 /// Builds the environment of `world` as `sim` says; `seed` seeds resets and noise.
 pub fn env(world: &Path, sim: &SimSettings, seed: u64) -> crate::Result<sim2d::Env> {
     Ok(sim.env(world, seed)?)
+}
+
+/// The training environment of `world` for `config`: its `[sim]` settings and seed, and its
+/// episodes truncated after [`TrainConfig::episode_steps`] when set.
+pub fn train_env(world: &Path, config: &TrainConfig) -> crate::Result<sim2d::Env> {
+    Ok(config
+        .sim
+        .env_with_limit(world, config.seed, config.episode_steps)?)
 }

@@ -265,7 +265,7 @@ pub fn prepare(job: TrainJob) -> Result<Prepared> {
                 _ => (None, "fresh"),
             };
             let record = RunRecord::new(&job.world, &job.config, start)?;
-            let env = paper::env(&job.world, &job.config.sim, job.config.seed)?;
+            let env = paper::train_env(&job.world, &job.config)?;
             let t = Trainer::new(job.config.clone(), env, init)?;
             // Only a run that can start replaces the earlier run's files.
             for f in job.dir.files() {
@@ -366,7 +366,7 @@ fn resume(
         });
     };
     let cfg = &ck.state.config;
-    let env = paper::env(&job.world, &cfg.sim, cfg.seed)?;
+    let env = paper::train_env(&job.world, cfg)?;
     let mut t = Trainer::resume(ck, env)?;
     t.set_max_steps(wanted.max_steps);
     record.config = t.config().clone();
