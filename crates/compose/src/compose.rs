@@ -317,12 +317,20 @@ pub fn compose(policies: &[&Knaf], opts: &ComposeOptions) -> Result<Knaf> {
 /// # Errors
 /// As [`compose`], and [`Error::InvalidWeights`] for weights that are not one finite value
 /// `>= 0` per policy, all zero, or not all equal with a method other than [`Method::Blend`].
-pub fn compose_weighted(policies: &[&Knaf], opts: &ComposeOptions, weights: &[f64]) -> Result<Knaf> {
+pub fn compose_weighted(
+    policies: &[&Knaf],
+    opts: &ComposeOptions,
+    weights: &[f64],
+) -> Result<Knaf> {
     opts.validate()?;
     check_compatible(policies)?;
     let bad = |message: String| Err(Error::InvalidWeights { message });
     if weights.len() != policies.len() {
-        return bad(format!("{} weights for {} policies", weights.len(), policies.len()));
+        return bad(format!(
+            "{} weights for {} policies",
+            weights.len(),
+            policies.len()
+        ));
     }
     if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
         return bad(format!("each must be finite and >= 0, got {w}"));
@@ -373,7 +381,10 @@ pub fn compose_weighted(policies: &[&Knaf], opts: &ComposeOptions, weights: &[f6
             Ok(match opts.method {
                 Method::Blend(shares) => {
                     let all: Vec<&Pooled> = pooled.iter().collect();
-                    fit(&all, Some(blend_targets(policies, &pooled, &shares, weights)))?
+                    fit(
+                        &all,
+                        Some(blend_targets(policies, &pooled, &shares, weights)),
+                    )?
                 }
                 Method::Sequential {
                     resolution, refine, ..

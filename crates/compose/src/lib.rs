@@ -30,7 +30,8 @@ mod error;
 mod switching;
 
 pub use compose::{
-    ComposeOptions, Method, Resolution, Shares, check_compatible, compose, compose_weighted, density,
+    ComposeOptions, Method, Resolution, Shares, check_compatible, compose, compose_weighted,
+    density,
 };
 pub use error::{Error, Result};
 pub use switching::{Mixture, Switching};

@@ -530,7 +530,10 @@ fn the_weighted_blend_scales_each_policys_shares() {
         }
         moved += usize::from((h[0] - g[0]).abs() > 0.05);
     }
-    assert!(moved > 10, "the weights should move the shares: {moved} atoms");
+    assert!(
+        moved > 10,
+        "the weights should move the shares: {moved} atoms"
+    );
     for (bad, what) in [
         (vec![1.0], "1 weights for 2 policies"),
         (vec![1.0, -1.0], "finite and >= 0"),

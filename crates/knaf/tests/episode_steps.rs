@@ -40,7 +40,10 @@ fn episode_steps_zero_is_refused_and_absent_writes_nothing() {
     let e = TrainConfig::load(&file("zero.toml", "episode_steps = 0\n"))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("zero.toml") && e.contains("episode_steps"), "{e}");
+    assert!(
+        e.contains("zero.toml") && e.contains("episode_steps"),
+        "{e}"
+    );
     let text = TrainConfig::default().to_toml();
     assert!(!text.contains("episode_steps"), "{text}");
     let c = TrainConfig::load(&file("two.toml", "episode_steps = 2000\n")).unwrap();

@@ -18,7 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sim = policy.sim_settings().clone();
     let params = sim.params(0)?;
     let mut env = sim.env(Path::new(&args[1]), 0)?;
-    let mut variants: Vec<(String, ShieldParams)> = vec![("default".into(), ShieldParams::default())];
+    let mut variants: Vec<(String, ShieldParams)> =
+        vec![("default".into(), ShieldParams::default())];
     for spec in args.iter().skip(3) {
         let mut p = ShieldParams::default();
         for kv in spec.split(',') {

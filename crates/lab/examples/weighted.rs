@@ -14,7 +14,9 @@ use lab::heldout::{self, CONDITIONS, Entry};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [train, suite, specialists @ ..] = args.as_slice() else {
-        return Err("usage: weighted TRAIN/manifest.toml SUITE/manifest.toml SPECIALIST.knaf...".into());
+        return Err(
+            "usage: weighted TRAIN/manifest.toml SUITE/manifest.toml SPECIALIST.knaf...".into(),
+        );
     };
     let files: Vec<PolicyFile> = specialists
         .iter()
