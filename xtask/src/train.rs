@@ -104,8 +104,6 @@ pub struct BarObserver {
     start_step: u64,
     rates: HashMap<u64, f64>,
     last: (u64, Instant),
-    /// The step and the commands the shield had replaced at the last progress report.
-    shield: (u64, u64),
 }
 
 impl lab::Reporter for Bars {
@@ -126,7 +124,6 @@ impl lab::Reporter for Bars {
             start_step: step,
             rates: HashMap::new(),
             last: (step, start),
-            shield: (step, 0),
         }
     }
 
@@ -136,22 +133,7 @@ impl lab::Reporter for Bars {
         obs: BarObserver,
         selected: Option<&Selected>,
     ) -> lab::Result<()> {
-        let s = &out.summary;
-        let best = selected.map_or(String::new(), |b| {
-            format!(
-                ", best at {} ({} of {} driven)",
-                b.step, b.score.driven, b.score.tests
-            )
-        });
-        let shield = if s.interventions > 0 {
-            format!(", shield {:.1}%", 100.0 * s.intervention_share())
-        } else {
-            String::new()
-        };
-        obs.bar.finish_with_message(format!(
-            "{:?} at {} steps, order {}, test {:.0}, {:.1} s{shield}{best}",
-            s.finish, s.steps, s.model_order, s.test_reward, s.wall_s
-        ));
+        obs.bar.finish_with_message(out.summary.line(selected));
         out.write_files(&obs.rates)
     }
 
@@ -173,23 +155,22 @@ impl Observer for BarObserver {
 
     fn progress(&mut self, p: &Progress) -> bool {
         let rate = (p.step - self.start_step) as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
-        // The share of the commands the shield replaced since the last report.
-        let (step, replaced) = std::mem::replace(&mut self.shield, (p.step, p.interventions));
-        let shield = if p.interventions > 0 {
-            let share =
-                (p.interventions - replaced) as f64 / p.step.saturating_sub(step).max(1) as f64;
-            format!("  shield {:>5.1}%", 100.0 * share)
-        } else {
-            String::new()
-        };
+        // The share of the commands the shield replaced so far.
+        let shield = (p.interventions > 0).then(|| {
+            format!(
+                "  shield {:>5.1}%",
+                100.0 * p.interventions as f64 / p.step.max(1) as f64
+            )
+        });
         self.bar.set_position(p.step);
         self.bar.set_message(format!(
-            "ep reward {:>7.0}  test {:>6}  bellman {:>7.3}  order {:>4}  {:>6.0} steps/s{shield}",
+            "ep reward {:>7.0}  test {:>6}  bellman {:>7.3}  order {:>4}  {:>6.0} steps/s{}",
             p.last_reward,
             p.last_test.map_or("-".to_string(), |t| format!("{t:.0}")),
             p.bellman_error,
             p.model_order,
-            rate
+            rate,
+            shield.unwrap_or_default()
         ));
         true
     }
@@ -237,18 +218,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
         s.wall_s,
         args.out.display()
     );
-    if s.interventions > 0 {
-        let tenths: Vec<String> = lab::report::intervention_shares(&out.tests, 10)
-            .into_iter()
-            .map(|x| x.map_or("-".into(), |x| format!("{:.1}%", 100.0 * x)))
-            .collect();
-        println!(
-            "the shield replaced {} of {} training commands ({:.1}%); by tenth of the run: {}",
-            s.interventions,
-            s.steps,
-            100.0 * s.intervention_share(),
-            tenths.join(" ")
-        );
+    if let Some(line) = lab::report::intervention_line(&s, &out.tests) {
+        println!("{line}");
     }
     Ok(())
 }

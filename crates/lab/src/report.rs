@@ -88,6 +88,25 @@ pub fn intervention_shares(tests: &[TestRecord], parts: usize) -> Vec<Option<f64
         .collect()
 }
 
+/// The line `cargo xtask train` prints after a run behind the shield in training: the
+/// replaced commands, their share, and their share by tenth of the run; `None` when the shield
+/// replaced nothing (or was not in the loop).
+pub fn intervention_line(summary: &crate::RunSummary, tests: &[TestRecord]) -> Option<String> {
+    (summary.interventions > 0).then(|| {
+        let tenths: Vec<String> = intervention_shares(tests, 10)
+            .into_iter()
+            .map(|x| x.map_or("-".into(), |x| format!("{:.1}%", 100.0 * x)))
+            .collect();
+        format!(
+            "the shield replaced {} of {} training commands ({:.1}%); by tenth of the run: {}",
+            summary.interventions,
+            summary.steps,
+            100.0 * summary.intervention_share(),
+            tenths.join(" ")
+        )
+    })
+}
+
 /// `tests.csv`: one row per periodic test; the last column counts the training commands a
 /// shield replaced since the previous test (`[shielded_training]`; 0 without it).
 pub fn tests_csv(tests: &[TestRecord]) -> String {

@@ -164,6 +164,29 @@ impl RunSummary {
     pub fn intervention_share(&self) -> f64 {
         self.interventions as f64 / self.steps.max(1) as f64
     }
+
+    /// The run in one line, as a progress bar ends: why it stopped, steps, model order, last
+    /// test, wall time, the shield's share (when it was in the loop) and the selected
+    /// checkpoint (when there is one).
+    pub fn line(&self, selected: Option<&Selected>) -> String {
+        let shield = (self.interventions > 0)
+            .then(|| format!(", shield {:.1}%", 100.0 * self.intervention_share()));
+        let best = selected.map_or(String::new(), |b| {
+            format!(
+                ", best at {} ({} of {} driven)",
+                b.step, b.score.driven, b.score.tests
+            )
+        });
+        format!(
+            "{:?} at {} steps, order {}, test {:.0}, {:.1} s{}{best}",
+            self.finish,
+            self.steps,
+            self.model_order,
+            self.test_reward,
+            self.wall_s,
+            shield.unwrap_or_default()
+        )
+    }
 }
 
 /// A finished run: its summary and everything a report draws.
