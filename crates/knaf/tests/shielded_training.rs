@@ -287,16 +287,18 @@ fn an_environment_without_a_robot_is_refused_naming_the_table() {
     }
 }
 
-/// `configs/generalist-shielded.toml` is `configs/generalist.toml` plus the table.
+/// `configs/generalist.toml` is `configs/generalist-unshielded.toml` plus the table and the
+/// episode limit that shielded training needs.
 #[test]
-fn the_shielded_generalist_config_is_the_generalist_one_with_the_table() {
+fn the_generalist_config_is_the_unshielded_one_with_the_table() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-    let plain = TrainConfig::load(&dir.join("generalist.toml")).unwrap();
-    let shielded = TrainConfig::load(&dir.join("generalist-shielded.toml")).unwrap();
+    let plain = TrainConfig::load(&dir.join("generalist-unshielded.toml")).unwrap();
+    let shielded = TrainConfig::load(&dir.join("generalist.toml")).unwrap();
     assert_eq!(
         shielded,
         TrainConfig {
             shielded_training: Some(ShieldedTraining::default()),
+            episode_steps: Some(2000),
             ..plain
         }
     );
