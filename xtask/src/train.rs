@@ -218,7 +218,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         s.wall_s,
         args.out.display()
     );
-    if let Some(line) = lab::report::intervention_line(&s, &out.tests) {
+    if let Some(line) = lab::report::intervention_line(s, &out.tests) {
         println!("{line}");
     }
     Ok(())

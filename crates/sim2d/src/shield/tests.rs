@@ -207,12 +207,16 @@ fn a_fine_replacement_changes_the_command_less() {
 #[test]
 fn a_pass_fraction_outside_0_1_is_refused() {
     for bad in [0.0, -0.5, 1.01, f64::NAN, f64::INFINITY] {
-        let mut p = ShieldParams::default();
-        p.pass_fraction = bad;
+        let p = ShieldParams {
+            pass_fraction: bad,
+            ..ShieldParams::default()
+        };
         let e = p.validate().unwrap_err().to_string();
         assert!(e.contains("shield pass_fraction"), "{bad}: {e}");
     }
-    let mut p = ShieldParams::default();
-    p.pass_fraction = 1.0;
+    let p = ShieldParams {
+        pass_fraction: 1.0,
+        ..ShieldParams::default()
+    };
     assert!(p.validate().is_ok());
 }
