@@ -144,7 +144,8 @@ impl PyShield {
     /// (metres; `inf` or `nan` where a ray returned nothing: a range of 0 is a hit at the
     /// robot). Returns `(turn_rate, replaced, survival)`: the turn rate to apply; whether it
     /// differs from `action` clipped to the turn limit (a command beyond the limit that passes
-    /// comes back clipped, not replaced); and the steps its best manoeuvre stays clear,
+    /// comes back clipped, not replaced); and the steps its manoeuvre stays clear (for a
+    /// command that passed, at least the pass check's look-ahead, `pass_fraction` of the horizon),
     /// capped at the horizon, 0 when the robot is inside the shield's margin already and the
     /// last resort chose (the turn rate nearest `action` that keeps farthest from the hits,
     /// which can be `action` itself).

@@ -71,7 +71,9 @@ pub struct Verdict {
     pub action: f64,
     /// `true` when the command was replaced.
     pub overridden: bool,
-    /// Steps the best manoeuvre after `action` stays clear, capped at the horizon.
+    /// Steps the manoeuvre behind `action` stays clear, capped at the horizon: for a command
+    /// that passed, the first found that clears the pass check
+    /// ([`ShieldParams::pass_fraction`] of the horizon), so at least that; else the best.
     pub survival: usize,
 }
 
