@@ -76,3 +76,40 @@ fn manifest_parameters_are_checked() {
     let msg = bad.family_params().unwrap_err().to_string();
     assert!(msg.contains("lava-lake"), "{msg}");
 }
+
+/// The generalist's training path (its default config, shielded training included) trains and
+/// selects checkpoints in worlds none of which is a held-out world, file for file, and draws its
+/// selection starts with a seed apart from the held-out suite's.
+#[test]
+fn the_generalist_trains_and_selects_on_no_held_out_world() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let config = knaf::TrainConfig::load(&root.join("configs/generalist.toml")).unwrap();
+    assert!(
+        config.shielded_training.is_some(),
+        "the default pipeline trains shielded"
+    );
+    let plan =
+        lab::generalist::Plan::from_manifest(&worlds().join("train/manifest.toml"), config, 9)
+            .unwrap();
+    let held = manifest("heldout");
+    let held_files: HashSet<String> = held
+        .world
+        .iter()
+        .map(|e| {
+            std::fs::read_to_string(worlds().join("heldout").join(format!("{}.toml", e.name)))
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(plan.worlds.len(), 10);
+    for (name, path) in &plan.worlds {
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(!held_files.contains(&text), "{name} is a held-out world");
+        assert!(
+            !path.starts_with(worlds().join("heldout")),
+            "{}",
+            path.display()
+        );
+    }
+    assert_ne!(lab::generalist::SELECTION_SEED, held.start_seed);
+    assert!(plan.randomized_selection().unwrap().is_some());
+}
