@@ -55,10 +55,11 @@ impl ManifestEntry {
 /// `name=value` as `--param` spells it (`lane_width=1.5`).
 ///
 /// # Errors
-/// An assignment without `=` (the message lists the family's parameters), or a name or
-/// value the family does not take.
+/// An assignment without `=` (the message lists the family's parameters), a name or value
+/// the family does not take, or a name set twice.
 pub fn family_params(family: Family, assignments: &[String]) -> Result<FamilyParams> {
     let mut params = FamilyParams::defaults(family);
+    let mut seen = std::collections::HashSet::new();
     for kv in assignments {
         let bad = |message: String| Error::Invalid {
             what: "--param",
@@ -68,6 +69,9 @@ pub fn family_params(family: Family, assignments: &[String]) -> Result<FamilyPar
             let help = family.params_help();
             return Err(bad(format!("{kv:?}: expected name=value\n{help}")));
         };
+        if !seen.insert(k.trim()) {
+            return Err(bad(format!("{kv}: {} is set twice", k.trim())));
+        }
         params
             .set_str(k.trim(), v)
             .map_err(|e| bad(format!("{kv}: {e}")))?;
@@ -87,7 +91,8 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// Reads a manifest; names must be unique plain file names.
+    /// Reads a manifest; names must be unique plain file names, none of whose world file
+    /// (`NAME.toml` beside the manifest) would be the manifest itself.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(Error::io(path))?;
         let m: Manifest = toml::from_str(&text).map_err(|e| Error::Invalid {
@@ -110,6 +115,19 @@ impl Manifest {
                 return Err(Error::Invalid {
                     what: "manifest",
                     message: format!("{}: world {:?} is listed twice", path.display(), e.name),
+                });
+            }
+            // Compared without case: on a case-insensitive file system `Manifest.toml` is
+            // the manifest too.
+            let own = path.file_name().map(|f| f.to_string_lossy().to_lowercase());
+            if own == Some(format!("{}.toml", e.name).to_lowercase()) {
+                return Err(Error::Invalid {
+                    what: "manifest",
+                    message: format!(
+                        "{}: world {:?} would be written over the manifest itself; rename it",
+                        path.display(),
+                        e.name
+                    ),
                 });
             }
         }
@@ -315,5 +333,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("width=99") && e.contains("[3, 10]"), "{e}");
+        let e = family_params(Family::OpenRoom, &["width=4".into(), "width = 5".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("width is set twice"), "{e}");
     }
 }

@@ -113,3 +113,19 @@ fn the_generalist_trains_and_selects_on_no_held_out_world() {
     assert_ne!(lab::generalist::SELECTION_SEED, held.start_seed);
     assert!(plan.randomized_selection().unwrap().is_some());
 }
+
+/// A world whose file would be the manifest itself is refused before anything is written.
+#[test]
+fn a_world_named_after_the_manifest_is_refused() {
+    let dir = std::env::temp_dir().join(format!("lab-suite-manifest-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("manifest.toml");
+    let text = "start_seed = 1\n[[world]]\nname = \"Manifest\"\nfamily = \"open-room\"\nseed = 1\n";
+    std::fs::write(&path, text).unwrap();
+    let e = lab::suite::generate_suite(&path).unwrap_err().to_string();
+    assert!(e.contains("over the manifest itself"), "{e}");
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+    std::fs::write(&path, text.replace("Manifest", "room")).unwrap();
+    assert!(lab::suite::generate_suite(&path).is_ok());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
