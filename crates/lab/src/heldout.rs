@@ -182,6 +182,20 @@ pub fn test_policies(
             message: format!("{} names for {} policies", names.len(), files.len()),
         });
     }
+    if let Some((i, name)) = names
+        .iter()
+        .enumerate()
+        .find(|(i, n)| names[..*i].contains(n))
+    {
+        return Err(Error::Invalid {
+            what: "names",
+            message: format!(
+                "{name:?} names policies {} and {}: names must differ (they label the tables' rows)",
+                names.iter().position(|n| n == name).unwrap_or(0) + 1,
+                i + 1
+            ),
+        });
+    }
     let models: Vec<&knaf::Knaf> = files.iter().map(|f| &f.model).collect();
     let runtime = runtime_controllers(runtime, &models)?;
     // The run-time controllers and the shield alone run with the set's settings.

@@ -47,6 +47,21 @@ fn a_set_that_disagrees_on_simulator_settings_is_refused_naming_what_differs() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("range_noise"), "{e}");
+    // Two policies under one name would share the tables' rows.
+    let e = lab::heldout::test_policies(
+        &lab::heldout::Benchmark {
+            worlds: Vec::new(),
+            conditions: lab::heldout::CONDITIONS.to_vec(),
+            protocol: lab::Protocol::default(),
+        },
+        &[files[0].clone(), files[0].clone()],
+        &["a".to_string(), "a".to_string()],
+        &[],
+        false,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("\"a\" names policies 1 and 2"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
