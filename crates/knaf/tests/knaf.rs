@@ -9,7 +9,7 @@ use rkhs::{Gaussian, Kernel};
 
 mod common;
 
-use common::{round_env, small_model};
+use common::{encode, round_env, small_model};
 
 fn rates() -> Rates {
     Rates {
@@ -235,18 +235,6 @@ fn small_config(steps: u64) -> TrainConfig {
         noise_correlation: 0.0,
         ..TrainConfig::default()
     }
-}
-
-fn encode(m: &Knaf) -> Vec<u8> {
-    rkhs::file::encode(
-        knaf::POLICY_KIND,
-        knaf::POLICY_VERSION,
-        &PolicyFile {
-            model: m.clone(),
-            provenance: Provenance::default(),
-        },
-    )
-    .unwrap()
 }
 
 /// Records the step of every checkpoint handed over.

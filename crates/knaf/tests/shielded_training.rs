@@ -7,23 +7,10 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::round_env;
+use common::{encode, round_env};
 use knaf::{
-    Checkpoint, Environment, Error, Knaf, Observer, PolicyFile, Provenance, ShieldedTraining,
-    TrainConfig, Trainer, Transition,
+    Checkpoint, Environment, Error, Observer, ShieldedTraining, TrainConfig, Trainer, Transition,
 };
-
-fn encode(m: &Knaf) -> Vec<u8> {
-    rkhs::file::encode(
-        knaf::POLICY_KIND,
-        knaf::POLICY_VERSION,
-        &PolicyFile {
-            model: m.clone(),
-            provenance: Provenance::default(),
-        },
-    )
-    .unwrap()
-}
 
 fn config(steps: u64, penalty: Option<f64>) -> TrainConfig {
     TrainConfig {

@@ -62,6 +62,14 @@ fn train_two(root: &Path, threads: usize) -> Vec<(Vec<u8>, Vec<u8>, u64)> {
     .collect()
 }
 
+/// The sum of a CSV's last column over its rows (the header skipped).
+fn last_column_sum(csv: &str) -> u64 {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse::<u64>().unwrap())
+        .sum()
+}
+
 #[test]
 fn shielded_runs_give_the_same_bytes_at_1_and_2_threads() {
     let d = common::scratch("shielded", "threads");
@@ -117,11 +125,7 @@ fn a_resumed_shielded_run_writes_the_uninterrupted_runs_policy_and_metrics() {
     full.write_files(&rates).unwrap();
     let csv = std::fs::read_to_string(a.metrics()).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",interventions"));
-    let replaced: u64 = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse::<u64>().unwrap())
-        .sum();
+    let replaced = last_column_sum(&csv);
     // (The shield keeps the robot from crashing, so the episode in progress may hold them all.)
     let finished: u64 = full.episodes.iter().map(|e| e.interventions).sum();
     assert_eq!(replaced, finished);
@@ -130,11 +134,7 @@ fn a_resumed_shielded_run_writes_the_uninterrupted_runs_policy_and_metrics() {
     // all, the run's (its last test is at its last step).
     let csv = std::fs::read_to_string(a.tests()).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",interventions"));
-    let replaced: u64 = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse::<u64>().unwrap())
-        .sum();
+    let replaced = last_column_sum(&csv);
     assert_eq!(replaced, full.summary.interventions);
     let shares = lab::report::intervention_shares(&full.tests, 4);
     assert_eq!(shares.len(), 4);

@@ -2,7 +2,7 @@
 //! untrained model.
 #![allow(dead_code)]
 
-use knaf::Knaf;
+use knaf::{Knaf, PolicyFile, Provenance};
 use rkhs::Gaussian;
 
 /// `worlds/round.toml` with the default environment parameters.
@@ -20,6 +20,20 @@ pub fn small_model() -> Knaf {
         vec![0.3],
         0.01,
         0.7,
+    )
+    .unwrap()
+}
+
+/// The bytes of `m` as a policy file with a default provenance: what a run's policy is, to
+/// compare runs byte for byte.
+pub fn encode(m: &Knaf) -> Vec<u8> {
+    rkhs::file::encode(
+        knaf::POLICY_KIND,
+        knaf::POLICY_VERSION,
+        &PolicyFile {
+            model: m.clone(),
+            provenance: Provenance::default(),
+        },
     )
     .unwrap()
 }
