@@ -82,11 +82,8 @@ pub struct Verdict {
 /// nothing. Made by [`Shield::state`]; [`ShieldState::reset`] it when an episode starts.
 #[derive(Clone, Debug)]
 pub struct ShieldState {
-    /// The obstacle grid: a cell is blocked for new manoeuvres when it holds at least
-    /// `2 epoch`, and for the manoeuvre under way when it holds `2 epoch + 1` (older values
-    /// are earlier steps', so the grid is never cleared).
-    grid: Vec<u32>,
-    epoch: u32,
+    /// The obstacles of the last scan.
+    grid: Grid,
     /// The manoeuvre that passed last, tried first (it usually passes again).
     hint: Option<usize>,
     /// Per ray, the shortest range of it and its two neighbours, less the crash distance.
@@ -104,6 +101,34 @@ impl ShieldState {
         self.hint = None;
     }
 }
+
+/// The obstacle grid of one scan. A cell is blocked for new manoeuvres when it lies in the
+/// wide disc of some hit's cell, and for the manoeuvre under way when it lies in the narrow
+/// one. Rather than stamping every disc (most of the grid is never asked about), the hits'
+/// cells are sorted into square tiles as wide as the wide disc's radius, and a cell is
+/// worked out from the hits of the tiles about it the first time it is asked about in a
+/// scan. (Stamping the discs into a tile when one of its cells is first asked about took
+/// longer on the bench: a hit's disc reaches nine tiles.)
+#[derive(Clone, Debug)]
+struct Grid {
+    /// Per cell, `4 epoch + k` once worked out in scan `epoch` ([`CLEAR`], [`WIDE`] or
+    /// [`NARROW`]); older values are earlier scans', so it is never cleared.
+    memo: Vec<u32>,
+    epoch: u32,
+    /// The hits' cells `(x, y)` of this scan, tile by tile.
+    hits: Vec<(i32, i32)>,
+    /// Per tile, where its hits start in `hits` (and one more entry, `hits.len()`).
+    start: Vec<u32>,
+    /// The hits' cells in scan order, with their tiles.
+    unsorted: Vec<(u32, i32, i32)>,
+}
+
+/// A cell no hit's wide disc reaches.
+const CLEAR: u32 = 1;
+/// A cell some hit's wide disc reaches, but no narrow one.
+const WIDE: u32 = 2;
+/// A cell some hit's narrow disc reaches.
+const NARROW: u32 = 3;
 
 /// The filter, built once for a robot and crash distance. `Send` and `Sync`.
 #[derive(Clone, Debug)]
@@ -127,6 +152,9 @@ pub struct Shield {
     /// new manoeuvres (`strict`) and for the one under way (`lenient`).
     strict: Vec<i64>,
     lenient: Vec<i64>,
+    /// The side of the grid's tiles, cells (the wide disc's radius), and tiles per side.
+    tile: i64,
+    tiles: i64,
     /// Hit points further away than this cannot block any manoeuvre.
     reach: f64,
     /// The wide disc's radius, metres: farther from every hit is as good as can be for the
@@ -251,7 +279,9 @@ impl Shield {
         let half = half_cells as i64;
         let strict = disc(d + 3.0 * q);
         let lenient = disc(d + q);
-        // Nothing beyond `reach` is stamped, and every cell a manoeuvre visits lies within
+        let tile = ((strict.len() / 2) as i64).max(1);
+        let tiles = (2 * half + 1 + tile - 1) / tile;
+        // No hit beyond `reach` blocks a cell, and every cell a manoeuvre visits lies within
         // `travel + h` of the robot: a scan that stops at `reach` plus the crash distance
         // decides the same, and its rays stop early.
         let range = params.max_range.min(reach + crash_distance);
@@ -303,6 +333,8 @@ impl Shield {
             half,
             strict,
             lenient,
+            tile,
+            tiles,
             reach,
             wide: d + 3.0 * q,
             ray_dirs,
@@ -375,9 +407,15 @@ impl Shield {
     #[must_use]
     pub fn state(&self) -> ShieldState {
         let side = (2 * self.half + 1) as usize;
+        let rays = self.lidar.scan_len();
         ShieldState {
-            grid: vec![0; side * side],
-            epoch: 0,
+            grid: Grid {
+                memo: vec![0; side * side],
+                epoch: 0,
+                hits: Vec::with_capacity(rays),
+                start: vec![0; (self.tiles * self.tiles) as usize + 1],
+                unsorted: Vec::with_capacity(rays),
+            },
             hint: None,
             seen: vec![0.0; self.lidar.scan_len()],
             plan: VecDeque::with_capacity(self.params.horizon),
@@ -461,7 +499,7 @@ impl Shield {
         // The choice whose best manoeuvre stays clear longest, the nearest the command
         // among equals; the command itself when nothing beats it. The first choice in
         // `order` that clears `need` is that one, so the search stops there.
-        let best = |strict: bool, first: (usize, Option<usize>)| {
+        let best = |state: &mut ShieldState, strict: bool, first: (usize, Option<usize>)| {
             if first.0 >= need {
                 return (action, first.0, first.1);
             }
@@ -483,12 +521,13 @@ impl Shield {
             }
             best
         };
-        let mut chosen = best(true, (survival, m));
+        let mut chosen = best(state, true, (survival, m));
         if chosen.1 < need {
             // Nothing new clears the wide margin: the manoeuvre under way, or whatever lasts
             // longest with the narrow one.
             let plan = self.plan_survival(state);
-            chosen = best(false, self.survival(level, state, false, need));
+            let first = self.survival(level, state, false, need);
+            chosen = best(state, false, first);
             if plan > 0 && plan >= chosen.1 {
                 let u = state.plan.pop_front().expect("a clear plan is not empty");
                 if state.plan.is_empty() {
@@ -573,17 +612,18 @@ impl Shield {
 
     /// Steps the plan stays clear from the robot's pose (its last turn rate held on), up to
     /// the horizon; 0 for no plan.
-    fn plan_survival(&self, state: &ShieldState) -> usize {
-        let plan = &state.plan;
-        let narrow = 2 * state.epoch + 1;
-        let Some(&last) = plan.back() else {
+    fn plan_survival(&self, state: &mut ShieldState) -> usize {
+        let Some(&last) = state.plan.back() else {
             return 0;
         };
         let mut p = Pose::default();
         for k in 0..self.params.horizon {
-            let u = plan.get(k).copied().unwrap_or(last);
+            let u = state.plan.get(k).copied().unwrap_or(last);
             p = self.robot.step(p, u);
-            if self.cell(p.x, p.y).is_none_or(|c| state.grid[c] >= narrow) {
+            if self
+                .cell(p.x, p.y)
+                .is_none_or(|c| self.status(&mut state.grid, c) == NARROW)
+            {
                 return k;
             }
         }
@@ -594,38 +634,18 @@ impl Shield {
         grid_cell(x, y, self.params.cell, self.half)
     }
 
-    /// Stamps the hits of `scan` into the grid for a new epoch, both discs of each in one
-    /// pass.
+    /// Starts a new epoch of the grid with the hits of `scan`: their cells, each once where
+    /// consecutive hits share one, sorted into the tiles.
     fn mark(&self, scan: &[f64], state: &mut ShieldState) {
-        if state.epoch >= u32::MAX / 2 - 1 {
-            state.grid.fill(0);
-            state.epoch = 0;
+        let g = &mut state.grid;
+        if g.epoch >= u32::MAX / 4 - 1 {
+            g.memo.fill(0);
+            g.epoch = 0;
         }
-        state.epoch += 1;
+        g.epoch += 1;
         let h = self.params.cell;
-        let side = 2 * self.half + 1;
-        let (wide, narrow) = (2 * state.epoch, 2 * state.epoch + 1);
-        let ri = (self.strict.len() / 2) as i64;
-        let rl = (self.lenient.len() / 2) as i64;
-        // Row `y`'s span of the disc (`half_widths`, radius `r` rows) about cell (cx, cy),
-        // clipped to the grid; empty (lo > hi) when the row misses it.
-        let span = |half_widths: &[i64], r: i64, (cx, cy): (i64, i64), y: i64| -> (i64, i64) {
-            let dy = y - cy;
-            if dy.abs() > r {
-                return (1, 0);
-            }
-            let w = half_widths[(dy + r) as usize];
-            ((cx - w).max(0), (cx + w).min(side - 1))
-        };
-        // The cells of span `a` outside span `b`: at most two runs.
-        let minus = |(lo, hi): (i64, i64), (blo, bhi): (i64, i64)| {
-            if blo > bhi || bhi < lo || blo > hi {
-                [(lo, hi), (1, 0)]
-            } else {
-                [(lo, blo - 1), (bhi + 1, hi)]
-            }
-        };
-        let mut last: Option<(i64, i64)> = None;
+        g.unsorted.clear();
+        let mut last = None;
         for (&r, &(c, s)) in scan.iter().zip(&self.ray_dirs) {
             if !r.is_finite() || r > self.reach || r >= self.lidar.params().max_range {
                 continue;
@@ -634,39 +654,78 @@ impl Shield {
                 (r * c / h).round() as i64 + self.half,
                 (r * s / h).round() as i64 + self.half,
             );
-            // A disc is stamped about its hit's cell, so a hit in the same cell as the last
-            // stamps the same cells, and of the next hit's disc only the part outside the
-            // last one's is new (every cell of the last disc is marked by now, by it or the
-            // one before). A cell keeps the larger of its value and the wide disc's: values of
-            // earlier epochs are smaller than both, and the narrow disc's is the larger.
             if last == Some(at) {
                 continue;
             }
-            for y in (at.1 - ri).max(0)..=(at.1 + ri).min(side - 1) {
-                let row = &mut state.grid[(y * side) as usize..((y + 1) * side) as usize];
-                let (wide_new, narrow_new) = (
-                    span(&self.strict, ri, at, y),
-                    span(&self.lenient, rl, at, y),
-                );
-                let (wide_old, narrow_old) = match last {
-                    Some(p) => (span(&self.strict, ri, p, y), span(&self.lenient, rl, p, y)),
-                    None => ((1, 0), (1, 0)),
-                };
-                for (lo, hi) in minus(wide_new, wide_old) {
-                    if lo <= hi {
-                        for v in &mut row[lo as usize..=hi as usize] {
-                            *v = (*v).max(wide);
-                        }
-                    }
+            last = Some(at);
+            // Within `reach` of the robot, so on the grid.
+            let b = (at.1 / self.tile) * self.tiles + at.0 / self.tile;
+            g.unsorted.push((b as u32, at.0 as i32, at.1 as i32));
+        }
+        // A counting sort by tile.
+        g.start.fill(0);
+        for &(b, _, _) in &g.unsorted {
+            g.start[b as usize + 1] += 1;
+        }
+        for i in 1..g.start.len() {
+            g.start[i] += g.start[i - 1];
+        }
+        g.hits.clear();
+        g.hits.resize(g.unsorted.len(), (0, 0));
+        for &(b, x, y) in &g.unsorted {
+            // `start[b]` is the next free place of tile `b` until every hit is placed, and
+            // then the start of tile `b + 1`: shifted back below.
+            let at = &mut g.start[b as usize];
+            g.hits[*at as usize] = (x, y);
+            *at += 1;
+        }
+        for i in (1..g.start.len()).rev() {
+            g.start[i] = g.start[i - 1];
+        }
+        g.start[0] = 0;
+    }
+
+    /// What blocks cell `c` of the grid ([`CLEAR`], [`WIDE`] or [`NARROW`]): worked out from
+    /// the hits of the tiles the wide disc about it reaches the first time it is asked in an
+    /// epoch, remembered after.
+    fn status(&self, g: &mut Grid, c: usize) -> u32 {
+        let m = g.memo[c];
+        if m >> 2 == g.epoch {
+            return m & 3;
+        }
+        let side = 2 * self.half + 1;
+        let (cx, cy) = ((c as i64 % side), (c as i64 / side));
+        let ri = (self.strict.len() / 2) as i64;
+        let rl = (self.lenient.len() / 2) as i64;
+        let (bx0, bx1) = (
+            (cx - ri).max(0) / self.tile,
+            (cx + ri).min(side - 1) / self.tile,
+        );
+        let (by0, by1) = (
+            (cy - ri).max(0) / self.tile,
+            (cy + ri).min(side - 1) / self.tile,
+        );
+        let mut k = CLEAR;
+        'search: for by in by0..=by1 {
+            // The tiles of a row lie one after the other in `hits`.
+            let row = by * self.tiles;
+            let (from, to) = (
+                g.start[(row + bx0) as usize],
+                g.start[(row + bx1 + 1) as usize],
+            );
+            for &(x, y) in &g.hits[from as usize..to as usize] {
+                let (dx, dy) = ((cx - i64::from(x)).abs(), cy - i64::from(y));
+                if dy.abs() <= rl && dx <= self.lenient[(dy + rl) as usize] {
+                    k = NARROW;
+                    break 'search;
                 }
-                for (lo, hi) in minus(narrow_new, narrow_old) {
-                    if lo <= hi {
-                        row[lo as usize..=hi as usize].fill(narrow);
-                    }
+                if dy.abs() <= ri && dx <= self.strict[(dy + ri) as usize] {
+                    k = WIDE;
                 }
             }
-            last = Some(at);
         }
+        g.memo[c] = 4 * g.epoch + k;
+        k
     }
 
     /// Steps the best manoeuvre starting with first-step level `level` stays clear (the
@@ -675,11 +734,12 @@ impl Shield {
     fn survival(
         &self,
         level: usize,
-        state: &ShieldState,
+        state: &mut ShieldState,
         strict: bool,
         need: usize,
     ) -> (usize, Option<usize>) {
-        let blocked = |c: u32| self.blocked(state, strict, c);
+        let (grid, seen) = (&mut state.grid, &state.seen);
+        let mut blocked = |c: u32| self.blocked(grid, seen, strict, c);
         let horizon = self.params.horizon;
         let m_count = self.rates.len();
         let path = |m: usize| {
@@ -689,7 +749,7 @@ impl Shield {
         if blocked(path(0)[0]) {
             return (0, None);
         }
-        let clear_from = |m: usize, from: usize| {
+        let mut clear_from = |m: usize, from: usize| {
             path(m)[from..]
                 .iter()
                 .position(|&c| blocked(c))
@@ -734,14 +794,16 @@ impl Shield {
 
     /// Whether grid cell `c` (`u32::MAX`: off the grid) is blocked for new manoeuvres
     /// (`strict`) or for the one under way.
-    fn blocked(&self, state: &ShieldState, strict: bool, c: u32) -> bool {
+    fn blocked(&self, grid: &mut Grid, seen: &[f64], strict: bool, c: u32) -> bool {
         c == u32::MAX || {
             let c = c as usize;
-            state.grid[c] >= 2 * state.epoch + u32::from(!strict)
-                || (!self.params.unseen_is_free && {
-                    let (far, ray) = self.cell_rays[c];
-                    f64::from(far) > state.seen[usize::from(ray)]
-                })
+            (!self.params.unseen_is_free && {
+                let (far, ray) = self.cell_rays[c];
+                f64::from(far) > seen[usize::from(ray)]
+            }) || {
+                let k = self.status(grid, c);
+                k == NARROW || (strict && k == WIDE)
+            }
         }
     }
 }

@@ -220,3 +220,95 @@ fn a_pass_fraction_outside_0_1_is_refused() {
     };
     assert!(p.validate().is_ok());
 }
+
+/// What every cell of the grid is by definition, stamped disc by disc from every hit (none
+/// skipped): the answer [`Shield::status`] must give, worked out lazily from its buckets.
+fn stamped(s: &Shield, scan: &[f64]) -> Vec<u32> {
+    let side = 2 * s.half + 1;
+    let mut out = vec![CLEAR; (side * side) as usize];
+    let h = s.params.cell;
+    for (&r, &(c, sn)) in scan.iter().zip(&s.ray_dirs) {
+        if !r.is_finite() || r > s.reach || r >= s.lidar.params().max_range {
+            continue;
+        }
+        let (ax, ay) = (
+            (r * c / h).round() as i64 + s.half,
+            (r * sn / h).round() as i64 + s.half,
+        );
+        for (table, value) in [(&s.strict, WIDE), (&s.lenient, NARROW)] {
+            let rad = (table.len() / 2) as i64;
+            for dy in -rad..=rad {
+                let w = table[(dy + rad) as usize];
+                for dx in -w..=w {
+                    let (x, y) = (ax + dx, ay + dy);
+                    if (0..side).contains(&x) && (0..side).contains(&y) {
+                        let v = &mut out[(y * side + x) as usize];
+                        *v = (*v).max(value);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn every_cell_is_what_stamping_every_disc_gives() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let world = boxed(
+        (0.0, 0.0, 0.0),
+        "[[box]]\ncx = 1.0\ncy = 0.4\nlength = 0.3\nthickness = 0.3\n\
+         [[box]]\ncx = -1.2\ncy = -1.5\nlength = 1.0\nthickness = 0.1\n",
+    );
+    // Small cells (more of them per disc) and the default; scans of the box from random
+    // poses, and random ranges with misses and non-finite readings among them.
+    for cell in [0.03, 0.017] {
+        let s = Shield::new(
+            &ShieldParams {
+                cell,
+                ..ShieldParams::default()
+            },
+            &RobotParams::default(),
+            0.2,
+        )
+        .unwrap();
+        let mut state = s.state();
+        for k in 0..8 {
+            let scan: Vec<f64> = if k % 2 == 0 {
+                let pose = Pose::new(
+                    rng.random_range(-2.5..2.5),
+                    rng.random_range(-2.5..2.5),
+                    rng.random_range(-PI..PI),
+                );
+                s.lidar().scan(&world, pose)
+            } else {
+                (0..s.lidar().scan_len())
+                    .map(|_| match rng.random_range(0..20) {
+                        0 => f64::INFINITY,
+                        1 => f64::NAN,
+                        2 => 25.0,
+                        _ => rng.random_range(0.0..4.0),
+                    })
+                    .collect()
+            };
+            s.mark(&scan, &mut state);
+            let want = stamped(&s, &scan);
+            let narrow = want.iter().filter(|&&v| v == NARROW).count();
+            assert!(
+                narrow > 0 && narrow < want.len(),
+                "scan {k}: {narrow} narrow cells"
+            );
+            // Asked in a scrambled order, twice (the second answers come from the memo).
+            let mut order: Vec<usize> = (0..want.len()).collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, rng.random_range(0..=i));
+            }
+            for _ in 0..2 {
+                for &c in &order {
+                    assert_eq!(s.status(&mut state.grid, c), want[c], "cell {c}, scan {k}");
+                }
+            }
+        }
+    }
+}
