@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release -p lab --example shield_sweep -- POLICY.knaf SUITE/manifest.toml \
 //!     [horizon=200] [margin=0.03] [cell=0.03] [rays=360] [unseen=free|blocked] \
-//!     [cond=0|1|2] [noshield=1] [straight=1]
+//!     [pass=0.75] [fine=1] [corners=1] [cond=0|1|2] [noshield=1] [straight=1]
 //! ```
 //!
 //! `straight=1` tests the shield alone: a controller that commands straight ahead, with the
@@ -48,6 +48,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             "unseen" => p.unseen_is_free = v == "free",
             "pass" => p.pass_fraction = v.parse()?,
             "fine" => p.fine = v == "1",
+            "corners" => p.corners = v == "1",
             "cond" => condition = v.parse()?,
             "noshield" => shielded = v != "1",
             "straight" => straight = v == "1",

@@ -31,6 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "unseen" => p.unseen_is_free = v == "free",
                 "pass" => p.pass_fraction = v.parse()?,
                 "fine" => p.fine = v == "1",
+                "corners" => p.corners = v == "1",
                 _ => return Err(format!("unknown {k}").into()),
             }
         }

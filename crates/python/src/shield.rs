@@ -11,8 +11,8 @@ use crate::settings::sim_settings;
 use crate::world::PyWorld;
 
 /// The shield settings a dict may set, as the error messages list them.
-const KEYS: &str =
-    "horizon, margin, cell, rays, candidates, max_range, unseen_is_free, pass_fraction, fine";
+const KEYS: &str = "horizon, margin, cell, rays, candidates, max_range, unseen_is_free, \
+                    pass_fraction, fine, corners";
 
 /// Shield settings from a dict of [`sim2d::ShieldParams`]' fields (missing or `None` keys
 /// take their defaults).
@@ -36,6 +36,7 @@ fn shield_params(d: &Bound<'_, PyDict>) -> PyResult<sim2d::ShieldParams> {
             "unseen_is_free" => p.unseen_is_free = v.extract().map_err(bad)?,
             "pass_fraction" => p.pass_fraction = v.extract().map_err(bad)?,
             "fine" => p.fine = v.extract().map_err(bad)?,
+            "corners" => p.corners = v.extract().map_err(bad)?,
             _ => {
                 return Err(value_error(format!(
                     "unknown shield setting {key:?}; expected one of {KEYS}"
@@ -131,6 +132,7 @@ impl PyShield {
                 unseen_is_free,
                 pass_fraction,
                 fine,
+                corners,
             ]
         ))
     }

@@ -39,8 +39,10 @@ def test_defaults_and_settings():
     s = Shield()
     assert len(s.angles) == 360 and s.angles[0] == pytest.approx(-math.pi)
     assert s.settings["horizon"] == 200 and s.settings["rays"] == 360
-    t = Shield({"horizon": 150, "rays": 180})
+    assert s.settings["corners"] is False
+    t = Shield({"horizon": 150, "rays": 180, "corners": True})
     assert len(t.angles) == 180 and t.settings["horizon"] == 150
+    assert t.settings["corners"] is True
     assert Shield(t.settings).settings == t.settings
     assert "horizon=150" in repr(t)
 

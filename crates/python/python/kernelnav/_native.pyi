@@ -203,7 +203,7 @@ class Shield:
         self, settings: Optional[dict[str, Any]] = None, sim: Optional[dict[str, Any]] = None
     ) -> None:
         """``settings``: horizon (steps), margin (m), cell (m), rays, candidates, max_range (m),
-        unseen_is_free, pass_fraction (of the horizon), fine; ``sim``: the ``[sim]`` keys of the robot and
+        unseen_is_free, pass_fraction (of the horizon), fine, corners; ``sim``: the ``[sim]`` keys of the robot and
         crash distance."""
     @property
     def angles(self) -> npt.NDArray[np.float64]:

@@ -130,6 +130,29 @@ const WIDE: u32 = 2;
 /// A cell some hit's narrow disc reaches.
 const NARROW: u32 = 3;
 
+/// A manoeuvre after its first step: candidate `first` held for `hold` steps, then `then`
+/// for `turn` steps (to the horizon when `usize::MAX`), then straight ahead.
+#[derive(Clone, Copy, Debug)]
+struct Manoeuvre {
+    first: usize,
+    hold: usize,
+    then: f64,
+    turn: usize,
+}
+
+impl Manoeuvre {
+    /// The turn rate at step `k >= 1`, given the candidates' rates.
+    fn rate(&self, k: usize, candidate: impl Fn(usize) -> f64) -> f64 {
+        if k <= self.hold {
+            candidate(self.first)
+        } else if k - self.hold <= self.turn {
+            self.then
+        } else {
+            0.0
+        }
+    }
+}
+
 /// The filter, built once for a robot and crash distance. `Send` and `Sync`.
 #[derive(Clone, Debug)]
 pub struct Shield {
@@ -140,9 +163,9 @@ pub struct Shield {
     /// The first-step turn rates the tables are built for (the command is checked as the
     /// nearest of them); every `LEVELS_PER_CANDIDATE`-th is a candidate.
     levels: Vec<f64>,
-    /// Each manoeuvre's turn rates after the first step: the `j`-th candidate held for so
-    /// many steps, then the second rate. The first `candidates` hold their rate throughout.
-    rates: Vec<(usize, usize, f64)>,
+    /// Each manoeuvre's turn rates after the first step. The first `candidates` hold their
+    /// rate throughout.
+    rates: Vec<Manoeuvre>,
     /// Per first-step level and manoeuvre, the grid cell of each of its `horizon` poses
     /// (the first step's first); `u32::MAX` off the grid.
     cells: Vec<u32>,
@@ -223,9 +246,25 @@ impl Shield {
         let candidate = |j: usize| levels[LEVELS_PER_CANDIDATE * j];
         let horizon = params.horizon;
         // Held throughout (each candidate), then held for a while and switched to a limit or
-        // straight ahead.
-        let mut rates: Vec<(usize, usize, f64)> =
-            (0..n).map(|j| (j, horizon, candidate(j))).collect();
+        // straight ahead (with `corners`, also to a limit for 45 or 90 degrees and then
+        // straight ahead).
+        let held = |j: usize, hold: usize, then: f64, turn: usize| Manoeuvre {
+            first: j,
+            hold,
+            then,
+            turn,
+        };
+        let mut rates: Vec<Manoeuvre> = (0..n)
+            .map(|j| held(j, horizon, candidate(j), usize::MAX))
+            .collect();
+        let corners: &[usize] = if params.corners {
+            &[
+                (PI / 4.0 / (w * robot.dt)).round() as usize,
+                (PI / 2.0 / (w * robot.dt)).round() as usize,
+            ]
+        } else {
+            &[]
+        };
         for hold in [5, 10, 20, 35, 50, 80] {
             if hold + 1 >= horizon {
                 continue;
@@ -233,7 +272,19 @@ impl Shield {
             for j in 0..n {
                 for then in [-w, 0.0, w] {
                     if then != candidate(j) {
-                        rates.push((j, hold, then));
+                        rates.push(held(j, hold, then, usize::MAX));
+                    }
+                }
+            }
+            for &turn in corners {
+                if turn == 0 || hold + 1 + turn >= horizon {
+                    continue;
+                }
+                for j in 0..n {
+                    for then in [-w, w] {
+                        if then != candidate(j) {
+                            rates.push(held(j, hold, then, turn));
+                        }
                     }
                 }
             }
@@ -302,12 +353,11 @@ impl Shield {
         let mut cells = Vec::with_capacity(nl * rates.len() * horizon);
         for &first in &levels {
             let start = robot.step(Pose::default(), first);
-            for &(j, hold, then) in &rates {
+            for m in &rates {
                 let mut p = start;
                 cells.push(cell_of(p.x, p.y));
                 for k in 1..horizon {
-                    let rate = if k <= hold { candidate(j) } else { then };
-                    p = robot.step(p, rate);
+                    p = robot.step(p, m.rate(k, candidate));
                     cells.push(cell_of(p.x, p.y));
                 }
             }
@@ -604,9 +654,9 @@ impl Shield {
     fn keep(&self, m: Option<usize>, plan: &mut VecDeque<f64>) {
         plan.clear();
         if let Some(m) = m {
-            let (j, hold, then) = self.rates[m];
-            let u = self.levels[LEVELS_PER_CANDIDATE * j];
-            plan.extend((1..self.params.horizon).map(|k| if k <= hold { u } else { then }));
+            let m = self.rates[m];
+            let candidate = |j: usize| self.levels[LEVELS_PER_CANDIDATE * j];
+            plan.extend((1..self.params.horizon).map(|k| m.rate(k, candidate)));
         }
     }
 
@@ -776,7 +826,7 @@ impl Shield {
             }
         }
         for m in n..m_count {
-            let (j, hold, _) = self.rates[m];
+            let Manoeuvre { first: j, hold, .. } = self.rates[m];
             if held[j] <= hold {
                 // Blocked before the switch: no better than holding on.
                 continue;

@@ -51,6 +51,12 @@ pub struct ShieldParams {
     /// as many commands, took twice the time and left straight ahead one pair fewer under
     /// noise).
     pub fine: bool,
+    /// `true`: the filter also tries manoeuvres that turn a corner (a candidate held for a
+    /// while, the turn limit through 45 or 90 degrees, then straight ahead), so that in a
+    /// corridor that bends within the look-ahead a command can pass and a replacement can be
+    /// found that follows the bend. `false` (the default): manoeuvres of one or two turn
+    /// rates only.
+    pub corners: bool,
 }
 
 impl Default for ShieldParams {
@@ -65,6 +71,7 @@ impl Default for ShieldParams {
             unseen_is_free: false,
             pass_fraction: 0.75,
             fine: false,
+            corners: false,
         }
     }
 }

@@ -312,3 +312,47 @@ fn every_cell_is_what_stamping_every_disc_gives() {
         }
     }
 }
+
+/// A corridor 1.2 m wide along +x (inner faces at y = +-0.6) that bends left into a leg
+/// 1.2 m wide going up (inner faces at x = 0.5 and 1.7): too narrow to turn round in
+/// anywhere. The robot at `(-0.4, -0.3)`, near the floor, faces the bend.
+fn bend() -> World {
+    let mut text = String::from("name = \"bend\"\nspawn = { x = -0.4, y = -0.3, yaw = 0.0 }\n");
+    for (cx, cy, length, thickness) in [
+        // The horizontal leg's floor, its ceiling up to the bend, its closed end.
+        (-0.6, -0.7, 4.8, 0.2),
+        (-1.25, 0.7, 3.5, 0.2),
+        (-3.1, 0.0, 0.2, 1.6),
+        // The vertical leg's outer and inner walls, and its closed top.
+        (1.8, 2.15, 0.2, 5.9),
+        (0.4, 2.65, 0.2, 4.1),
+        (1.1, 5.1, 1.6, 0.2),
+    ] {
+        text +=
+            &format!("[[box]]\ncx = {cx}\ncy = {cy}\nlength = {length}\nthickness = {thickness}\n");
+    }
+    World::from_toml_str(&text, "test").unwrap()
+}
+
+#[test]
+fn manoeuvres_round_a_corner_pass_what_follows_the_bend() {
+    let w = bend();
+    let at = |corners: bool| {
+        let p = ShieldParams {
+            pass_fraction: 1.0,
+            corners,
+            ..ShieldParams::default()
+        };
+        let s = Shield::new(&p, &RobotParams::default(), 0.2).unwrap();
+        let scan = s.lidar().scan(&w, w.spawn());
+        s.filter(&scan, 0.0, &mut s.state())
+    };
+    // Straight ahead leads to a pose from which no manoeuvre of one or two turn rates stays
+    // clear for 20 s (the best, 19 s); one that goes on, turns through 45 or 90 degrees and
+    // goes straight up the leg does.
+    let plain = at(false);
+    assert!(plain.overridden && plain.survival < 200, "without corners: {plain:?}");
+    let corners = at(true);
+    assert!(!corners.overridden && corners.action == 0.0, "{corners:?}");
+    assert_eq!(corners.survival, 200, "{corners:?}");
+}
