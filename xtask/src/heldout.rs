@@ -88,6 +88,8 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
             args.policies.len()
         );
     }
+    // The output directory is this run's from the start (a second heldout into it is refused).
+    let _lock = lab::RunLock::acquire(&lab::RunDir::new(&args.out))?;
     let (files, _) = lab::policies::load_all(&args.policies)?;
     let names: Vec<String> = if args.names.is_empty() {
         args.policies

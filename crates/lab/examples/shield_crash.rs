@@ -18,7 +18,9 @@ use sim2d::{Shield, ShieldParams, ShieldScan};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [policy, suite, world, start, settings @ ..] = args.as_slice() else {
-        return Err("usage: shield_crash POLICY.knaf SUITE/manifest.toml WORLD START [k=v ...]".into());
+        return Err(
+            "usage: shield_crash POLICY.knaf SUITE/manifest.toml WORLD START [k=v ...]".into(),
+        );
     };
     let policy = PolicyFile::load(Path::new(policy))?;
     let worlds = lab::suite::load(Path::new(suite), heldout::RANDOM_STARTS)?;
@@ -89,6 +91,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             obs = env.reset(None);
         }
     }
-    println!("{crashes} crashes, {replaced} of {} commands replaced", protocol.steps);
+    println!(
+        "{crashes} crashes, {replaced} of {} commands replaced",
+        protocol.steps
+    );
     Ok(())
 }

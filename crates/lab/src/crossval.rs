@@ -259,8 +259,12 @@ impl Table2 {
 /// (Markdown, CSV, and every set's cells when there are several); returns the Markdown table.
 ///
 /// # Errors
-/// A set's policy that does not load (named), or what [`crossval_set`] and writing return.
+/// [`Error::RunLocked`] when another process holds `layout`'s directory; a set's policy
+/// that does not load (named), or what [`crossval_set`] and writing return.
 pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Result<String> {
+    // The runs' directory is this call's while it reads and writes it (a train-all into it
+    // meanwhile would change the policies under it).
+    let _lock = crate::ownership::RunLock::acquire(&crate::layout::RunDir::new(layout.root()))?;
     let worlds: Vec<PathBuf> = paper::WORLDS
         .iter()
         .map(|w| paper::world_file(worlds_dir, w))

@@ -55,12 +55,20 @@ pub enum Error {
         message: String,
     },
     /// A training run failed.
-    #[error("training in {} failed: {source}{}", world.display(), checkpoint_note(good_checkpoint))]
+    #[error(
+        "training in {} failed: {source}{}{}",
+        world.display(),
+        checkpoint_note(good_checkpoint),
+        earlier_note(earlier)
+    )]
     Training {
         /// The world file.
         world: PathBuf,
         /// The run's last good checkpoint and its step, if this run has one.
         good_checkpoint: Option<(PathBuf, u64)>,
+        /// Where the files of the finished run this one was to replace are (the run
+        /// directory's `previous/`), if there was one.
+        earlier: Option<PathBuf>,
         /// The cause.
         source: Box<knaf::Error>,
     },
@@ -127,6 +135,7 @@ impl Error {
                 world,
                 good_checkpoint: Some((path, _)),
                 source,
+                ..
             } if matches!(**source, knaf::Error::Diverged { .. }) => {
                 let dir = path.parent().unwrap_or(std::path::Path::new("."));
                 Some(format!(
@@ -142,6 +151,13 @@ impl Error {
             }
             _ => None,
         }
+    }
+}
+
+fn earlier_note(earlier: &Option<PathBuf>) -> String {
+    match earlier {
+        Some(p) => format!("; the earlier run's files are kept in {}", p.display()),
+        None => String::new(),
     }
 }
 

@@ -269,9 +269,13 @@ const PAPER_NAMES: [&str; 4] = ["paper-1", "paper-2", "paper-3", "paper-4"];
 /// layout says; returns the Markdown. The results do not depend on the thread count.
 ///
 /// # Errors
-/// The first failure of any run or test; the baseline then stops.
+/// [`Error::RunLocked`] when another process holds the layout's directory; the first failure
+/// of any run or test, and the baseline then stops.
 pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
     let (plan, layout) = (&options.plan, &options.layout);
+    // The experiment's directory is this call's before any work: a second generalist into it
+    // is refused now, naming the holder (not after training, on a specialist's directory).
+    let _lock = RunLock::acquire(&crate::layout::RunDir::new(layout.root()))?;
     let mut jobs = specialist_jobs(plan, layout);
     let k = jobs.len();
     let mut selections = HashMap::new();

@@ -55,6 +55,11 @@ impl RunDir {
         /// The final test drive.
         trajectory: "trajectory.svg",
     }
+    /// Where a fresh run moves the files of the finished run it replaces until it has its own
+    /// policy (`previous/`, itself a run directory).
+    pub fn previous(&self) -> RunDir {
+        RunDir::new(self.dir.join("previous"))
+    }
     /// Every file a run writes, the lock aside: what a new run in the directory replaces.
     pub fn files(&self) -> [PathBuf; 9] {
         [

@@ -2,7 +2,7 @@
 //! and checkpoints into its [`RunDir`] and reporting to an observer.
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -219,6 +219,40 @@ pub struct Prepared {
     good: Option<(PathBuf, u64)>,
 }
 
+/// Moves the files of the finished run in `dir` (one with a policy) into `dir/previous/`,
+/// replacing what was there; removes an unfinished run's files (a killed run's), leaving
+/// `previous/` as it is. So the last finished run's files survive until a new run has its own
+/// policy ([`run`] removes `previous/` then).
+fn set_aside(dir: &RunDir) -> Result<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    let previous = dir.previous();
+    let finished = dir.policy().exists();
+    if finished {
+        match std::fs::remove_dir_all(previous.dir()) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(io(previous.dir())(e));
+            }
+            _ => {}
+        }
+        std::fs::create_dir_all(previous.dir()).map_err(io(previous.dir()))?;
+    }
+    for (f, to) in dir.files().into_iter().zip(previous.files()) {
+        let moved = if finished {
+            std::fs::rename(&f, &to)
+        } else {
+            std::fs::remove_file(&f)
+        };
+        match moved {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&f)(e)),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 impl Prepared {
     /// The job.
     pub fn job(&self) -> &TrainJob {
@@ -276,7 +310,8 @@ impl Observer for Checkpointing<'_> {
 }
 
 /// Locks the job's directory and builds its trainer. A fresh run (or one from `--init`)
-/// removes the files of any earlier run in the directory and writes its record; a resumed
+/// moves the files of the finished run in the directory, if any, to `previous/` (until it has
+/// its own policy, see [`run`]), removes an unfinished run's, and writes its record; a resumed
 /// run checks the record against the job (see [`Resume`]).
 pub fn prepare(job: TrainJob) -> Result<Prepared> {
     let lock = RunLock::acquire(&job.dir)?;
@@ -290,15 +325,8 @@ pub fn prepare(job: TrainJob) -> Result<Prepared> {
             let record = RunRecord::new(&job.world, &job.config, start)?;
             let env = paper::train_env(&job.world, &job.config)?;
             let t = Trainer::new(job.config.clone(), env, init)?;
-            // Only a run that can start replaces the earlier run's files.
-            for f in job.dir.files() {
-                match std::fs::remove_file(&f) {
-                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                        return Err(Error::Io { path: f, source: e });
-                    }
-                    _ => {}
-                }
-            }
+            // Only a run that can start sets the earlier run's files aside.
+            set_aside(&job.dir)?;
             record.save(&job.dir.record())?;
             (t, record, None)
         }
@@ -398,7 +426,9 @@ fn resume(
 }
 
 /// Runs a prepared run to its end, writing checkpoints and then the policy file into the
-/// job's directory, and runs the final deterministic test.
+/// job's directory, and runs the final deterministic test. Once the policy is written the
+/// earlier run's files set aside in `previous/` are removed; a run that fails leaves them
+/// there, and its error names them.
 pub fn run(prepared: Prepared, observer: &mut dyn Observer) -> Result<RunOutput> {
     let Prepared {
         job,
@@ -415,9 +445,14 @@ pub fn run(prepared: Prepared, observer: &mut dyn Observer) -> Result<RunOutput>
     let start = Instant::now();
     let finish = trainer.run(&mut obs);
     let good = obs.good.take().filter(|(p, _)| p.exists());
+    let previous = job.dir.previous();
     let finish = finish.map_err(|source| Error::Training {
         world: job.world.clone(),
         good_checkpoint: good,
+        earlier: previous
+            .policy()
+            .exists()
+            .then(|| previous.dir().to_path_buf()),
         source: Box::new(source),
     })?;
     let wall_s = start.elapsed().as_secs_f64();
@@ -447,6 +482,15 @@ pub fn run(prepared: Prepared, observer: &mut dyn Observer) -> Result<RunOutput>
         provenance,
     }
     .save(&job.dir.policy())?;
+    match std::fs::remove_dir_all(previous.dir()) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(Error::Io {
+                path: previous.dir().to_path_buf(),
+                source: e,
+            });
+        }
+        _ => {}
+    }
     Ok(RunOutput {
         summary,
         job,
@@ -602,13 +646,18 @@ pub fn paper_jobs(
 /// the Markdown.
 ///
 /// # Errors
-/// The first run that failed, or a file that could not be written.
+/// [`crate::Error::RunLocked`] when another process holds `layout`'s directory; the first run
+/// that failed, or a file that could not be written.
 pub fn train_all<R: Reporter>(
     layout: &RunLayout,
     worlds_dir: &std::path::Path,
     max_steps: Option<u64>,
     reporter: &R,
 ) -> Result<String> {
+    // The whole directory is this call's before any work: a second train-all (or a
+    // crossval or generalist) into it is refused now, naming the holder, not when it reaches
+    // a run directory this one holds.
+    let _lock = RunLock::acquire(&RunDir::new(layout.root()))?;
     let mut jobs = paper_jobs(worlds_dir, |_| Ok(TrainConfig::default()), layout)?;
     if let Some(m) = max_steps {
         for j in &mut jobs {

@@ -114,9 +114,10 @@ fn a_run_directory_records_what_it_is() {
 }
 
 #[test]
-fn a_fresh_run_replaces_every_file_of_an_earlier_run() {
+fn a_fresh_run_sets_the_earlier_runs_files_aside_until_it_has_its_own() {
     let d = scratch("fresh");
     let dir = RunDir::new(&d);
+    let previous = dir.previous();
     lab::train(
         job(&round(), &d, config(2_000), Start::Fresh),
         &mut knaf::Silent,
@@ -124,15 +125,26 @@ fn a_fresh_run_replaces_every_file_of_an_earlier_run() {
     .unwrap();
     assert!(dir.checkpoint().exists() && dir.good_checkpoint().exists());
     std::fs::write(dir.metrics(), b"old").unwrap();
-    // A run that fails at once (before any checkpoint) leaves none of the old run's files.
+    let policy = std::fs::read(dir.policy()).unwrap();
+    // A run that fails at once (before any checkpoint) mixes none of the old run's files with
+    // its own: they are in previous/, as they were, and the error says so.
     let bad = TrainConfig {
         beta: 1e9.into(),
         ..config(2_000)
     };
-    let e = lab::train(job(&round(), &d, bad, Start::Fresh), &mut knaf::Silent).unwrap_err();
+    let e = lab::train(
+        job(&round(), &d, bad.clone(), Start::Fresh),
+        &mut knaf::Silent,
+    )
+    .unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("the run has no good checkpoint"), "{msg}");
     assert!(
-        e.to_string().contains("the run has no good checkpoint"),
-        "{e}"
+        msg.contains(&format!(
+            "earlier run's files are kept in {}",
+            previous.dir().display()
+        )),
+        "{msg}"
     );
     for f in [
         dir.checkpoint(),
@@ -143,12 +155,24 @@ fn a_fresh_run_replaces_every_file_of_an_earlier_run() {
         assert!(!f.exists(), "{} survived", f.display());
     }
     assert!(dir.record().exists());
-    // A run that cannot start (no such world) leaves the earlier run's files alone.
+    assert_eq!(std::fs::read(previous.policy()).unwrap(), policy);
+    assert_eq!(std::fs::read(previous.metrics()).unwrap(), b"old");
+    assert!(previous.good_checkpoint().exists() && previous.record().exists());
+    // As after a killed run: an unfinished run's files in the directory. The next fresh run
+    // removes them and keeps the finished run in previous/ (it does not set the unfinished
+    // one aside in its place), even when it fails too.
+    std::fs::copy(previous.checkpoint(), dir.checkpoint()).unwrap();
+    lab::train(job(&round(), &d, bad, Start::Fresh), &mut knaf::Silent).unwrap_err();
+    assert!(!dir.checkpoint().exists());
+    assert_eq!(std::fs::read(previous.policy()).unwrap(), policy);
+    // A run that finishes replaces them: previous/ is gone.
     lab::train(
         job(&round(), &d, config(1_000), Start::Fresh),
         &mut knaf::Silent,
     )
     .unwrap();
+    assert!(dir.policy().exists() && !previous.dir().exists());
+    // A run that cannot start (no such world) leaves the earlier run's files alone.
     let missing = d.join("no-such-world.toml");
     assert!(
         lab::train(
@@ -157,7 +181,7 @@ fn a_fresh_run_replaces_every_file_of_an_earlier_run() {
         )
         .is_err()
     );
-    assert!(dir.policy().exists() && dir.checkpoint().exists());
+    assert!(dir.policy().exists() && dir.checkpoint().exists() && !previous.dir().exists());
 }
 
 #[test]

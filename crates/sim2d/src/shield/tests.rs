@@ -351,7 +351,10 @@ fn manoeuvres_round_a_corner_pass_what_follows_the_bend() {
     // clear for 20 s (the best, 19 s); one that goes on, turns through 45 or 90 degrees and
     // goes straight up the leg does.
     let plain = at(false);
-    assert!(plain.overridden && plain.survival < 200, "without corners: {plain:?}");
+    assert!(
+        plain.overridden && plain.survival < 200,
+        "without corners: {plain:?}"
+    );
     let corners = at(true);
     assert!(!corners.overridden && corners.action == 0.0, "{corners:?}");
     assert_eq!(corners.survival, 200, "{corners:?}");
