@@ -7,23 +7,9 @@ mod common;
 use std::collections::HashMap;
 use std::path::Path;
 
-use knaf::{PolicyFile, Silent, TrainConfig};
-use lab::select::Selected;
-use lab::{CombineSpec, MethodName, Reporter, RunLayout, RunOutput, paper};
-
-/// Writes each finished run's files, as the CLI does, without progress bars.
-struct Files;
-
-impl Reporter for Files {
-    type Run = Silent;
-    fn start(&self, _label: &str, _step: u64, _total: u64) -> Silent {
-        Silent
-    }
-    fn finish(&self, out: &RunOutput, _run: Silent, _s: Option<&Selected>) -> lab::Result<()> {
-        out.write_files(&HashMap::new())
-    }
-    fn note(&self, _line: &str) {}
-}
+use common::Files;
+use knaf::{PolicyFile, TrainConfig};
+use lab::{CombineSpec, MethodName, RunLayout, paper};
 
 #[test]
 fn crossval_writes_its_tables_composites_and_pictures() {

@@ -2,27 +2,13 @@
 //! their output directory before any work, so that a second run at once is refused at the
 //! start, naming the holder, and leaves nothing of its own behind.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use knaf::{Silent, TrainConfig};
-use lab::select::Selected;
-use lab::{CombineSpec, Reporter, RunDir, RunLayout, RunLock, RunOutput};
+use knaf::TrainConfig;
+use lab::{CombineSpec, RunDir, RunLayout, RunLock};
 
 mod common;
-
-struct Quiet;
-
-impl Reporter for Quiet {
-    type Run = Silent;
-    fn start(&self, _label: &str, _step: u64, _total: u64) -> Silent {
-        Silent
-    }
-    fn finish(&self, out: &RunOutput, _run: Silent, _s: Option<&Selected>) -> lab::Result<()> {
-        out.write_files(&HashMap::new())
-    }
-    fn note(&self, _line: &str) {}
-}
+use common::Files;
 
 fn worlds() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../worlds")
@@ -53,7 +39,7 @@ fn a_second_train_all_or_crossval_into_a_held_directory_is_refused_before_any_wo
     let dir = common::scratch("experiment-lock", "train-all");
     let layout = RunLayout::new(&dir, 1);
     let held = RunLock::acquire(&RunDir::new(&dir)).unwrap();
-    refused(lab::train::train_all(&layout, &worlds(), Some(50), &Quiet).unwrap_err());
+    refused(lab::train::train_all(&layout, &worlds(), Some(50), &Files).unwrap_err());
     // Not the "needs trained policies" error: the lock is taken first.
     refused(
         lab::crossval::run_seeds(&layout, &worlds(), &CombineSpec::default().combine())
@@ -62,7 +48,7 @@ fn a_second_train_all_or_crossval_into_a_held_directory_is_refused_before_any_wo
     assert!(written(&dir).is_empty(), "{:?}", written(&dir));
     drop(held);
     // Released, it runs (and holds the directory only while it does).
-    lab::train::train_all(&layout, &worlds(), Some(50), &Quiet).unwrap();
+    lab::train::train_all(&layout, &worlds(), Some(50), &Files).unwrap();
     assert!(!written(&dir).is_empty());
     assert!(RunLock::acquire(&RunDir::new(&dir)).is_ok());
 }
@@ -88,7 +74,7 @@ fn a_second_generalist_into_a_held_directory_is_refused_before_any_training() {
         baseline: true,
     };
     let _held = RunLock::acquire(&RunDir::new(&dir)).unwrap();
-    refused(lab::generalist::run(&options, &Quiet).unwrap_err());
+    refused(lab::generalist::run(&options, &Files).unwrap_err());
     // Nothing trained: no specialist's or baseline's directory.
     assert!(written(&dir).is_empty(), "{:?}", written(&dir));
 }

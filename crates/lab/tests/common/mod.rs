@@ -4,8 +4,25 @@
 
 use std::path::{Path, PathBuf};
 
-use knaf::TrainConfig;
-use lab::{RunDir, Start, TrainJob};
+use std::collections::HashMap;
+
+use knaf::{Silent, TrainConfig};
+use lab::select::Selected;
+use lab::{Reporter, RunDir, RunOutput, Start, TrainJob};
+
+/// Writes each finished run's files, as the CLI does, without progress bars.
+pub struct Files;
+
+impl Reporter for Files {
+    type Run = Silent;
+    fn start(&self, _label: &str, _step: u64, _total: u64) -> Silent {
+        Silent
+    }
+    fn finish(&self, out: &RunOutput, _run: Silent, _s: Option<&Selected>) -> lab::Result<()> {
+        out.write_files(&HashMap::new())
+    }
+    fn note(&self, _line: &str) {}
+}
 
 /// The paper's Round world.
 pub fn round() -> PathBuf {
