@@ -55,6 +55,14 @@ impl GeneralistLayout {
     pub fn randomized(&self) -> PathBuf {
         self.root.join("domain-randomized.knaf")
     }
+    /// The run of [`finetune`] (a policy fine-tuned on all the training worlds).
+    pub fn finetune_run(&self) -> RunDir {
+        RunDir::new(self.root.join("runs").join("finetuned"))
+    }
+    /// The policy file [`finetune`] writes.
+    pub fn finetuned(&self) -> PathBuf {
+        self.root.join("finetuned.knaf")
+    }
     /// The paper's four policies, trained as `train-all` does.
     pub fn paper(&self) -> RunLayout {
         RunLayout::new(self.root.join("paper"), 1)
@@ -160,6 +168,118 @@ pub fn train_randomized(
     layout: &GeneralistLayout,
     observer: &mut dyn Observer,
 ) -> Result<(RunSummary, Option<Selected>)> {
+    let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
+    let source = format!("domain randomisation over {}", names.join(" + "));
+    let out = AllWorlds {
+        run: layout.randomized_run(),
+        policy: layout.randomized(),
+        name: "domain-randomized",
+        source,
+    };
+    train_on_all_worlds(plan, steps, None, &out, observer)
+}
+
+/// Fine-tunes `init` (a composite of the specialists, say) on all the plan's worlds for
+/// `steps` steps: [`train_randomized`] with the trainer starting from `init`'s model instead of
+/// zero, as `cargo xtask train --init` starts a run in one world. Everything else is the
+/// baseline's: the plan's config (so shielded training when it has `[shielded_training]`), a
+/// world drawn per episode from the config's seed, no early stop, and checkpoint selection by
+/// the plan's tests in every training world every `checkpoint_interval` x (number of worlds)
+/// steps. `init` itself is not a candidate of the selection (the baseline has no step-0
+/// model either): with a selection, the file is the best checkpoint's, else the last model's.
+///
+/// Writes the run into [`GeneralistLayout::finetune_run`] and the policy to
+/// [`GeneralistLayout::finetuned`]; its provenance's source names the fine-tuning, `init_label`
+/// (the init's file, say) and the init's own provenance source, and its steps are the
+/// fine-tuning's (the selected checkpoint's step). The result is a pure function of the plan,
+/// `init` and `steps`.
+///
+/// # Errors
+/// [`Error::Invalid`] if `init` runs with simulator settings (sensor profile, say) other than
+/// the plan config's, or has a pi weight beyond the trainer's divergence bound
+/// ([`knaf::PI_WEIGHT_BOUND`] action ranges: the default composite of specialists, an exact
+/// interpolant, can; one composed with a ridge of 1e-4 has weights a hundred times smaller);
+/// [`Error::Knaf`] if it does not fit the worlds' observation and action
+/// dimensions; the run's training, selection or file errors.
+pub fn finetune(
+    plan: &Plan,
+    init: &PolicyFile,
+    init_label: &str,
+    steps: u64,
+    layout: &GeneralistLayout,
+    observer: &mut dyn Observer,
+) -> Result<(RunSummary, Option<Selected>)> {
+    if init.sim_settings() != &plan.config.sim {
+        return Err(Error::Invalid {
+            what: "init",
+            message: format!(
+                "{init_label} runs with simulator settings {:?}, the plan's config trains with {:?}",
+                init.sim_settings(),
+                plan.config.sim
+            ),
+        });
+    }
+    if let Some((action, value, bound)) = pi_weight_beyond_bound(&init.model) {
+        return Err(Error::Invalid {
+            what: "init",
+            message: format!(
+                "{init_label}: a weight of pi (action {action}) is {value:.3e}, beyond the \
+                 trainer's divergence bound {bound:.3e} (knaf::PI_WEIGHT_BOUND times the action \
+                 range), so training would stop at its first step; a composite interpolating \
+                 near atoms of different specialists exactly has such weights: compose with a \
+                 larger ridge (ComposeOptions::ridge, `--ridge 1e-4`)"
+            ),
+        });
+    }
+    let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
+    let source = format!(
+        "fine-tuning of {init_label} ({}) by domain randomisation over {}",
+        init.provenance.source,
+        names.join(" + ")
+    );
+    let out = AllWorlds {
+        run: layout.finetune_run(),
+        policy: layout.finetuned(),
+        name: "finetuned",
+        source,
+    };
+    train_on_all_worlds(plan, steps, Some(init.model.clone()), &out, observer)
+}
+
+/// The first weight of `model`'s pi beyond the trainer's divergence bound
+/// ([`knaf::PI_WEIGHT_BOUND`] widths of its action range), as (action, weight, bound).
+fn pi_weight_beyond_bound(model: &Knaf) -> Option<(usize, f64, f64)> {
+    let f = model.expansion().expansion();
+    let (low, high) = model.action_bounds();
+    f.weights().chunks_exact(f.outputs()).find_map(|w| {
+        low.iter().zip(high).enumerate().find_map(|(i, (l, h))| {
+            let bound = knaf::PI_WEIGHT_BOUND * (h - l);
+            (w[1 + i].abs() > bound).then_some((i, w[1 + i], bound))
+        })
+    })
+}
+
+/// Where a run on all of a plan's worlds goes, and how it is named.
+struct AllWorlds {
+    /// The run's directory (its lock and best checkpoint).
+    run: RunDir,
+    /// The policy file written at the end.
+    policy: PathBuf,
+    /// The run's name in its summary.
+    name: &'static str,
+    /// The policy's provenance source.
+    source: String,
+}
+
+/// One policy trained on all the plan's worlds from `init` (or zero): what
+/// [`train_randomized`] and [`finetune`] share.
+fn train_on_all_worlds(
+    plan: &Plan,
+    steps: u64,
+    init: Option<Knaf>,
+    out: &AllWorlds,
+    observer: &mut dyn Observer,
+) -> Result<(RunSummary, Option<Selected>)> {
     let worlds = plan.worlds.len().max(1) as u64;
     let config = TrainConfig {
         max_steps: steps,
@@ -173,21 +293,19 @@ pub fn train_randomized(
         .map(|(_, w)| paper::train_env(w, &config))
         .collect::<Result<Vec<_>>>()?;
     let env = MultiWorld::new(envs, config.seed)?;
-    let run = layout.randomized_run();
+    let run = &out.run;
     // The run's directory is this process's for the run's life.
-    let _lock = RunLock::acquire(&run)?;
+    let _lock = RunLock::acquire(run)?;
     let selection = plan.randomized_selection()?;
     let _ = std::fs::remove_file(run.best());
-    let names: Vec<&str> = plan.worlds.iter().map(|(n, _)| n.as_str()).collect();
-    let source = format!("domain randomisation over {}", names.join(" + "));
-    let mut selecting = Selecting::new(observer, selection.as_ref(), &run.best(), &source);
-    let mut t = Trainer::new(config.clone(), env, None)?;
+    let mut selecting = Selecting::new(observer, selection.as_ref(), &run.best(), &out.source);
+    let mut t = Trainer::new(config.clone(), env, init)?;
     let start = Instant::now();
     let finish = t.run(&mut selecting)?;
     let wall_s = start.elapsed().as_secs_f64();
     let test = t.test_now()?;
     let summary = RunSummary {
-        world: "domain-randomized".into(),
+        world: out.name.into(),
         seed: config.seed,
         steps: t.step(),
         model_order: t.model().model_order(),
@@ -199,17 +317,17 @@ pub fn train_randomized(
     };
     let (_, selected) = selecting.into_parts();
     match &selected {
-        Some(_) => std::fs::copy(run.best(), layout.randomized())
+        Some(_) => std::fs::copy(run.best(), &out.policy)
             .map(|_| ())
             .map_err(|e| crate::Error::Io {
-                path: layout.randomized(),
+                path: out.policy.clone(),
                 source: e,
             })?,
         None => PolicyFile {
             model: t.into_model(),
-            provenance: Provenance::trained(source, summary.steps, config),
+            provenance: Provenance::trained(out.source.clone(), summary.steps, config),
         }
-        .save(&layout.randomized())?,
+        .save(&out.policy)?,
     }
     Ok((summary, selected))
 }
