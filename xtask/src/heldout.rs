@@ -78,6 +78,9 @@ pub struct GeneralistArgs {
     /// specialist's best checkpoint, and the baseline's; 0 keeps what each run learned last.
     #[arg(long, default_value_t = 9)]
     pub select_starts: usize,
+    /// Steps of fine-tuning the composite on the training worlds (0: none).
+    #[arg(long, default_value_t = 200_000)]
+    pub finetune_steps: u64,
 }
 
 pub fn heldout(args: HeldoutArgs) -> Result<()> {
@@ -88,7 +91,6 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
             args.policies.len()
         );
     }
-    // The output directory is this run's from the start (a second heldout into it is refused).
     let _lock = lab::RunLock::acquire(&lab::RunDir::new(&args.out))?;
     let (files, _) = lab::policies::load_all(&args.policies)?;
     let names: Vec<String> = if args.names.is_empty() {
@@ -130,6 +132,7 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
         paper_worlds: worlds_dir(),
         layout: GeneralistLayout::new(&args.out),
         baseline: !args.no_baseline,
+        finetune_steps: args.finetune_steps,
     };
     let md = lab::generalist::run(&options, &Bars::default()).map_err(crate::train::with_hint)?;
     println!("{md}");

@@ -346,7 +346,17 @@ pub struct Options {
     pub layout: GeneralistLayout,
     /// Also train and test the domain-randomised baseline (most of the experiment's time).
     pub baseline: bool,
+    /// Steps of fine-tuning the composite on all the training worlds ([`finetune`], from the
+    /// specialists composed with the ridge [`FINETUNE_RIDGE`]); tested as `finetuned` (alone
+    /// and behind the shield). 0: none. The baseline's budget grows by as many steps, so that
+    /// it trains as long as the specialists and the fine-tuning together.
+    pub finetune_steps: u64,
 }
+
+/// The ridge of the composite [`run`] fine-tunes: the default composite (ridge 1e-9, an exact
+/// interpolant) has pi weights beyond the trainer's divergence bound, one with 1e-4 a
+/// hundredth of them ([`finetune`]).
+pub const FINETUNE_RIDGE: f64 = 1e-4;
 
 impl Plan {
     /// The plan of the training worlds of the manifest at `manifest` (files beside it) with
@@ -407,7 +417,11 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
         |_| Ok(TrainConfig::default()),
         &layout.paper(),
     )?);
-    let budget = plan.config.max_steps.saturating_mul(k as u64);
+    let budget = plan
+        .config
+        .max_steps
+        .saturating_mul(k as u64)
+        .saturating_add(options.finetune_steps);
     // Set when the rest fails, so that the baseline stops instead of training on.
     let cancel = AtomicBool::new(false);
     std::thread::scope(|scope| -> Result<String> {
@@ -458,6 +472,32 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                     .sum::<usize>(),
                 composite.model_order()
             ));
+            let finetuned = if options.finetune_steps > 0 {
+                let smooth = ComposeOptions {
+                    ridge: FINETUNE_RIDGE,
+                    ..plan.compose.clone()
+                };
+                let models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
+                let label = "the composite of the specialists (ridge 1e-4)";
+                let init = PolicyFile {
+                    model: compose::compose(&models, &smooth)?,
+                    provenance: crate::policies::composite_provenance(
+                        label,
+                        &specialists,
+                        &smooth,
+                    )?,
+                };
+                let mut obs = reporter.start("finetuned", 0, options.finetune_steps);
+                let (summary, selected) =
+                    finetune(plan, &init, label, options.finetune_steps, layout, &mut obs)?;
+                reporter.note(&format!(
+                    "fine-tuned the composite: {}",
+                    summary.line(selected.as_ref())
+                ));
+                Some(PolicyFile::load(&layout.finetuned())?.model)
+            } else {
+                None
+            };
             let paper_models: Vec<&Knaf> = paper_files.iter().map(|p| &p.model).collect();
             let paper_composite = compose::compose(&paper_models, &ComposeOptions::default())?;
             let spec_models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
@@ -496,6 +536,19 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                     shield: None,
                 },
             ];
+            if let Some(f) = &finetuned {
+                for (name, shield) in [("finetuned", None), ("finetuned+shield", Some(&shield))] {
+                    entries.insert(
+                        entries.len() - 1,
+                        Entry {
+                            name,
+                            controller: f,
+                            sim: spec_sim,
+                            shield,
+                        },
+                    );
+                }
+            }
             let singles = [
                 (&paper_labels[..], &paper_models, paper_sim),
                 (&spec_names[..], &spec_models, spec_sim),

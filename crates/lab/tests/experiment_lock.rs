@@ -72,6 +72,7 @@ fn a_second_generalist_into_a_held_directory_is_refused_before_any_training() {
         paper_worlds: worlds(),
         layout: lab::generalist::GeneralistLayout::new(&dir),
         baseline: true,
+        finetune_steps: 0,
     };
     let _held = RunLock::acquire(&RunDir::new(&dir)).unwrap();
     refused(lab::generalist::run(&options, &Files).unwrap_err());

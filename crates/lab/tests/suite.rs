@@ -79,7 +79,9 @@ fn manifest_parameters_are_checked() {
 
 /// The generalist's training path (its default config, shielded training included) trains and
 /// selects checkpoints in worlds none of which is a held-out world, file for file, and draws its
-/// selection starts with a seed apart from the held-out suite's.
+/// selection starts with a seed apart from the held-out suite's. (The specialists train on
+/// `plan.worlds`; the baseline and the composite's fine-tuning on all of them, selecting with
+/// `plan.randomized_selection()`.)
 #[test]
 fn the_generalist_trains_and_selects_on_no_held_out_world() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
