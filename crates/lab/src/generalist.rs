@@ -475,7 +475,7 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
             let finetuned = if options.finetune_steps > 0 {
                 let smooth = ComposeOptions {
                     ridge: FINETUNE_RIDGE,
-                    ..plan.compose.clone()
+                    ..plan.compose
                 };
                 let models: Vec<&Knaf> = specialists.iter().map(|p| &p.model).collect();
                 let label = "the composite of the specialists (ridge 1e-4)";
