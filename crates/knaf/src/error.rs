@@ -96,6 +96,29 @@ pub enum Error {
     },
 }
 
+/// A step size at a training step, beside the default config's at the same step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepSize {
+    /// `alpha` (V's), `beta` (pi's) or `zeta` (L's).
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// The default config's.
+    pub default: f64,
+}
+
+fn suspect_note(s: &Option<StepSize>) -> String {
+    match s {
+        Some(s) => format!(
+            "the step size furthest above its default is {} = {} (default {}): lower it",
+            s.name, s.value, s.default
+        ),
+        None => "a step size is too large: pi's (beta), or V's (alpha) or L's (zeta), whose \
+                 updates move pi"
+            .into(),
+    }
+}
+
 /// Why a training run was stopped as diverged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -109,11 +132,13 @@ pub enum Divergence {
         value: f64,
     },
     /// A weight of the policy pi grew beyond [`crate::PI_WEIGHT_BOUND`] widths of its action
-    /// bound: pi's step size is far too large for the task.
+    /// bound: a step size is far too large for the task (pi's, beta, directly; V's, alpha,
+    /// and L's, zeta, through the advantage that moves pi).
     #[error(
         "a weight of pi (action {action}) is {value:.3e}, beyond {bound:.3e} \
-         ({} times the action range); the pi step size beta is too large",
-        crate::PI_WEIGHT_BOUND
+         ({} times the action range); {}",
+        crate::PI_WEIGHT_BOUND,
+        suspect_note(suspect)
     )]
     PiWeight {
         /// The action dimension.
@@ -122,6 +147,10 @@ pub enum Divergence {
         value: f64,
         /// The bound it crossed.
         bound: f64,
+        /// Of the step sizes alpha, beta and zeta at the diverged step, the one furthest above
+        /// its default (by ratio), if any is above it (`None` from [`crate::Checkpoint::health`],
+        /// which knows no step).
+        suspect: Option<StepSize>,
     },
     /// The model order grew beyond [`crate::ORDER_BOUND`] atoms more than the run started with
     /// and beyond half the steps run: KOMP keeps almost every sample (the budget eps is too

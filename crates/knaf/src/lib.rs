@@ -47,7 +47,7 @@ pub use config::{
 };
 pub use density::Density;
 pub use env::{Environment, Transition};
-pub use error::{Divergence, Error, Result};
+pub use error::{Divergence, Error, Result, StepSize};
 pub use model::{Knaf, KnafBuilder, PiUpdate, Rates, UpdateInfo, outputs_for};
 pub use policy::{
     CHECKPOINT_KIND, CHECKPOINT_VERSION, POLICY_KIND, POLICY_VERSION, PolicyFile, Provenance,

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::env::Environment;
-use crate::error::{Divergence, Error, Result};
+use crate::error::{Divergence, Error, Result, StepSize};
 use crate::guard::Guard;
 use crate::model::Knaf;
 use crate::trajectory::Recorder;
@@ -44,11 +44,47 @@ fn weight_runaway(model: &Knaf) -> Option<Divergence> {
                     action: i,
                     value: w[1 + i],
                     bound,
+                    suspect: None,
                 });
             }
         }
     }
     None
+}
+
+/// `d` with the step size furthest above the default config's at step `t` as its suspect, when
+/// it is a runaway pi weight and one is above.
+fn suspect(d: Divergence, rates: &crate::model::Rates, t: u64) -> Divergence {
+    match d {
+        Divergence::PiWeight {
+            action,
+            value,
+            bound,
+            ..
+        } => {
+            let defaults = TrainConfig::default().rates(t);
+            let suspect = [
+                ("alpha", rates.alpha, defaults.alpha),
+                ("beta", rates.beta, defaults.beta),
+                ("zeta", rates.zeta, defaults.zeta),
+            ]
+            .into_iter()
+            .filter(|&(_, v, d)| d > 0.0 && v > d)
+            .max_by(|a, b| (a.1 / a.2).total_cmp(&(b.1 / b.2)))
+            .map(|(name, value, default)| StepSize {
+                name,
+                value,
+                default,
+            });
+            Divergence::PiWeight {
+                action,
+                value,
+                bound,
+                suspect,
+            }
+        }
+        d => d,
+    }
 }
 
 /// One finished training episode.
@@ -740,15 +776,17 @@ impl<E: Resumable + Clone> Trainer<E> {
                 .map_err(diverged)?
                 .loss;
             let order = st.model.model_order();
-            let runaway = weight_runaway(&st.model).or_else(|| {
-                (order > self.order_bound && 2 * order as u64 > t + 1).then_some(
-                    Divergence::ModelOrder {
-                        order,
-                        steps: t + 1,
-                        bound: self.order_bound,
-                    },
-                )
-            });
+            let runaway = weight_runaway(&st.model)
+                .map(|d| suspect(d, &rates, t))
+                .or_else(|| {
+                    (order > self.order_bound && 2 * order as u64 > t + 1).then_some(
+                        Divergence::ModelOrder {
+                            order,
+                            steps: t + 1,
+                            bound: self.order_bound,
+                        },
+                    )
+                });
             if let Some(reason) = runaway {
                 return Err(Error::Diverged { step: t, reason });
             }

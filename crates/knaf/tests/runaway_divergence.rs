@@ -47,6 +47,44 @@ fn a_huge_pi_step_size_is_divergence_not_a_crawl() {
     );
 }
 
+/// With beta unchanged, a runaway pi weight names the step size that is too large (before it
+/// always blamed beta).
+#[test]
+fn a_runaway_pi_weight_names_the_step_size_furthest_above_its_default() {
+    for (name, cfg) in [
+        (
+            "alpha",
+            TrainConfig {
+                alpha: 1e6.into(),
+                ..config(5_000)
+            },
+        ),
+        (
+            "zeta",
+            TrainConfig {
+                zeta: 1e6.into(),
+                ..config(5_000)
+            },
+        ),
+    ] {
+        let mut t = Trainer::new(cfg, round_env(), None).unwrap();
+        let e = t.run(&mut knaf::Silent).unwrap_err();
+        let msg = e.to_string();
+        match &e {
+            Error::Diverged {
+                reason:
+                    Divergence::PiWeight {
+                        suspect: Some(s), ..
+                    },
+                ..
+            } => assert_eq!(s.name, name, "{msg}"),
+            other => panic!("{name}: expected a runaway pi weight, got {other:?}"),
+        }
+        assert!(msg.contains(&format!("{name} = 1000000")), "{msg}");
+        assert!(!msg.contains("beta ="), "{msg}");
+    }
+}
+
 #[test]
 fn a_model_order_that_keeps_every_sample_is_divergence() {
     let cfg = TrainConfig {
