@@ -38,7 +38,7 @@ pub struct CrossvalArgs {
 
 pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
     let opts = args.combine.merge()?;
-    let (files, labels) = lab::policies::load_all(&args.policies)?;
+    let (files, labels) = lab::policies::load_inputs(&args.policies, &args.out)?;
     let start = Instant::now();
     let composite = lab::compose_policies(&files, &labels, &opts)
         .with_context(|| format!("composing {:?}", args.policies))?;

@@ -82,3 +82,34 @@ fn method_names_parse_as_the_cli_and_python_spell_them() {
     .to_string();
     assert!(e.contains("switching does not merge"), "{e}");
 }
+
+/// A composite written over one of its inputs would destroy it: refused, naming both, however
+/// the path is spelled; another output loads the inputs.
+#[test]
+fn an_output_that_would_replace_an_input_policy_is_refused() {
+    let dir = scratch("policies", "overwrite");
+    let out = lab::train(
+        job(&round(), &dir, config(1_000), Start::Fresh),
+        &mut knaf::Silent,
+    )
+    .unwrap();
+    let input = out.job.dir.policy();
+    let other = dir.join("other.knaf");
+    std::fs::copy(&input, &other).unwrap();
+    let inputs = vec![other.clone(), input.clone()];
+    let before = std::fs::read(&input).unwrap();
+    let spelled = dir.join(".").join("policy.knaf");
+    for target in [input.clone(), spelled] {
+        let e = lab::policies::load_inputs(&inputs, &target)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("would replace the input policy")
+                && e.contains(&input.display().to_string()),
+            "{e}"
+        );
+    }
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    let (files, _) = lab::policies::load_inputs(&inputs, &dir.join("composite.knaf")).unwrap();
+    assert_eq!(files.len(), 2);
+}
