@@ -39,9 +39,18 @@ pub struct CrossvalArgs {
 pub fn compose_cmd(args: ComposeArgs) -> Result<()> {
     let opts = args.combine.merge()?;
     let (files, labels) = lab::policies::load_inputs(&args.policies, &args.out)?;
-    let start = Instant::now();
-    let composite = lab::compose_policies(&files, &labels, &opts)
-        .with_context(|| format!("composing {:?}", args.policies))?;
+    let (start, bar) = (Instant::now(), indicatif::ProgressBar::new(0));
+    bar.set_style(indicatif::ProgressStyle::with_template(
+        "{msg} [{bar:30}] {pos}/{len}",
+    )?);
+    let composite = lab::policies::compose_policies_observed(&files, &labels, &opts, &mut |p| {
+        bar.set_message(format!("{:?} of {} pooled atoms", p.stage, p.atoms));
+        bar.set_length(p.total as u64);
+        bar.set_position(p.done as u64);
+        true
+    });
+    bar.finish_and_clear();
+    let composite = composite.with_context(|| format!("composing {:?}", args.policies))?;
     let ms = start.elapsed().as_secs_f64() * 1e3;
     composite.save(&args.out)?;
     println!(

@@ -79,28 +79,10 @@ fn main() -> std::process::ExitCode {
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", report(&e));
+            eprintln!("error: {}", lab::report::error_chain(e.as_ref()));
             std::process::ExitCode::FAILURE
         }
     }
-}
-
-/// The error and its causes, one per line, leaving out a cause whose text an earlier line
-/// already holds: the library errors put their cause in their own message ("FILE: No such file
-/// or directory") and also expose it as their source, which `anyhow`'s report would print a
-/// second time.
-fn report(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let msg = cause.to_string();
-        if out.is_empty() {
-            out = msg;
-        } else if !out.contains(&msg) {
-            out.push_str("\n  caused by: ");
-            out.push_str(&msg);
-        }
-    }
-    out
 }
 
 fn run(cli: Cli) -> Result<()> {

@@ -170,6 +170,86 @@ pub struct ComposeOptions {
     /// together with different targets, and the exact interpolant then swings between them;
     /// a larger ridge smooths it at the price of shrinking every value a little.
     pub ridge: f64,
+    /// Pooled atoms this close are merged into one before the solve: those whose kernel
+    /// similarity is at least 1 - `merge` (0 merges only identical atoms). Must be in
+    /// [0, 1). Default 1e-9: closer than the default ridge can tell apart, so a composite of
+    /// copies of one policy is that policy, at the cost of one copy. A merged atom's target
+    /// is the blend at it (every method's own: the mean of its atoms' own targets for
+    /// [`Method::LeastSquares`] and [`Method::Sequential`]); the densities' coinciding atoms
+    /// are merged too, their weights added.
+    pub merge: f64,
+    /// How the blend's weights are solved for. Default [`Solve::Auto`].
+    pub solve: Solve,
+    /// The most memory, in bytes, a solve may take: checked before allocating, so that a
+    /// composition too large for it is an error ([`Error::TooLarge`]) instead of an
+    /// allocation failure. Default 1 GiB.
+    pub memory_limit: u64,
+}
+
+/// How [`compose`] finds the composite's weights from the targets at the N pooled atoms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Solve {
+    /// One ridged solve over every pooled atom, then KOMP: the exact interpolant, O(N^3)
+    /// time and up to [`exact_memory`] bytes. Every method can use it.
+    Exact,
+    /// [`Method::Blend`] only: the pooled atoms in blocks of whole policies (packed in order
+    /// up to `atoms` atoms; a larger policy is a block of its own), (K + ridge I) W = Y solved
+    /// by block Gauss-Seidel (each block's own system factorised once; per sweep, block by
+    /// block, W_b += (K_bb + ridge I)^{-1} R_b with the residual R_b at the block's atoms
+    /// evaluated from every block's weights; at most [`MAX_SWEEPS`] sweeps), then each block
+    /// compressed by KOMP with budget eps / B (B blocks: the blocks' squared distances sum to
+    /// at most eps). Each step minimises the solve's energy over one block, so it converges
+    /// for any blocks, but slowly along the Gram matrix's smallest eigenvalues: the result is
+    /// a smoother fit than the exact interpolant, not the same one (on the generalist's ten
+    /// specialists its actions are on average 0.030 from the run-time blend at the pooled
+    /// atoms, where the exact interpolant's are 2e-4 from it, and 0.056 at states 0.2 m from
+    /// every atom along each beam, where the exact one's are 0.068: `cargo run --release -p
+    /// benches --example compose_blocked -- POLICY...`). O(N^2) kernel evaluations per sweep and O(sum_b n_b^3) for the factors,
+    /// no N x N matrix: about linear in the number of policies of a given size. One block is
+    /// the exact solve. Other methods reject it ([`Error::BlockedNeedsBlend`]).
+    Blocked {
+        /// The most atoms in one block; at least 1.
+        atoms: usize,
+    },
+    /// [`Solve::Exact`] when its memory ([`exact_memory`]) fits within
+    /// [`ComposeOptions::memory_limit`]; otherwise, for a blend, [`Solve::Blocked`] with
+    /// [`BLOCK_ATOMS`], halved until the solve fits (other methods then get
+    /// [`Error::TooLarge`]). The default: at the
+    /// default limit, compositions of up to 5,792 pooled atoms are exact as before.
+    #[default]
+    Auto,
+}
+
+impl Solve {
+    /// [`Solve::Blocked`] with [`BLOCK_ATOMS`].
+    pub fn blocked() -> Self {
+        Solve::Blocked { atoms: BLOCK_ATOMS }
+    }
+}
+
+/// The most atoms [`Solve::Auto`] puts in one block of [`Solve::Blocked`]. Larger blocks
+/// barely speed up convergence on the generalist's ten specialists (relative residual after
+/// 20 sweeps 2.18e-2 with blocks of 300 atoms, 2.12e-2 of 1,000 and 2.02e-2 of 2,048), and
+/// cost their cube.
+pub const BLOCK_ATOMS: usize = 1024;
+
+/// The most sweeps of [`Solve::Blocked`]'s Gauss-Seidel iteration; it stops earlier when the
+/// relative residual ||Y - (K + ridge I) W|| / ||Y|| falls below 1e-6.
+pub const MAX_SWEEPS: usize = 20;
+
+/// The memory, in bytes, a blocked solve over `blocks` may take at most: each block's
+/// Cholesky factor, kept for every sweep, and the largest block's compression
+/// ([`exact_memory`]).
+fn blocked_memory(blocks: &[Vec<usize>]) -> u64 {
+    let factors: u64 = blocks.iter().map(|b| 8 * (b.len() as u64).pow(2)).sum();
+    factors + exact_memory(blocks.iter().map(Vec::len).max().unwrap_or(0))
+}
+
+/// The memory, in bytes, an exact solve over `atoms` pooled atoms may take at most: the
+/// Gram matrix (factorised in place) and its triangular inverse, and the compression's
+/// columns of the inverse and its low-rank corrections (at most N each): 4 N^2 numbers.
+pub fn exact_memory(atoms: usize) -> u64 {
+    4 * 8 * (atoms as u64).pow(2)
 }
 
 impl Default for ComposeOptions {
@@ -178,6 +258,9 @@ impl Default for ComposeOptions {
             method: Method::default(),
             eps: 3.0,
             ridge: 1e-9,
+            merge: 1e-9,
+            solve: Solve::Auto,
+            memory_limit: 1 << 30,
         }
     }
 }
@@ -190,11 +273,19 @@ impl ComposeOptions {
         eps: f64;
         /// Sets the ridge of the solves.
         ridge: f64;
+        /// Sets how close pooled atoms are merged.
+        merge: f64;
+        /// Sets how the weights are solved for.
+        solve: Solve;
+        /// Sets the memory bound of a solve, in bytes.
+        memory_limit: u64;
     }
 
     /// Checks every parameter once: eps ([`Error::InvalidEps`]), ridge
-    /// ([`Error::InvalidRidge`]), the blend's temperature ([`Error::InvalidTemperature`]) and
-    /// that the resolution is not [`Resolution::Nearest`] ([`Error::NearestAtPooledAtoms`]).
+    /// ([`Error::InvalidRidge`]), merge ([`Error::InvalidMerge`]), the blend's temperature
+    /// ([`Error::InvalidTemperature`]), that the resolution is not [`Resolution::Nearest`]
+    /// ([`Error::NearestAtPooledAtoms`]) and that [`Solve::Blocked`] goes with the blend
+    /// ([`Error::BlockedNeedsBlend`]).
     /// [`compose`] calls it first.
     pub fn validate(&self) -> Result<()> {
         if !(self.eps.is_finite() && self.eps >= 0.0) {
@@ -203,8 +294,19 @@ impl ComposeOptions {
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
             return Err(Error::InvalidRidge { value: self.ridge });
         }
+        if !(0.0..1.0).contains(&self.merge) {
+            return Err(Error::InvalidMerge { value: self.merge });
+        }
         if let Method::Blend(shares) = &self.method {
             shares.validate()?;
+        }
+        if let Solve::Blocked { atoms } = self.solve {
+            if !matches!(self.method, Method::Blend(_)) {
+                return Err(Error::BlockedNeedsBlend);
+            }
+            if atoms == 0 {
+                return Err(Error::InvalidBlock);
+            }
         }
         if self.method.resolution() == Some(Resolution::Nearest) {
             return Err(Error::NearestAtPooledAtoms);
@@ -271,9 +373,11 @@ pub fn check_compatible(policies: &[&Knaf]) -> Result<()> {
     Ok(())
 }
 
-/// One pooled atom: its coordinates, its policy and its own policy's outputs there.
+/// One pooled atom: its coordinates, its policy and its own policy's outputs there; after
+/// [`merge`], every policy whose atom it stands for, and the mean of their own outputs.
 struct Pooled {
     owner: usize,
+    owners: Vec<usize>,
     atom: Vec<f64>,
     target: Vec<f64>,
 }
@@ -285,12 +389,87 @@ fn pool(policies: &[&Knaf]) -> Vec<Pooled> {
         for (atom, _) in f.iter() {
             out.push(Pooled {
                 owner,
+                owners: vec![owner],
                 atom: atom.to_vec(),
                 target: f.eval(atom),
             });
         }
     }
     out
+}
+
+/// For each of `atoms` (in order), the index of the group it joins: the first earlier atom
+/// that leads a group and whose similarity to it is at least 1 - `merge`, or itself. Groups
+/// are found by a sweep along one direction in bandwidth units, in which atoms that similar
+/// lie within sqrt(-2 ln(1 - merge)) of each other: O(N log N) plus the atoms in each window.
+fn merge_leaders(kernel: &Gaussian, atoms: &[&[f64]], merge: f64) -> Vec<usize> {
+    let n = atoms.len();
+    let threshold = 1.0 - merge;
+    let radius = (-2.0 * (-merge).ln_1p()).sqrt();
+    let scale = 1.0 / (kernel.dim() as f64).sqrt();
+    let proj: Vec<f64> = atoms
+        .iter()
+        .map(|a| {
+            a.iter()
+                .zip(kernel.bandwidths())
+                .map(|(x, b)| x / b)
+                .sum::<f64>()
+                * scale
+        })
+        .collect();
+    let mut sorted: Vec<usize> = (0..n).collect();
+    sorted.sort_by(|&a, &b| proj[a].total_cmp(&proj[b]).then(a.cmp(&b)));
+    let mut leader = vec![usize::MAX; n];
+    for j in 0..n {
+        let lo = sorted.partition_point(|&i| proj[i] < proj[j] - radius);
+        let mut best = j;
+        for &i in sorted[lo..]
+            .iter()
+            .take_while(|&&i| proj[i] <= proj[j] + radius)
+        {
+            if i < best && leader[i] == i && kernel.similarity(atoms[i], atoms[j]) >= threshold {
+                best = i;
+            }
+        }
+        leader[j] = best;
+    }
+    leader
+}
+
+/// `pooled` with the atoms within `merge` of an earlier one merged into it ([`merge_leaders`]),
+/// in the order of their first atoms; a merged atom's target is the mean of its atoms'.
+fn merge(kernel: &Gaussian, pooled: Vec<Pooled>, merge: f64) -> Vec<Pooled> {
+    let atoms: Vec<&[f64]> = pooled.iter().map(|p| p.atom.as_slice()).collect();
+    let leader = merge_leaders(kernel, &atoms, merge);
+    if leader.iter().enumerate().all(|(j, &l)| j == l) {
+        return pooled;
+    }
+    let mut slot = vec![usize::MAX; pooled.len()];
+    let mut out: Vec<(Pooled, f64)> = Vec::new();
+    for (j, p) in pooled.into_iter().enumerate() {
+        let l = leader[j];
+        if l == j {
+            slot[j] = out.len();
+            out.push((p, 1.0));
+        } else {
+            let (q, count) = &mut out[slot[l]];
+            for (t, u) in q.target.iter_mut().zip(&p.target) {
+                *t += u;
+            }
+            *count += 1.0;
+            for o in p.owners {
+                if !q.owners.contains(&o) {
+                    q.owners.push(o);
+                }
+            }
+        }
+    }
+    out.into_iter()
+        .map(|(mut p, count)| {
+            p.target.iter_mut().for_each(|t| *t /= count);
+            p
+        })
+        .collect()
 }
 
 /// Whether `p`'s own policy is strictly denser at its atom than every other policy.
@@ -301,6 +480,31 @@ fn wins(policies: &[&Knaf], p: &Pooled, resolution: Resolution) -> bool {
         .enumerate()
         .filter(|(k, _)| *k != p.owner)
         .all(|(_, q)| own > density(q, &p.atom, resolution))
+}
+
+/// What [`compose_observed`] is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Stage {
+    /// Evaluating every policy at the pooled atoms (the blend's targets); `done` and `total`
+    /// count atoms.
+    Targets,
+    /// Solving: `done` of `total` blocks ([`Solve::Blocked`]), or 0 then 1 of 1 for the one
+    /// exact solve.
+    Solve,
+}
+
+/// How far [`compose_observed`] has come.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// What it is doing.
+    pub stage: Stage,
+    /// Work done in this stage.
+    pub done: usize,
+    /// All of this stage's work.
+    pub total: usize,
+    /// The pooled atoms after merging: the size of the problem.
+    pub atoms: usize,
 }
 
 /// Composes `policies` into one complete KNAF model (the whole [V, pi, L] output, and the sum
@@ -321,6 +525,21 @@ pub fn compose_weighted(
     policies: &[&Knaf],
     opts: &ComposeOptions,
     weights: &[f64],
+) -> Result<Knaf> {
+    compose_observed(policies, opts, weights, &mut |_| true)
+}
+
+/// [`compose_weighted`] reporting its progress to `observe`, which stops it by returning
+/// false ([`Error::Cancelled`]): between chunks of targets and between blocks.
+///
+/// # Errors
+/// As [`compose_weighted`]; [`Error::TooLarge`] before a solve that would take more than
+/// [`ComposeOptions::memory_limit`]; [`Error::Cancelled`].
+pub fn compose_observed(
+    policies: &[&Knaf],
+    opts: &ComposeOptions,
+    weights: &[f64],
+    observe: &mut (dyn FnMut(&Progress) -> bool + Send),
 ) -> Result<Knaf> {
     opts.validate()?;
     check_compatible(policies)?;
@@ -358,10 +577,48 @@ pub fn compose_weighted(
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         pooled.shuffle(&mut rng);
     }
+    if let Method::Sequential { resolution, .. } = opts.method {
+        pooled.retain(|p| wins(policies, p, resolution));
+    }
+    let pooled = merge(&kernel, pooled, opts.merge);
+    let n = pooled.len();
+    let blocks = match opts.solve {
+        Solve::Exact => None,
+        Solve::Blocked { atoms } => Some(pack_blocks(&pooled, policies.len(), atoms)),
+        Solve::Auto if matches!(opts.method, Method::Blend(_)) => {
+            (exact_memory(n) > opts.memory_limit).then(|| {
+                // Blocks of BLOCK_ATOMS, halved until they fit the limit (if they can).
+                let mut atoms = BLOCK_ATOMS;
+                loop {
+                    let blocks = pack_blocks(&pooled, policies.len(), atoms);
+                    if atoms == 1 || blocked_memory(&blocks) <= opts.memory_limit {
+                        break blocks;
+                    }
+                    atoms /= 2;
+                }
+            })
+        }
+        Solve::Auto => None,
+    };
+    let blocked = blocks.is_some();
+    let blocks = blocks.unwrap_or_default();
+    let bytes = if blocked {
+        blocked_memory(&blocks)
+    } else {
+        exact_memory(n)
+    };
+    if bytes > opts.memory_limit {
+        return Err(Error::TooLarge {
+            atoms: n,
+            bytes,
+            limit: opts.memory_limit,
+            blocked,
+        });
+    }
 
     let params = KompParams::default();
-    // The interpolant of targets `y` at the chosen atoms, compressed.
-    let fit = |chosen: &[&Pooled], y: Option<Mat<f64>>| {
+    // The interpolant of targets `y` at the chosen atoms, compressed with budget `eps`.
+    let fit = |chosen: &[&Pooled], y: Option<Mat<f64>>, eps: f64| {
         let atoms = Mat::from_fn(chosen.len(), kernel.dim(), |i, j| chosen[i].atom[j]);
         let y = y.unwrap_or_else(|| Mat::from_fn(chosen.len(), m, |i, j| chosen[i].target[j]));
         SparseExpansion::interpolate(
@@ -370,36 +627,54 @@ pub fn compose_weighted(
             y.as_ref(),
             opts.ridge,
             params,
-            opts.eps,
+            eps,
         )
         .map(|(s, _)| s)
     };
-    // Fitting and compressing the composite (O(N^3)) and summing the densities (O(N^3) in
-    // their own atoms) are independent: the same result on any number of threads.
+    // Fitting and compressing the composite (O(N^3)) and summing the densities are
+    // independent: the same result on any number of threads.
     let (sparse, density) = rayon::join(
         || -> Result<SparseExpansion<Gaussian>> {
+            let all: Vec<&Pooled> = pooled.iter().collect();
+            let solving = |done| Progress {
+                stage: Stage::Solve,
+                done,
+                total: 1,
+                atoms: n,
+            };
             Ok(match opts.method {
-                Method::Blend(shares) => {
-                    let all: Vec<&Pooled> = pooled.iter().collect();
-                    fit(
-                        &all,
-                        Some(blend_targets(policies, &pooled, &shares, weights)),
-                    )?
+                Method::Blend(shares) if blocked => {
+                    let y = blend_targets(policies, &pooled, &shares, weights, false, observe)?;
+                    let parts = solve_blocked(&kernel, &pooled, &y, &blocks, opts.ridge, observe)?;
+                    let eps = opts.eps / blocks.len() as f64;
+                    let mut sum = Expansion::new(kernel.clone(), m)?;
+                    sum.reserve(n);
+                    for part in parts {
+                        let (part, _) = SparseExpansion::compress(part, params, eps)?;
+                        for (atom, w) in part.expansion().iter() {
+                            sum.try_push(atom, w)?;
+                        }
+                    }
+                    SparseExpansion::deferred(sum, params)?
                 }
-                Method::Sequential {
-                    resolution, refine, ..
-                } => {
-                    let winners: Vec<&Pooled> = pooled
-                        .iter()
-                        .filter(|p| wins(policies, p, resolution))
-                        .collect();
-                    if refine && !winners.is_empty() {
-                        fit(&winners, None)?
+                Method::Blend(shares) => {
+                    let y = blend_targets(policies, &pooled, &shares, weights, false, observe)?;
+                    if !observe(&solving(0)) {
+                        return Err(Error::Cancelled);
+                    }
+                    fit(&all, Some(y), opts.eps)?
+                }
+                Method::Sequential { refine, .. } => {
+                    if !observe(&solving(0)) {
+                        return Err(Error::Cancelled);
+                    }
+                    if refine && !all.is_empty() {
+                        fit(&all, None, opts.eps)?
                     } else {
                         let mut pi = Expansion::new(kernel.clone(), m)?;
                         let mut cur = vec![0.0; m];
                         let mut delta = vec![0.0; m];
-                        for p in &winners {
+                        for p in &all {
                             pi.eval_into(&p.atom, &mut cur);
                             for ((d, t), c) in delta.iter_mut().zip(&p.target).zip(&cur) {
                                 *d = t - c;
@@ -410,12 +685,14 @@ pub fn compose_weighted(
                     }
                 }
                 Method::LeastSquares => {
-                    let all: Vec<&Pooled> = pooled.iter().collect();
-                    fit(&all, None)?
+                    if !observe(&solving(0)) {
+                        return Err(Error::Cancelled);
+                    }
+                    fit(&all, None, opts.eps)?
                 }
             })
         },
-        || sum_densities(policies),
+        || sum_densities(policies, opts.merge),
     );
     let (sparse, density) = (sparse?, density?);
     Ok(first.clone().with_expansion(sparse)?.with_density(density))
@@ -441,64 +718,214 @@ fn mix(d: &[f64], v: &[f64], t: f64, g: &mut [f64]) {
     }
 }
 
+/// The pooled atoms in blocks of whole policies taken in order, as many as fit in `cap` atoms
+/// (a policy larger than `cap` is a block of its own).
+fn pack_blocks(pooled: &[Pooled], policies: usize, cap: usize) -> Vec<Vec<usize>> {
+    let mut by_owner: Vec<Vec<usize>> = vec![Vec::new(); policies];
+    for (i, p) in pooled.iter().enumerate() {
+        by_owner[p.owner].push(i);
+    }
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    for atoms in by_owner.into_iter().filter(|a| !a.is_empty()) {
+        match blocks.last_mut() {
+            Some(last) if last.len() + atoms.len() <= cap => last.extend(atoms),
+            _ => blocks.push(atoms),
+        }
+    }
+    blocks
+}
+
+/// The weights W solving (K + ridge I) W = Y over all pooled atoms by block Gauss-Seidel:
+/// each block's own system K_bb + ridge I factorised once; per sweep, block by block,
+/// W_b += (K_bb + ridge I)^{-1} (Y_b - ((K + ridge I) W)_b), the residual at the block's atoms
+/// evaluated from every block's current weights (O(N n_b) kernel evaluations, no N x N
+/// matrix). Each step minimises the energy 1/2 W^T (K + ridge I) W - W^T Y over one block, so
+/// it converges for any blocks. Returns one expansion per block.
+fn solve_blocked(
+    kernel: &Gaussian,
+    pooled: &[Pooled],
+    y: &Mat<f64>,
+    blocks: &[Vec<usize>],
+    ridge: f64,
+    observe: &mut (dyn FnMut(&Progress) -> bool + Send),
+) -> Result<Vec<Expansion<Gaussian>>> {
+    use faer::linalg::solvers::Solve as _;
+    use rayon::prelude::*;
+    let m = y.ncols();
+    let n = pooled.len();
+    let mut all = Expansion::new(kernel.clone(), m)?;
+    all.reserve(n);
+    let zeros = vec![0.0; m];
+    let mut offset = Vec::with_capacity(blocks.len());
+    for block in blocks {
+        offset.push(all.len());
+        for &i in block {
+            all.try_push(&pooled[i].atom, &zeros)?;
+        }
+    }
+    let y_norm = (0..n)
+        .map(|i| (0..m).map(|j| y[(i, j)].powi(2)).sum::<f64>())
+        .sum::<f64>()
+        .sqrt()
+        .max(f64::MIN_POSITIVE);
+    let sweeps = MAX_SWEEPS;
+    let total = sweeps * blocks.len();
+    let mut factors: Vec<Option<faer::linalg::solvers::Llt<f64>>> =
+        (0..blocks.len()).map(|_| None).collect();
+    for sweep in 0..sweeps {
+        let mut res = 0.0;
+        for (b, block) in blocks.iter().enumerate() {
+            let progress = Progress {
+                stage: Stage::Solve,
+                done: sweep * blocks.len() + b,
+                total,
+                atoms: n,
+            };
+            if !observe(&progress) {
+                return Err(Error::Cancelled);
+            }
+            if factors[b].is_none() {
+                let g = Mat::from_fn(block.len(), block.len(), |i, j| {
+                    kernel.similarity(&pooled[block[i]].atom, &pooled[block[j]].atom)
+                        + if i == j { ridge } else { 0.0 }
+                });
+                factors[b] =
+                    Some(
+                        g.llt(faer::Side::Lower)
+                            .map_err(|_| Error::NotPositiveDefinite {
+                                atoms: block.len(),
+                                ridge,
+                            })?,
+                    );
+            }
+            let fitted: Vec<Vec<f64>> = (0..block.len())
+                .into_par_iter()
+                .map(|t| all.eval(all.atom(offset[b] + t)))
+                .collect();
+            let w = &all.weights()[offset[b] * m..(offset[b] + block.len()) * m];
+            let r = Mat::from_fn(block.len(), m, |i, j| {
+                y[(block[i], j)] - fitted[i][j] - ridge * w[i * m + j]
+            });
+            res += (0..block.len())
+                .map(|i| (0..m).map(|j| r[(i, j)].powi(2)).sum::<f64>())
+                .sum::<f64>();
+            let delta = factors[b].as_ref().expect("factorised above").solve(&r);
+            let w = &mut all.weights_mut()[offset[b] * m..(offset[b] + block.len()) * m];
+            for (i, wi) in w.chunks_exact_mut(m).enumerate() {
+                for (j, v) in wi.iter_mut().enumerate() {
+                    *v += delta[(i, j)];
+                }
+            }
+        }
+        if blocks.len() == 1 || res.sqrt() / y_norm <= SOLVE_TOLERANCE {
+            break;
+        }
+    }
+    let mut parts = Vec::with_capacity(blocks.len());
+    for (b, block) in blocks.iter().enumerate() {
+        let mut part = Expansion::new(kernel.clone(), m)?;
+        for t in 0..block.len() {
+            let r = offset[b] + t;
+            part.try_push(all.atom(r), &all.weights()[r * m..(r + 1) * m])?;
+        }
+        parts.push(part);
+    }
+    Ok(parts)
+}
+
+/// The relative residual ||Y - (K + ridge I) W|| / ||Y|| at which [`solve_blocked`] stops.
+const SOLVE_TOLERANCE: f64 = 1e-6;
+
+/// How many pooled atoms [`blend_targets`] evaluates between two reports of progress.
+const TARGET_CHUNK: usize = 1024;
+
 /// [`Method::Blend`]'s targets at the pooled atoms (in pool order): sum_i g_i(s) f_i(s), with
-/// each policy's outputs and dictionary density from one pass over its atoms.
+/// each policy's outputs and dictionary density from one pass over its atoms; with `own`, the
+/// sum over the policies the atom stands for only (the blocks of [`Solve::Blocked`]).
 fn blend_targets(
     policies: &[&Knaf],
     pooled: &[Pooled],
     shares: &Shares,
     weights: &[f64],
-) -> Mat<f64> {
+    own: bool,
+    observe: &mut (dyn FnMut(&Progress) -> bool + Send),
+) -> Result<Mat<f64>> {
     use rayon::prelude::*;
     let m = policies[0].expansion().outputs();
     let q = policies.len();
-    let rows: Vec<Vec<f64>> = pooled
-        .par_iter()
-        .map(|p| {
-            let (mut f, mut d, mut v, mut g) =
-                (vec![0.0; q * m], vec![0.0; q], vec![0.0; q], vec![0.0; q]);
-            let mut sims = Vec::new();
-            for (b, policy) in policies.iter().enumerate() {
-                let e = policy.expansion();
-                sims.resize(e.len(), 0.0);
-                e.similarities_into(&p.atom, &mut sims);
-                let fb = &mut f[b * m..(b + 1) * m];
-                e.eval_from_similarities(&sims, fb);
-                d[b] = weights[b]
-                    * if shares.resolution == Resolution::Dictionary {
-                        sims.iter().sum()
-                    } else {
-                        density(policy, &p.atom, shares.resolution)
-                    };
-                v[b] = fb[0];
+    let target = |p: &Pooled| {
+        let (mut f, mut d, mut v, mut g) =
+            (vec![0.0; q * m], vec![0.0; q], vec![0.0; q], vec![0.0; q]);
+        let mut sims = Vec::new();
+        for (b, policy) in policies.iter().enumerate() {
+            let e = policy.expansion();
+            sims.resize(e.len(), 0.0);
+            e.similarities_into(&p.atom, &mut sims);
+            let fb = &mut f[b * m..(b + 1) * m];
+            e.eval_from_similarities(&sims, fb);
+            d[b] = weights[b]
+                * if shares.resolution == Resolution::Dictionary {
+                    sims.iter().sum()
+                } else {
+                    density(policy, &p.atom, shares.resolution)
+                };
+            v[b] = fb[0];
+        }
+        mix(&d, &v, shares.temperature, &mut g);
+        let mut y = vec![0.0; m];
+        for (b, gb) in g.iter().enumerate() {
+            if own && !p.owners.contains(&b) {
+                continue;
             }
-            mix(&d, &v, shares.temperature, &mut g);
-            let mut y = vec![0.0; m];
-            for (b, gb) in g.iter().enumerate() {
-                for (o, yo) in y.iter_mut().enumerate() {
-                    *yo += gb * f[b * m + o];
-                }
+            for (o, yo) in y.iter_mut().enumerate() {
+                *yo += gb * f[b * m + o];
             }
-            y
-        })
-        .collect();
-    Mat::from_fn(pooled.len(), m, |i, j| rows[i][j])
+        }
+        y
+    };
+    let mut rows: Vec<Vec<f64>> = Vec::with_capacity(pooled.len());
+    for chunk in pooled.chunks(TARGET_CHUNK) {
+        let progress = Progress {
+            stage: Stage::Targets,
+            done: rows.len(),
+            total: pooled.len(),
+            atoms: pooled.len(),
+        };
+        if !observe(&progress) {
+            return Err(Error::Cancelled);
+        }
+        rows.par_extend(chunk.par_iter().map(target));
+    }
+    Ok(Mat::from_fn(pooled.len(), m, |i, j| rows[i][j]))
 }
 
 /// rho of the composite: the sum of the components' densities (their masses add), exactly:
-/// the atoms of every component, with the first policy's density tolerance. Not pruned here
-/// (pruning would cost O(N^3) in the pooled density atoms and remove little: each component is
-/// already pruned); its inverse Gram matrix is computed if and when the composite trains on.
-fn sum_densities(policies: &[&Knaf]) -> Result<Density> {
+/// the atoms of every component, those within `merge` of an earlier one merged into it (their
+/// weights added), with the first policy's density tolerance. Not pruned here (pruning would
+/// cost O(N^3) in the pooled density atoms and remove little: each component is already
+/// pruned); its inverse Gram matrix is computed if and when the composite trains on.
+fn sum_densities(policies: &[&Knaf], merge: f64) -> Result<Density> {
     let first = policies[0].density();
-    let mut e = Expansion::new(first.expansion().kernel().clone(), 1)?;
-    let mut mass = 0.0;
-    for p in policies {
-        for (atom, w) in p.density().expansion().iter() {
-            e.try_push(atom, w)?;
+    let kernel = first.expansion().kernel().clone();
+    let atoms: Vec<(&[f64], f64)> = policies
+        .iter()
+        .flat_map(|p| p.density().expansion().iter().map(|(a, w)| (a, w[0])))
+        .collect();
+    let coords: Vec<&[f64]> = atoms.iter().map(|(a, _)| *a).collect();
+    let leader = merge_leaders(&kernel, &coords, merge);
+    let mut weight: Vec<f64> = atoms.iter().map(|(_, w)| *w).collect();
+    for j in 0..atoms.len() {
+        if leader[j] != j {
+            weight[leader[j]] += weight[j];
         }
-        mass += p.density().mass();
     }
+    let mut e = Expansion::new(kernel, 1)?;
+    for (j, (atom, _)) in atoms.iter().enumerate() {
+        if leader[j] == j {
+            e.try_push(atom, &[weight[j]])?;
+        }
+    }
+    let mass = policies.iter().map(|p| p.density().mass()).sum();
     let tol = first.tolerance();
     let s = SparseExpansion::deferred(e, KompParams::default())?;
     Ok(Density::from_expansion(s, tol, mass)?)

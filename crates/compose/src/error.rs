@@ -43,6 +43,49 @@ pub enum Error {
         /// The offending value.
         value: f64,
     },
+    /// The merge tolerance was not in [0, 1).
+    #[error(
+        "merge (the tolerance 1 - similarity within which pooled atoms are merged) must be in [0, 1), got {value}"
+    )]
+    InvalidMerge {
+        /// The offending value.
+        value: f64,
+    },
+    /// [`Solve::Blocked`](crate::Solve::Blocked) was asked of a method other than the blend.
+    #[error(
+        "the blocked solve is a partition of unity of the blend's shares: only the blend \
+         method can use it (use the exact solve, or the blend)"
+    )]
+    BlockedNeedsBlend,
+    /// [`Solve::Blocked`](crate::Solve::Blocked) was asked for blocks of 0 atoms.
+    #[error("the blocked solve's blocks must hold at least 1 atom")]
+    InvalidBlock,
+    /// A solve would take more memory than [`ComposeOptions::memory_limit`](crate::ComposeOptions::memory_limit).
+    #[error(
+        "{what} over {atoms} pooled atoms would take up to {mib} MiB, above the memory limit of \
+         {limit_mib} MiB; {hint}",
+        what = if *blocked { "the largest block's solve" } else { "an exact solve" },
+        mib = bytes.div_ceil(1 << 20),
+        limit_mib = limit / (1 << 20),
+        hint = if *blocked {
+            "one policy has that many atoms: raise the limit, or compress it first (a larger eps)"
+        } else {
+            "use the blend with the blocked solve (the default for a blend this large), or raise the limit"
+        }
+    )]
+    TooLarge {
+        /// Atoms in the solve.
+        atoms: usize,
+        /// The memory it could take.
+        bytes: u64,
+        /// The limit.
+        limit: u64,
+        /// Whether it is one block of a blocked solve.
+        blocked: bool,
+    },
+    /// The observer of [`compose_observed`](crate::compose_observed) stopped it.
+    #[error("composition cancelled")]
+    Cancelled,
     /// [`Resolution::Nearest`](crate::Resolution::Nearest) was asked of [`compose`](crate::compose).
     #[error(
         "resolution Nearest cannot resolve conflicts at pooled atoms (each atom is its own \

@@ -30,8 +30,8 @@ mod error;
 mod switching;
 
 pub use compose::{
-    ComposeOptions, Method, Resolution, Shares, check_compatible, compose, compose_weighted,
-    density,
+    BLOCK_ATOMS, ComposeOptions, MAX_SWEEPS, Method, Progress, Resolution, Shares, Solve, Stage,
+    check_compatible, compose, compose_observed, compose_weighted, density, exact_memory,
 };
 pub use error::{Error, Result};
 pub use switching::{Mixture, Switching};

@@ -54,7 +54,10 @@ pub use eval::{Evaluation, eval};
 pub use layout::{RunDir, RunLayout};
 pub use ownership::{RUN_RECORD_VERSION, RunLock, RunRecord, config_differences, content_hash};
 pub use paper::Protocol;
-pub use policies::{CombineSpec, MethodName, ResolutionName, compose_files, compose_policies};
+pub use policies::{
+    CombineSpec, MethodName, ResolutionName, compose_files, compose_policies,
+    compose_policies_observed,
+};
 pub use train::{
     Overrides, Prepared, Reporter, Resume, RunOutput, RunSummary, Start, TrainJob, paper_jobs,
     prepare, train, train_jobs, train_many,

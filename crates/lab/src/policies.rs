@@ -138,9 +138,24 @@ pub fn compose_policies(
     labels: &[String],
     opts: &ComposeOptions,
 ) -> Result<PolicyFile> {
+    compose_policies_observed(policies, labels, opts, &mut |_| true)
+}
+
+/// [`compose_policies`] reporting its progress to `observe`, which stops it by returning
+/// false ([`compose::compose_observed`]).
+///
+/// # Errors
+/// As [`compose_policies`], and [`compose::Error::Cancelled`] when `observe` stopped it.
+pub fn compose_policies_observed(
+    policies: &[PolicyFile],
+    labels: &[String],
+    opts: &ComposeOptions,
+    observe: &mut (dyn FnMut(&compose::Progress) -> bool + Send),
+) -> Result<PolicyFile> {
     set_sim(policies, labels)?;
     let models: Vec<&Knaf> = policies.iter().map(|f| &f.model).collect();
-    let model = compose::compose(&models, opts)?;
+    let weights = vec![1.0; models.len()];
+    let model = compose::compose_observed(&models, opts, &weights, observe)?;
     let provenance = Provenance {
         source: labels.join(" + "),
         ..composite_provenance("", policies, opts)?

@@ -10,6 +10,24 @@ use crate::crossval::{Table2, label};
 use crate::paper;
 use crate::train::RunSummary;
 
+/// An error and its causes, one per line, leaving out a cause whose text an earlier line
+/// already holds: the library errors put their cause in their own message ("FILE: No such file
+/// or directory") and also expose it as their source, which a plain report would print a
+/// second time. What `cargo xtask` prints.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let msg = c.to_string();
+        if !out.contains(&msg) {
+            out.push_str("\n  caused by: ");
+            out.push_str(&msg);
+        }
+        cause = c.source();
+    }
+    out
+}
+
 /// 1000 as "1,000".
 pub fn thousands(n: u64) -> String {
     let s = n.to_string();

@@ -104,6 +104,7 @@ pub fn run(exe: &Path, out: &Path, eval_seconds: u64) -> Result<Vec<CaseRow>> {
     world_cases(&mut r, out, short)?;
     file_cases(&mut r, &policy, maze, short)?;
     flag_cases(&mut r, &policy, maze, short)?;
+    reliability_ii_cases(&mut r, &policy, maze, short)?;
 
     // A huge evaluation: memory must stay bounded while it runs.
     let f = r.run(
@@ -607,6 +608,145 @@ fn flag_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Duration) -> Res
             policy,
         ),
         Expect::Error(vec!["steps".into()]),
+        limit,
+    )?;
+    Ok(())
+}
+
+/// The defects of issue 24 (Reliability II), each replayed as its report gave it.
+fn reliability_ii_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Duration) -> Result<()> {
+    let out = &r.dir.clone();
+    // 1. A new run into a finished run's directory, killed at once, loses nothing.
+    let dir = out.join("replaced-run");
+    let quick = then_path(
+        &["train", "--world", maze, "--max-steps", "3000", "--out"],
+        &dir,
+    );
+    let f = r.run(&quick, Duration::from_secs(120))?;
+    if f.code != Some(0) {
+        return Err(Error::Setup {
+            what: "training the run to replace".into(),
+            message: last_line(&f.stderr),
+        });
+    }
+    let mut long = strings(&["train", "--world", maze, "--seed", "1"]);
+    long.extend(strings(&["--max-steps", "600000", "--out"]));
+    long.push(path(&dir));
+    let (mut child, _) = r.spawn(&long)?;
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().map_err(io(&r.exe))?;
+    child.wait().map_err(io(&r.exe))?;
+    let kept = [
+        dir.join("policy.knaf"),
+        dir.join("previous").join("policy.knaf"),
+    ];
+    let v = if kept.iter().any(|p| p.exists()) {
+        Verdict::Ok
+    } else {
+        Verdict::LostFile(path(&kept[0]))
+    };
+    r.record(
+        "kill -9 of a new run into a finished run's directory keeps the earlier policy",
+        v,
+        0,
+    );
+
+    // 2. A second experiment into a directory in use is refused before any work.
+    let busy = out.join("busy-experiment");
+    let (mut first, _) = r.spawn(&then_path(&["train-all", "--seeds", "2", "--out"], &busy))?;
+    let start = Instant::now();
+    while !busy.join("run.lock").exists() && start.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for (command, flag) in [
+        ("train-all", "--out"),
+        ("generalist", "--out"),
+        ("crossval", "--runs"),
+    ] {
+        r.case(
+            &format!("{command} into a directory another train-all holds (refused at once)"),
+            &then_path(&[command, flag], &busy),
+            Expect::Error(vec!["in use".into(), path(&busy)]),
+            Duration::from_secs(20),
+        )?;
+    }
+    first.kill().map_err(io(&r.exe))?;
+    first.wait().map_err(io(&r.exe))?;
+
+    // 3. Outputs never overwrite inputs.
+    let suite = out.join("suite-manifest");
+    std::fs::create_dir_all(&suite).map_err(io(&suite))?;
+    let manifest = suite.join("manifest.toml");
+    let text = "start_seed = 1\n[[world]]\nname = \"manifest\"\nfamily = \"open-room\"\nseed = 1\n";
+    write(&manifest, text)?;
+    r.case(
+        "gen-suite with a world named manifest",
+        &then_path(&["gen-suite", "--manifest"], &manifest),
+        Expect::Error(vec!["manifest".into()]),
+        limit,
+    )?;
+    if std::fs::read_to_string(&manifest).ok().as_deref() != Some(text) {
+        r.record(
+            "gen-suite leaves its manifest as it was",
+            Verdict::LostFile(path(&manifest)),
+            0,
+        );
+    }
+    let copy = out.join("input-policy.knaf");
+    std::fs::copy(policy, &copy).map_err(io(&copy))?;
+    let mut args = strings(&["compose", "--policies"]);
+    args.extend([path(policy), path(&copy), "--out".into(), path(&copy)]);
+    r.case(
+        "compose --out one of its --policies",
+        &args,
+        Expect::Error(vec![path(&copy)]),
+        limit,
+    )?;
+
+    // 4. Composition scales: 30 copies of one policy.
+    let mut args = strings(&["compose", "--policies"]);
+    args.extend((0..30).map(|_| path(policy)));
+    args.extend(["--out".into(), path(&out.join("copies.knaf"))]);
+    r.case(
+        "compose 30 copies of one policy (within 20 s)",
+        &args,
+        Expect::Success,
+        Duration::from_secs(20),
+    )?;
+
+    // 5. A runaway step size is named.
+    for (field, value) in [("alpha", "1e6"), ("zeta", "1e6")] {
+        let config = out.join(format!("runaway-{field}.toml"));
+        write(&config, format!("{field} = {value}\n"))?;
+        let mut args = strings(&["train", "--world", maze, "--max-steps", "20000"]);
+        args.extend(["--config".into(), path(&config), "--out".into()]);
+        args.push(path(&out.join(format!("runaway-{field}"))));
+        r.case(
+            &format!("train with {field} = {value} names {field}"),
+            &args,
+            Expect::Error(vec![field.into()]),
+            limit,
+        )?;
+    }
+
+    // 7. Repeated values.
+    let world = path(&out.join("repeated.toml"));
+    r.case(
+        "gen-world with a repeated --param",
+        &strings(&[
+            "gen-world",
+            "--family",
+            "open-room",
+            "--seed",
+            "1",
+            "--out",
+            &world,
+            "--param",
+            "width=5",
+            "--param",
+            "width=7",
+        ]),
+        Expect::Error(vec!["width".into()]),
         limit,
     )?;
     Ok(())

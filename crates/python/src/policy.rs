@@ -360,9 +360,12 @@ pub fn train(
 /// Composes policies into one (Algorithm 2 and its refinements, as `cargo xtask compose`).
 /// `method`: "blend" (default), "sequential", "single-pass" or "least-squares"; `eps`: the
 /// KOMP budget of the final compression (compose's default when None); `ridge`: the
-/// interpolant's ridge; `seed`: the visiting order of the sequential methods.
+/// interpolant's ridge; `seed`: the visiting order of the sequential methods; `progress`: a
+/// callable given {stage, done, total, atoms} as the work goes on, which stops it by returning
+/// False. Ctrl-C stops it too (KeyboardInterrupt).
 #[pyfunction]
-#[pyo3(signature = (policies, method = "blend", *, eps = None, ridge = None, seed = 0))]
+#[pyo3(signature = (policies, method = "blend", *, eps = None, ridge = None, seed = 0, progress = None))]
+#[allow(clippy::too_many_arguments)]
 pub fn compose(
     py: Python<'_>,
     policies: Vec<PyRef<'_, Policy>>,
@@ -370,6 +373,7 @@ pub fn compose(
     eps: Option<f64>,
     ridge: Option<f64>,
     seed: u64,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Policy> {
     if policies.is_empty() {
         return Err(value_error("compose needs at least one policy"));
@@ -388,9 +392,45 @@ pub fn compose(
     }
     let files: Vec<PolicyFile> = policies.iter().map(|p| p.file.clone()).collect();
     let labels: Vec<String> = policies.iter().map(|p| p.label.clone()).collect();
-    let file = py
-        .detach(|| lab::compose_policies(&files, &labels, &opts))
-        .py()?;
+    let mut error: Option<PyErr> = None;
+    let result = py.detach(|| {
+        lab::compose_policies_observed(&files, &labels, &opts, &mut |p| {
+            Python::attach(|py| {
+                let call = || -> PyResult<bool> {
+                    py.check_signals()?;
+                    let Some(cb) = &progress else {
+                        return Ok(true);
+                    };
+                    let d = pyo3::types::PyDict::new(py);
+                    let stage = match p.stage {
+                        ::compose::Stage::Targets => "targets",
+                        _ => "solve",
+                    };
+                    d.set_item("stage", stage)?;
+                    d.set_item("done", p.done)?;
+                    d.set_item("total", p.total)?;
+                    d.set_item("atoms", p.atoms)?;
+                    let r = cb.call1(py, (d,))?;
+                    Ok(!r.bind(py).is(&*pyo3::types::PyBool::new(py, false)))
+                };
+                call().unwrap_or_else(|e| {
+                    error = Some(e);
+                    false
+                })
+            })
+        })
+    });
+    if let Some(e) = error {
+        return Err(e);
+    }
+    let file = match result {
+        Err(lab::Error::Compose(::compose::Error::Cancelled)) => {
+            return Err(PyRuntimeError::new_err(
+                "composition stopped: the progress callback returned False",
+            ));
+        }
+        r => r.py()?,
+    };
     Ok(Policy {
         label: format!("composite of {}", labels.join(" + ")),
         file,

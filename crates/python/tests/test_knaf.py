@@ -165,6 +165,24 @@ def test_compose(trained, tmp_path):
         kernelnav.compose([])
 
 
+def test_compose_reports_progress_merges_copies_and_can_stop(trained):
+    root, maze, rnd = trained
+    seen = []
+    both = kernelnav.compose([maze, rnd], progress=seen.append)
+    assert [p["stage"] for p in seen][0] == "targets" and seen[-1]["stage"] == "solve"
+    assert all(p["done"] <= p["total"] for p in seen)
+    assert seen[0]["atoms"] == maze.model_order + rnd.model_order
+    assert both.model_order > 0
+    # Copies of one policy are merged: 30 of them compose into the policy itself.
+    copies = kernelnav.compose([maze] * 30, progress=seen.append)
+    assert seen[-1]["atoms"] == maze.model_order
+    one = kernelnav.compose([maze])
+    obs = np.random.default_rng(0).uniform(0.2, 3.0, size=(50, 5))
+    assert np.allclose(copies.act(obs), one.act(obs), atol=1e-9)
+    with pytest.raises(RuntimeError, match="stopped"):
+        kernelnav.compose([maze, rnd], progress=lambda p: False)
+
+
 def test_progress_callback_sees_progress_and_can_stop(repo, tmp_path):
     world = repo / "worlds" / "round.toml"
     seen = []

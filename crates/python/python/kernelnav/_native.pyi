@@ -240,5 +240,9 @@ def compose(
     eps: Optional[float] = None,
     ridge: Optional[float] = None,
     seed: int = 0,
+    progress: Optional[Callable[[dict[str, Any]], Optional[bool]]] = None,
 ) -> Policy:
-    """Composes policies: "blend", "sequential", "single-pass" or "least-squares"."""
+    """Composes policies: "blend", "sequential", "single-pass" or "least-squares".
+
+    `progress` gets {"stage": "targets" | "solve", "done", "total", "atoms"} as the work goes
+    on and stops it by returning False (RuntimeError); Ctrl-C stops it (KeyboardInterrupt)."""
