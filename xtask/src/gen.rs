@@ -59,12 +59,7 @@ pub fn gen_world(args: GenWorldArgs) -> Result<()> {
 
 /// `cargo xtask gen-suite`.
 pub fn gen_suite(args: GenSuiteArgs) -> Result<()> {
-    let suite = lab::suite::generate_suite(&args.manifest)?;
-    for w in &suite.worlds {
-        w.generated.write(&w.path)?;
-        println!("{}", w.summary());
-    }
-    sim2d::fsio::write_atomic(&suite.sheet_path, suite.contact_sheet.as_bytes())?;
+    let suite = lab::suite::write_suite(&args.manifest, &mut |line| println!("{line}"))?;
     let (sheet, n) = (suite.sheet_path.display(), suite.worlds.len());
     println!("wrote {sheet} ({n} worlds)");
     Ok(())

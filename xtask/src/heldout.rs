@@ -27,6 +27,7 @@ pub struct SuiteArgs {
 
 impl SuiteArgs {
     fn benchmark(&self) -> Result<Benchmark> {
+        lab::suite::verify(&self.suite)?;
         let control = (!self.no_control).then(worlds_dir);
         Ok(Benchmark::load(&self.suite, control.as_deref())?)
     }
@@ -108,11 +109,7 @@ pub fn heldout(args: HeldoutArgs) -> Result<()> {
         .collect::<lab::Result<Vec<_>>>()?;
     let bench = args.suite.benchmark()?;
     let outcome = lab::heldout::test_policies(&bench, &files, &names, &methods, args.shield)?;
-    let md = outcome.write(
-        &args.out.join("heldout.md"),
-        &args.out.join("heldout.csv"),
-        &args.out.join("pictures"),
-    )?;
+    let md = outcome.write(&args.out)?;
     println!("{md}");
     Ok(())
 }
@@ -122,6 +119,8 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
         .config
         .clone()
         .unwrap_or_else(|| repo_root().join("configs/generalist.toml"));
+    let layout = GeneralistLayout::new(&args.out);
+    let lock = lab::generalist::lock(&layout)?;
     let options = lab::generalist::Options {
         plan: Plan::from_manifest(
             &args.train,
@@ -130,11 +129,12 @@ pub fn generalist(args: GeneralistArgs) -> Result<()> {
         )?,
         benchmark: args.suite.benchmark()?,
         paper_worlds: worlds_dir(),
-        layout: GeneralistLayout::new(&args.out),
+        layout,
         baseline: !args.no_baseline,
         finetune_steps: args.finetune_steps,
     };
-    let md = lab::generalist::run(&options, &Bars::default()).map_err(crate::train::with_hint)?;
+    let md = lab::generalist::run_locked(&lock, &options, &Bars::default())
+        .map_err(crate::train::with_hint)?;
     println!("{md}");
     Ok(())
 }

@@ -256,7 +256,9 @@ impl Table2 {
 /// `worlds_dir`, each combined as `combine` says and tested with the protocol of the first
 /// set's config. Writes every merged composite as a policy file, the first set's pictures
 /// (its full set's test drive in every world and, merged, its atoms and shares), and the tables
-/// (Markdown, CSV, and every set's cells when there are several); returns the Markdown table.
+/// (Markdown, CSV, and every set's cells when there are several), all as one result
+/// ([`crate::Staged`]: an earlier run's stay as they were until every new file is written);
+/// returns the Markdown table.
 ///
 /// # Errors
 /// [`Error::RunLocked`] when another process holds `layout`'s directory; a set's policy
@@ -265,6 +267,7 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
     // The runs' directory is this call's while it reads and writes it (a train-all into it
     // meanwhile would change the policies under it).
     let _lock = crate::ownership::RunLock::acquire(&crate::layout::RunDir::new(layout.root()))?;
+    let staged = crate::Staged::new(layout.root())?;
     let worlds: Vec<PathBuf> = paper::WORLDS
         .iter()
         .map(|w| paper::world_file(worlds_dir, w))
@@ -291,8 +294,7 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
         for (row, c) in set.rows.iter().zip(&set.composites) {
             if let (Some(c), Combine::Merge(opts)) = (c, combine) {
                 let label = label(&row.subset);
-                let path = layout.composite(k, &label);
-                crate::layout::create_parent(&path)?;
+                let path = staged.path(&layout.composite(k, &label))?;
                 PolicyFile {
                     model: c.clone(),
                     provenance: composite_provenance(&label, &policies, opts)?,
@@ -301,17 +303,19 @@ pub fn run_seeds(layout: &RunLayout, worlds_dir: &Path, combine: &Combine) -> Re
             }
         }
         if k == 0 {
-            draw(&layout.pictures(), &policies, &set, combine, &worlds)?;
+            let pictures = staged.dir(&layout.pictures())?;
+            draw(&pictures, &policies, &set, combine, &worlds)?;
         }
         sets.push(set.rows);
     }
     let (md, csv, per_set) = crate::report::table2(&Table2 { sets, protocol });
     let (md_path, csv_path, sets_path) = layout.crossval();
-    sim2d::fsio::write_atomic(&csv_path, csv.as_bytes())?;
+    staged.write(&csv_path, csv.as_bytes())?;
     if let Some(per) = per_set {
-        sim2d::fsio::write_atomic(&sets_path, per.as_bytes())?;
+        staged.write(&sets_path, per.as_bytes())?;
     }
-    sim2d::fsio::write_atomic(&md_path, md.as_bytes())?;
+    staged.write(&md_path, md.as_bytes())?;
+    staged.commit(&[])?;
     Ok(md)
 }
 

@@ -72,6 +72,31 @@ pub enum Error {
         /// The cause.
         source: Box<knaf::Error>,
     },
+    /// Staged results could not all be put in place ([`crate::Staged::commit`]).
+    #[error(
+        "{}: could not put the new result in place: {source}; {}",
+        path.display(),
+        match (restored, staged) {
+            (true, _) => "the earlier results are as they were".to_string(),
+            (false, Some(dir)) => format!(
+                "the earlier results could not all be restored: they are in {}, the new \
+                 ones in {}",
+                dir.join(".previous").display(),
+                dir.display()
+            ),
+            (false, None) => "the earlier results could not all be restored".to_string(),
+        }
+    )]
+    Commit {
+        /// The final place that could not be written.
+        path: PathBuf,
+        /// The cause.
+        source: Box<Error>,
+        /// Whether the earlier results were put back.
+        restored: bool,
+        /// The staging directory, kept when they were not.
+        staged: Option<PathBuf>,
+    },
     /// Another process holds the run directory.
     #[error(
         "{}: the run directory is in use by another run ({holder}); wait for it to finish or \

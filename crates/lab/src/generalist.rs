@@ -20,16 +20,36 @@ use crate::policies::MethodName;
 use crate::select::{Selected, Selecting, Selection};
 use crate::train::{Reporter, RunSummary, Start, TrainJob};
 
-/// Where a generalist experiment's files live, under one root (`runs/generalist/` by default).
+/// Where a generalist experiment's files live, under one root (`runs/generalist/` by default):
+/// the training runs (`runs/`, `paper/`) and the results (the policy files, `heldout.md`,
+/// `heldout.csv`, `pictures/`), which [`run`] writes as one ([`crate::Staged`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GeneralistLayout {
     root: PathBuf,
+    /// Where the results go: the root, or a staging directory of it.
+    results: PathBuf,
 }
 
 impl GeneralistLayout {
     /// The layout under `root`.
     pub fn new(root: impl Into<PathBuf>) -> Self {
-        GeneralistLayout { root: root.into() }
+        let root = root.into();
+        GeneralistLayout {
+            results: root.clone(),
+            root,
+        }
+    }
+    /// The same layout with its results (not its training runs) written into `staged`'s
+    /// staging directory, for [`crate::Staged::commit`] to put in place.
+    ///
+    /// # Errors
+    /// As [`crate::Staged::path`].
+    pub fn staged(&self, staged: &crate::Staged) -> Result<Self> {
+        let results = staged.path(&self.root.join("composite.knaf"))?;
+        Ok(GeneralistLayout {
+            root: self.root.clone(),
+            results: results.parent().map(Path::to_path_buf).unwrap_or_default(),
+        })
     }
     /// The root directory.
     pub fn root(&self) -> &Path {
@@ -41,11 +61,13 @@ impl GeneralistLayout {
     }
     /// The specialist of world `name`'s policy file.
     pub fn specialist(&self, name: &str) -> PathBuf {
-        self.root.join("specialists").join(format!("{name}.knaf"))
+        self.results
+            .join("specialists")
+            .join(format!("{name}.knaf"))
     }
     /// The composite of all specialists.
     pub fn composite(&self) -> PathBuf {
-        self.root.join("composite.knaf")
+        self.results.join("composite.knaf")
     }
     /// The domain-randomised baseline's training run.
     pub fn randomized_run(&self) -> RunDir {
@@ -53,7 +75,7 @@ impl GeneralistLayout {
     }
     /// The domain-randomised baseline's policy file.
     pub fn randomized(&self) -> PathBuf {
-        self.root.join("domain-randomized.knaf")
+        self.results.join("domain-randomized.knaf")
     }
     /// The run of [`finetune`] (a policy fine-tuned on all the training worlds).
     pub fn finetune_run(&self) -> RunDir {
@@ -61,7 +83,7 @@ impl GeneralistLayout {
     }
     /// The policy file [`finetune`] writes.
     pub fn finetuned(&self) -> PathBuf {
-        self.root.join("finetuned.knaf")
+        self.results.join("finetuned.knaf")
     }
     /// The paper's four policies, trained as `train-all` does.
     pub fn paper(&self) -> RunLayout {
@@ -69,11 +91,14 @@ impl GeneralistLayout {
     }
     /// The held-out tables (Markdown, CSV).
     pub fn heldout(&self) -> (PathBuf, PathBuf) {
-        (self.root.join("heldout.md"), self.root.join("heldout.csv"))
+        (
+            self.results.join("heldout.md"),
+            self.results.join("heldout.csv"),
+        )
     }
     /// Pictures of the worst held-out cases.
     pub fn pictures(&self) -> PathBuf {
-        self.root.join("pictures")
+        self.results.join("pictures")
     }
 }
 
@@ -400,10 +425,43 @@ const PAPER_NAMES: [&str; 4] = ["paper-1", "paper-2", "paper-3", "paper-4"];
 /// [`Error::RunLocked`] when another process holds the layout's directory; the first failure
 /// of any run or test, and the baseline then stops.
 pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
-    let (plan, layout) = (&options.plan, &options.layout);
     // The experiment's directory is this call's before any work: a second generalist into it
     // is refused now, naming the holder (not after training, on a specialist's directory).
-    let _lock = RunLock::acquire(&crate::layout::RunDir::new(layout.root()))?;
+    let lock = lock(&options.layout)?;
+    run_locked(&lock, options, reporter)
+}
+
+/// Takes the lock of `layout`'s directory, for [`run_locked`]: a caller that prepares the
+/// [`Options`] (plan and benchmark, which take a while) takes it first, so that a second
+/// experiment into the directory is refused at once.
+///
+/// # Errors
+/// [`Error::RunLocked`] naming the holder, or [`Error::Io`].
+pub fn lock(layout: &GeneralistLayout) -> Result<RunLock> {
+    RunLock::acquire(&crate::layout::RunDir::new(layout.root()))
+}
+
+/// [`run`] with the lock of the layout's directory already taken ([`lock`]).
+///
+/// # Errors
+/// [`Error::Invalid`] when `lock` is not the layout's directory's; as [`run`].
+pub fn run_locked<R: Reporter>(lock: &RunLock, options: &Options, reporter: &R) -> Result<String> {
+    let (plan, layout) = (&options.plan, &options.layout);
+    if lock.dir() != layout.root() {
+        return Err(Error::Invalid {
+            what: "generalist lock",
+            message: format!(
+                "the lock held is {}'s, not the output directory {}'s",
+                lock.dir().display(),
+                layout.root().display()
+            ),
+        });
+    }
+    // The results (policy files, tables, pictures) are staged and put in place together at
+    // the end: an earlier run's stay as they were until this one has all of its own.
+    let staged = crate::Staged::new(layout.root())?;
+    let staged_layout = layout.staged(&staged)?;
+    let layout = &staged_layout;
     let mut jobs = specialist_jobs(plan, layout);
     let k = jobs.len();
     let mut selections = HashMap::new();
@@ -424,7 +482,7 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
         .saturating_add(options.finetune_steps);
     // Set when the rest fails, so that the baseline stops instead of training on.
     let cancel = AtomicBool::new(false);
-    std::thread::scope(|scope| -> Result<String> {
+    let (md, stale) = std::thread::scope(|scope| -> Result<(String, Vec<PathBuf>)> {
         let baseline = options.baseline.then(|| {
             scope.spawn(|| {
                 let mut obs = Cancellable {
@@ -434,7 +492,7 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                 train_randomized(plan, budget, layout, &mut obs)
             })
         });
-        let rest = || -> Result<String> {
+        let rest = || -> Result<(String, Vec<PathBuf>)> {
             let outs = crate::train::train_jobs(jobs, &selections, reporter)?;
             let mut specialists = Vec::new();
             for (o, selected) in &outs[..k] {
@@ -609,8 +667,7 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
                 };
                 outcome.insert(1, bench.run(&[entry])?)?;
             }
-            let (md, csv) = layout.heldout();
-            outcome.write(&md, &csv, &layout.pictures())
+            outcome.stage(&staged)
         };
         // The baseline is the longest job: while it trains on its thread, everything else
         // shares the other cores, so that it keeps one to itself (results do not depend on the
@@ -633,7 +690,9 @@ pub fn run<R: Reporter>(options: &Options, reporter: &R) -> Result<String> {
             cancel.store(true, Ordering::Relaxed);
         }
         result
-    })
+    })?;
+    staged.commit(&stale)?;
+    Ok(md)
 }
 
 /// Forwards to `inner` and stops the run once `cancel` is set.

@@ -508,33 +508,56 @@ impl Outcome {
         Ok(out)
     }
 
-    /// Writes the tables (`md`, `csv`) and the worst cases' pictures into `pictures`,
-    /// removing the worst-case pictures of controllers an earlier run into that directory
-    /// tested and this one did not (they would be mistaken for this run's); returns the
-    /// Markdown.
+    /// Writes the tables (`dir/heldout.md`, `dir/heldout.csv`) and the worst cases' pictures
+    /// (`dir/pictures/`) as one result ([`Staged`](crate::Staged)): the earlier results stay
+    /// as they were until every new file is written. Removes the worst-case pictures of
+    /// controllers an earlier run into `dir` tested and this one did not (they would be
+    /// mistaken for this run's). Returns the Markdown.
     ///
     /// # Errors
     /// A file that could not be written or removed.
-    pub fn write(&self, md: &Path, csv: &Path, pictures: &Path) -> Result<String> {
+    pub fn write(&self, dir: &Path) -> Result<String> {
+        let staged = crate::Staged::new(dir)?;
+        let (text, stale) = self.stage(&staged)?;
+        staged.commit(&stale)?;
+        Ok(text)
+    }
+
+    /// [`Outcome::write`] into `staged`'s root, which the caller commits: returns the
+    /// Markdown and the earlier worst-case pictures to remove on commit.
+    ///
+    /// # Errors
+    /// A file that could not be written or a directory that could not be read.
+    pub fn stage(&self, staged: &crate::Staged) -> Result<(String, Vec<PathBuf>)> {
+        let dir = staged.root();
+        let (md, csv, pictures) = (
+            dir.join("heldout.md"),
+            dir.join("heldout.csv"),
+            dir.join("pictures"),
+        );
+        let pictures = pictures.as_path();
         let (md_text, csv_text) = crate::report::heldout(self);
         let pics = self.worst_pictures()?;
-        crate::layout::create_dir(pictures)?;
         let ours: Vec<String> = self.names.iter().map(|n| worst_picture_name(n)).collect();
-        for old in std::fs::read_dir(pictures).map_err(Error::io(pictures))? {
-            let old = old.map_err(Error::io(pictures))?.file_name();
-            let old = old.to_string_lossy();
-            if old.starts_with("worst-") && old.ends_with(".svg") && !ours.iter().any(|o| *o == old)
-            {
-                let path = pictures.join(&*old);
-                std::fs::remove_file(&path).map_err(Error::io(&path))?;
+        let mut stale = Vec::new();
+        if pictures.is_dir() {
+            for old in std::fs::read_dir(pictures).map_err(Error::io(pictures))? {
+                let old = old.map_err(Error::io(pictures))?.file_name();
+                let old = old.to_string_lossy();
+                if old.starts_with("worst-")
+                    && old.ends_with(".svg")
+                    && !ours.iter().any(|o| *o == old)
+                {
+                    stale.push(pictures.join(&*old));
+                }
             }
         }
-        sim2d::fsio::write_atomic(csv, csv_text.as_bytes())?;
-        sim2d::fsio::write_atomic(md, md_text.as_bytes())?;
+        staged.write(&csv, csv_text.as_bytes())?;
+        staged.write(&md, md_text.as_bytes())?;
         for (file, svg) in pics {
-            sim2d::fsio::write_atomic(pictures.join(file), svg.as_bytes())?;
+            staged.write(&pictures.join(file), svg.as_bytes())?;
         }
-        Ok(md_text)
+        Ok((md_text, stale))
     }
 
     /// The figures of `controller` under `condition`, over the worlds for which `keep` is true.

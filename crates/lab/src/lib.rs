@@ -52,7 +52,9 @@ pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};
 pub use error::{Error, Result};
 pub use eval::{Evaluation, eval};
 pub use layout::{RunDir, RunLayout};
-pub use ownership::{RUN_RECORD_VERSION, RunLock, RunRecord, config_differences, content_hash};
+pub use ownership::{
+    RUN_RECORD_VERSION, RunLock, RunRecord, Staged, config_differences, content_hash,
+};
 pub use paper::Protocol;
 pub use policies::{
     CombineSpec, MethodName, ResolutionName, compose_files, compose_policies,

@@ -160,6 +160,13 @@ fn remove_stale_temporaries(dir: &RunDir) -> Result<Vec<PathBuf>> {
                 source,
             })?;
             removed.push(path);
+        } else if name.starts_with(STAGING_PREFIX) && path.is_dir() {
+            // A killed run's staged results (the lock holder is the only one who stages here).
+            std::fs::remove_dir_all(&path).map_err(|source| Error::Io {
+                path: path.clone(),
+                source,
+            })?;
+            removed.push(path);
         } else if name.starts_with(".atomicwrite") && is_write_leftover(&path) {
             std::fs::remove_dir_all(&path).map_err(|source| Error::Io {
                 path: path.clone(),
@@ -360,5 +367,203 @@ mod tests {
         ] {
             assert_eq!(utc(secs), date);
         }
+    }
+}
+
+/// How the staging directories of [`Staged`] begin.
+const STAGING_PREFIX: &str = ".staging-";
+
+/// Results written as one: every file goes first into a staging directory inside `root`
+/// (`.staging-<random>/`, at the same relative path), and only [`Staged::commit`], once all
+/// of them are written, moves them over the earlier results, by renames. So a run that fails
+/// or is killed before it has all its results leaves the earlier ones as they were; its
+/// staging directory is removed when the value is dropped (and, after a kill, by the next
+/// [`RunLock::acquire`] of `root`).
+#[derive(Debug)]
+pub struct Staged {
+    root: PathBuf,
+    staging: tempfile::TempDir,
+}
+
+impl Staged {
+    /// Starts staging results for `root` (created if need be).
+    ///
+    /// # Errors
+    /// [`Error::Io`] naming `root` when it or the staging directory cannot be created: before
+    /// any work, so an output directory that cannot be written is found at once.
+    pub fn new(root: &Path) -> Result<Self> {
+        std::fs::create_dir_all(root).map_err(Error::io(root))?;
+        let staging = tempfile::Builder::new()
+            .prefix(STAGING_PREFIX)
+            .tempdir_in(root)
+            .map_err(Error::io(root))?;
+        Ok(Staged {
+            root: root.to_path_buf(),
+            staging,
+        })
+    }
+
+    /// The directory the results go to.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Where to write the result whose final place is `path` (inside the root): the same
+    /// relative path in the staging directory, whose parent directories are created.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when `path` is not inside the root; [`Error::Io`] when a directory
+    /// cannot be created.
+    pub fn path(&self, path: &Path) -> Result<PathBuf> {
+        let rel = path.strip_prefix(&self.root).map_err(|_| Error::Invalid {
+            what: "output",
+            message: format!(
+                "{} is not inside the output directory {}",
+                path.display(),
+                self.root.display()
+            ),
+        })?;
+        let staged = self.staging.path().join(rel);
+        crate::layout::create_parent(&staged)?;
+        Ok(staged)
+    }
+
+    /// Where to write the results whose final directory is `dir` (inside the root), created.
+    ///
+    /// # Errors
+    /// As [`Staged::path`].
+    pub fn dir(&self, dir: &Path) -> Result<PathBuf> {
+        let staged = self.path(&dir.join("_"))?;
+        let staged = staged.parent().map(Path::to_path_buf).unwrap_or_default();
+        crate::layout::create_dir(&staged)?;
+        Ok(staged)
+    }
+
+    /// Writes `bytes` as the result whose final place is `path`.
+    ///
+    /// # Errors
+    /// As [`Staged::path`], or [`Error::Io`] naming the staged file.
+    pub fn write(&self, path: &Path, bytes: &[u8]) -> Result<()> {
+        let staged = self.path(path)?;
+        std::fs::write(&staged, bytes).map_err(Error::io(&staged))
+    }
+
+    /// Puts every staged file in its final place, replacing what is there, then removes
+    /// `stale`: earlier results that the new ones do not replace (missing ones are skipped).
+    /// The earlier files are moved aside into the staging directory first, and if any new
+    /// file cannot be put in place, the ones already placed are taken out and the earlier
+    /// ones put back: the directory holds either the earlier results or all of the new ones.
+    /// Returns the final paths of the staged files.
+    ///
+    /// # Errors
+    /// [`Error::Commit`] when a file cannot be put in place, naming it, and whether the
+    /// earlier results were restored (if not, the kept staging directory holds them, under
+    /// `.previous/`, with the new ones).
+    pub fn commit(self, stale: &[PathBuf]) -> Result<Vec<PathBuf>> {
+        let root = self.staging.path();
+        let mut files = Vec::new();
+        collect_files(root, &mut files).map_err(Error::io(root))?;
+        files.sort();
+        let rels: Vec<PathBuf> = files
+            .iter()
+            .map(|f| {
+                f.strip_prefix(root)
+                    .expect("collected inside")
+                    .to_path_buf()
+            })
+            .collect();
+        let aside = root.join(".previous");
+        let targets: Vec<PathBuf> = rels.iter().map(|r| self.root.join(r)).collect();
+        if let Some(t) = targets.iter().find(|t| t.is_dir()) {
+            return Err(Error::Commit {
+                path: t.clone(),
+                source: Box::new(Error::Invalid {
+                    what: "output",
+                    message: "a directory is where the result goes".into(),
+                }),
+                restored: true,
+                staged: None,
+            });
+        }
+        // (target, its earlier file moved aside if it had one)
+        let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+        let mut failure = None;
+        for ((rel, staged), target) in rels.iter().zip(&files).zip(&targets) {
+            let put = || -> Result<Option<PathBuf>> {
+                let earlier = if target.exists() {
+                    let to = aside.join(rel);
+                    crate::layout::create_parent(&to)?;
+                    std::fs::rename(target, &to).map_err(Error::io(target))?;
+                    Some(to)
+                } else {
+                    None
+                };
+                crate::layout::create_parent(target)?;
+                if let Err(e) = std::fs::rename(staged, target) {
+                    if let Some(to) = &earlier {
+                        let _ = std::fs::rename(to, target);
+                    }
+                    return Err(Error::io(target)(e));
+                }
+                Ok(earlier)
+            };
+            match put() {
+                Ok(earlier) => done.push((target.clone(), earlier)),
+                Err(e) => {
+                    failure = Some((target.clone(), e));
+                    break;
+                }
+            }
+        }
+        if let Some((path, source)) = failure {
+            let mut restored = true;
+            for (target, earlier) in done.iter().rev() {
+                let undone = match earlier {
+                    Some(to) => std::fs::rename(to, target),
+                    None => std::fs::remove_file(target),
+                };
+                restored &= undone.is_ok();
+            }
+            return Err(Error::Commit {
+                path,
+                source: Box::new(source),
+                restored,
+                staged: (!restored).then(|| self.staging.keep()),
+            });
+        }
+        for path in stale.iter().filter(|p| !targets.contains(p)) {
+            match std::fs::remove_file(path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Error::io(path)(e));
+                }
+                _ => {}
+            }
+        }
+        if let Some(dir) = durable_dir(&self.root) {
+            let _ = dir.sync_all();
+        }
+        Ok(targets)
+    }
+}
+
+/// Every file under `dir`, recursively.
+fn collect_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        if entry.file_type()?.is_dir() {
+            collect_files(&entry.path(), out)?;
+        } else {
+            out.push(entry.path());
+        }
+    }
+    Ok(())
+}
+
+/// The directory opened for a flush of its entries (Unix), if it can be.
+fn durable_dir(dir: &Path) -> Option<File> {
+    if cfg!(unix) {
+        File::open(dir).ok()
+    } else {
+        None
     }
 }

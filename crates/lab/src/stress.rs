@@ -670,6 +670,14 @@ fn reliability_ii_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Durati
             Duration::from_secs(20),
         )?;
     }
+    let mut heldout = strings(&["heldout", "--no-control", "--policies"]);
+    heldout.extend([path(policy), "--out".into(), path(&busy)]);
+    r.case(
+        "heldout into a directory another train-all holds (refused at once)",
+        &heldout,
+        Expect::Error(vec!["in use".into(), path(&busy)]),
+        Duration::from_secs(20),
+    )?;
     first.kill().map_err(io(&r.exe))?;
     first.wait().map_err(io(&r.exe))?;
 
@@ -729,7 +737,56 @@ fn reliability_ii_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Durati
         )?;
     }
 
-    // 7. Repeated values.
+    // 6. gen-suite's memory does not grow with the suite.
+    let big = out.join("big-suite");
+    std::fs::create_dir_all(&big).map_err(io(&big))?;
+    let families = [
+        "open-room",
+        "corridor-loop",
+        "zigzag",
+        "junctions",
+        "furnished",
+    ];
+    let mut text = String::from("start_seed = 1\n");
+    for i in 0..200 {
+        let family = families[i % families.len()];
+        text.push_str(&format!(
+            "[[world]]\nname = \"w{i}\"\nfamily = \"{family}\"\nseed = {i}\n"
+        ));
+    }
+    let manifest = big.join("manifest.toml");
+    write(&manifest, &text)?;
+    let f = r.run(
+        &then_path(&["gen-suite", "--manifest"], &manifest),
+        Duration::from_secs(120),
+    )?;
+    let v = match judge(&f, &Expect::Success) {
+        Verdict::Ok if f.peak_kb > 100 * 1024 => {
+            Verdict::Failed(format!("peak memory {} MB >= 100 MB", f.peak_kb / 1024))
+        }
+        v => v,
+    };
+    r.record("gen-suite of 200 worlds (under 100 MB)", v, f.peak_kb);
+
+    // 7. A stale world file is not scored; repeated values.
+    let stale = big.join("w0.toml");
+    let world = std::fs::read_to_string(&stale).map_err(io(&stale))?;
+    write(&stale, world + "# edited by hand\n")?;
+    let mut heldout = strings(&["heldout", "--no-control", "--policies"]);
+    heldout.extend([
+        path(policy),
+        "--suite".into(),
+        path(&manifest),
+        "--out".into(),
+    ]);
+    heldout.push(path(&out.join("stale-heldout")));
+    r.case(
+        "heldout on a suite with a stale world file",
+        &heldout,
+        Expect::Error(vec![path(&stale), "gen-suite".into()]),
+        limit,
+    )?;
+    // Repeated values.
     let world = path(&out.join("repeated.toml"));
     r.case(
         "gen-world with a repeated --param",

@@ -182,6 +182,55 @@ pub fn load(path: &Path, random: usize) -> Result<Vec<SuiteWorld>> {
         .collect()
 }
 
+/// Checks that every world file of the manifest at `path` is what the manifest generates: each
+/// world is generated again (in parallel) and its file text compared, so that a stale file
+/// (from an edited manifest, or edited by hand) is never scored as the suite's world.
+///
+/// # Errors
+/// [`Error::BadFile`] naming the first file that differs, or one that cannot be read; as
+/// [`generate_suite`] for a manifest that does not load or a world that cannot be generated.
+pub fn verify(path: &Path) -> Result<()> {
+    let m = Manifest::load(path)?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let params: Vec<FamilyParams> = m
+        .world
+        .iter()
+        .map(ManifestEntry::family_params)
+        .collect::<Result<_>>()?;
+    let regenerate = format!(
+        "regenerate it with `cargo xtask gen-suite --manifest {}`",
+        path.display()
+    );
+    m.world
+        .par_iter()
+        .zip(&params)
+        .map(|(e, p)| {
+            let file = dir.join(format!("{}.toml", e.name));
+            let text = std::fs::read_to_string(&file).map_err(|err| Error::BadFile {
+                path: file.clone(),
+                message: format!("{err}; {regenerate}"),
+            })?;
+            let want = GeneratedWorld::generate(&file, Some(&e.name), p, e.seed)?;
+            if want.generated.to_toml() == text {
+                Ok(())
+            } else {
+                Err(Error::BadFile {
+                    path: file,
+                    message: format!(
+                        "is not the world the manifest generates (world {:?}, family {}, seed \
+                         {}): {regenerate}",
+                        e.name, e.family, e.seed
+                    ),
+                })
+            }
+        })
+        .collect::<Result<Vec<()>>>()?;
+    Ok(())
+}
+
 /// The paper's four worlds as a control (family `paper`), each with its spawn and `random`
 /// start poses drawn with `seed`.
 pub fn paper_worlds(worlds_dir: &Path, random: usize, seed: u64) -> Result<Vec<SuiteWorld>> {
@@ -307,6 +356,72 @@ pub fn generate_suite(manifest: &Path) -> Result<GeneratedSuite> {
         sheet_path: dir.join("contact-sheet.svg"),
         worlds,
     })
+}
+
+/// What [`write_suite`] wrote.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WrittenSuite {
+    /// The world files, in the manifest's order.
+    pub worlds: Vec<PathBuf>,
+    /// The contact sheet, `contact-sheet.svg` beside the manifest.
+    pub sheet_path: PathBuf,
+}
+
+/// Generates every world of the manifest at `manifest` and writes them beside it with their
+/// contact sheet, what `cargo xtask gen-suite` does. The worlds are generated a chunk at a time
+/// in parallel, each written and drawn onto the sheet and then dropped, so memory does not
+/// grow with the suite. Everything is written as one result ([`crate::Staged`]): the earlier
+/// world files and sheet stay as they were until every new one is written. `report` gets
+/// each world's summary line ([`GeneratedWorld::summary`], with its final path), in order.
+///
+/// # Errors
+/// As [`generate_suite`], or a file that could not be written.
+pub fn write_suite(manifest: &Path, report: &mut dyn FnMut(&str)) -> Result<WrittenSuite> {
+    use std::io::Write as _;
+    let m = Manifest::load(manifest)?;
+    let dir = manifest
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let params: Vec<FamilyParams> = m
+        .world
+        .iter()
+        .map(ManifestEntry::family_params)
+        .collect::<Result<_>>()?;
+    let staged = crate::Staged::new(&dir)?;
+    let sheet_path = dir.join("contact-sheet.svg");
+    let sheet_file = staged.path(&sheet_path)?;
+    let file = std::fs::File::create(&sheet_file).map_err(Error::io(&sheet_file))?;
+    let io = |e| Error::io(&sheet_file)(e);
+    let mut sheet =
+        sim2d::svg::ContactSheet::new(std::io::BufWriter::new(file), m.world.len(), 6, 320.0)
+            .map_err(io)?;
+    let chunk = 2 * rayon::current_num_threads().max(1);
+    let mut worlds = Vec::with_capacity(m.world.len());
+    for (entries, params) in m.world.chunks(chunk).zip(params.chunks(chunk)) {
+        let generated: Vec<GeneratedWorld> = entries
+            .par_iter()
+            .zip(params)
+            .map(|(e, p)| {
+                let path = dir.join(format!("{}.toml", e.name));
+                GeneratedWorld::generate(&path, Some(&e.name), p, e.seed).map_err(|err| {
+                    Error::Invalid {
+                        what: "manifest",
+                        message: format!("world {:?}: {err}", e.name),
+                    }
+                })
+            })
+            .collect::<Result<_>>()?;
+        for w in generated {
+            w.generated.write(staged.path(&w.path)?)?;
+            sheet.push(&Picture::new(&w.generated.world)).map_err(io)?;
+            report(&w.summary());
+            worlds.push(w.path);
+        }
+    }
+    sheet.finish().map_err(io)?.flush().map_err(io)?;
+    staged.commit(&[])?;
+    Ok(WrittenSuite { worlds, sheet_path })
 }
 
 #[cfg(test)]

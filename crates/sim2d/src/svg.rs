@@ -437,45 +437,97 @@ impl<'a> Picture<'a> {
 /// ```
 #[must_use]
 pub fn contact_sheet(pictures: &[Picture<'_>], columns: usize, cell_px: f64) -> String {
-    let columns = columns.max(1);
-    let cell = if cell_px.is_finite() && cell_px > 0.0 {
-        cell_px
-    } else {
-        300.0
-    };
-    let rows = pictures.len().div_ceil(columns).max(1);
-    let (w, h) = (cell * columns as f64, cell * rows as f64);
-    let mut o = String::with_capacity(64 * 1024 * pictures.len().max(1));
-    let _ = writeln!(
-        o,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#
-    );
-    let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    for (i, picture) in pictures.iter().enumerate() {
+    let out = Vec::with_capacity(64 * 1024 * pictures.len().max(1));
+    let mut sheet = ContactSheet::new(out, pictures.len(), columns, cell_px)
+        .expect("writing to memory cannot fail");
+    for picture in pictures {
+        sheet.push(picture).expect("writing to memory cannot fail");
+    }
+    let out = sheet.finish().expect("writing to memory cannot fail");
+    String::from_utf8(out).expect("the sheet is UTF-8")
+}
+
+/// [`contact_sheet`] written as it goes: the pictures pushed one at a time into `out`, so that
+/// a sheet of many worlds never holds them all (the same bytes as [`contact_sheet`]).
+#[derive(Debug)]
+pub struct ContactSheet<W: std::io::Write> {
+    out: W,
+    columns: usize,
+    cell: f64,
+    next: usize,
+}
+
+impl<W: std::io::Write> ContactSheet<W> {
+    /// A sheet of `count` pictures in `columns` columns of `cell_px` pixels (300 if not
+    /// finite and > 0); writes its header.
+    ///
+    /// # Errors
+    /// `out`'s.
+    pub fn new(mut out: W, count: usize, columns: usize, cell_px: f64) -> std::io::Result<Self> {
+        let columns = columns.max(1);
+        let cell = if cell_px.is_finite() && cell_px > 0.0 {
+            cell_px
+        } else {
+            300.0
+        };
+        let rows = count.div_ceil(columns).max(1);
+        let (w, h) = (cell * columns as f64, cell * rows as f64);
+        writeln!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#
+        )?;
+        writeln!(out, r#"<rect width="{w}" height="{h}" fill="white"/>"#)?;
+        Ok(ContactSheet {
+            out,
+            columns,
+            cell,
+            next: 0,
+        })
+    }
+
+    /// Draws the next picture in its cell.
+    ///
+    /// # Errors
+    /// `out`'s.
+    pub fn push(&mut self, picture: &Picture<'_>) -> std::io::Result<()> {
+        let (cell, i, o) = (self.cell, self.next, &mut self.out);
         let (pw, ph, body) = picture.render(false);
-        let (x, y) = ((i % columns) as f64 * cell, (i / columns) as f64 * cell);
-        let _ = writeln!(
+        let (x, y) = (
+            (i % self.columns) as f64 * cell,
+            (i / self.columns) as f64 * cell,
+        );
+        writeln!(
             o,
             r##"<text x="{:.1}" y="{:.1}" font-size="14" fill="#222">{}</text>"##,
             x + 6.0,
             y + 18.0,
             escape(&picture.title_text())
-        );
-        let _ = writeln!(
+        )?;
+        writeln!(
             o,
             r#"<svg x="{x}" y="{:.1}" width="{cell}" height="{:.1}" viewBox="0 0 {pw} {ph}" preserveAspectRatio="xMidYMid meet">"#,
             y + 22.0,
             cell - 22.0
-        );
-        o.push_str(&body);
-        let _ = writeln!(o, "</svg>");
-        let _ = writeln!(
+        )?;
+        o.write_all(body.as_bytes())?;
+        writeln!(o, "</svg>")?;
+        writeln!(
             o,
             r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="none" stroke="#bbb"/>"##
-        );
+        )?;
+        self.next += 1;
+        Ok(())
     }
-    o.push_str("</svg>\n");
-    o
+
+    /// Closes the sheet and returns `out`.
+    ///
+    /// # Errors
+    /// `out`'s.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        self.out.write_all(b"</svg>\n")?;
+        self.out.flush()?;
+        Ok(self.out)
+    }
 }
 
 /// A robot: a circle of its radius and an arrow along its heading.

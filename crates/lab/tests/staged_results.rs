@@ -1,0 +1,162 @@
+//! Results written as one (`lab::Staged`): the earlier results stay until all the new ones are
+//! written; a commit that cannot place a file puts the earlier ones back; a suite's stale world
+//! file is refused.
+
+use std::path::{Path, PathBuf};
+
+use lab::{RunDir, RunLock, Staged};
+
+mod common;
+
+fn scratch(name: &str) -> PathBuf {
+    common::scratch("staged", name)
+}
+
+fn put(path: &Path, text: &str) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(path, text).unwrap();
+}
+
+fn text(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap()
+}
+
+fn staging_dirs(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".staging-"))
+        .collect()
+}
+
+#[test]
+fn staged_results_replace_the_earlier_ones_only_on_commit() {
+    let d = scratch("commit");
+    put(&d.join("a.txt"), "old a");
+    put(&d.join("pictures/b.svg"), "old b");
+    put(&d.join("pictures/stale.svg"), "old stale");
+
+    // Written but not committed (a run that fails or stops): nothing changes.
+    let s = Staged::new(&d).unwrap();
+    s.write(&d.join("a.txt"), b"new a").unwrap();
+    s.write(&d.join("pictures/b.svg"), b"new b").unwrap();
+    assert_eq!(text(&d.join("a.txt")), "old a");
+    drop(s);
+    assert_eq!(text(&d.join("a.txt")), "old a");
+    assert_eq!(text(&d.join("pictures/b.svg")), "old b");
+    assert!(staging_dirs(&d).is_empty());
+
+    let s = Staged::new(&d).unwrap();
+    s.write(&d.join("a.txt"), b"new a").unwrap();
+    s.write(&d.join("pictures/b.svg"), b"new b").unwrap();
+    s.write(&d.join("c/d.txt"), b"new d").unwrap();
+    let outside = s.write(Path::new("/elsewhere/x.txt"), b"x").unwrap_err();
+    assert!(outside.to_string().contains("not inside"), "{outside}");
+    let placed = s.commit(&[d.join("pictures/stale.svg")]).unwrap();
+    assert_eq!(placed.len(), 3);
+    assert_eq!(text(&d.join("a.txt")), "new a");
+    assert_eq!(text(&d.join("pictures/b.svg")), "new b");
+    assert_eq!(text(&d.join("c/d.txt")), "new d");
+    assert!(!d.join("pictures/stale.svg").exists());
+    assert!(staging_dirs(&d).is_empty());
+}
+
+#[test]
+fn a_commit_that_cannot_place_a_file_puts_the_earlier_ones_back() {
+    let d = scratch("restore");
+    put(&d.join("a.txt"), "old a");
+    put(&d.join("b.txt"), "old b");
+    // `z` is a file, so `z/c.txt` cannot be placed; it sorts after a.txt and b.txt, which are
+    // placed first and must be taken out again.
+    put(&d.join("z"), "a file");
+    let s = Staged::new(&d).unwrap();
+    for f in ["a.txt", "b.txt", "new.txt", "z/c.txt"] {
+        s.write(&d.join(f), format!("new {f}").as_bytes()).unwrap();
+    }
+    let e = s.commit(&[]).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, lab::Error::Commit { restored: true, .. }),
+        "{msg}"
+    );
+    assert!(msg.contains("z") && msg.contains("as they were"), "{msg}");
+    assert_eq!(text(&d.join("a.txt")), "old a");
+    assert_eq!(text(&d.join("b.txt")), "old b");
+    assert!(!d.join("new.txt").exists());
+    assert!(staging_dirs(&d).is_empty());
+
+    // A directory where a result goes: refused before anything changes.
+    std::fs::create_dir_all(d.join("dir.txt")).unwrap();
+    let s = Staged::new(&d).unwrap();
+    s.write(&d.join("a.txt"), b"new a").unwrap();
+    s.write(&d.join("dir.txt"), b"new").unwrap();
+    let e = s.commit(&[]).unwrap_err().to_string();
+    assert!(e.contains("dir.txt") && e.contains("a directory"), "{e}");
+    assert_eq!(text(&d.join("a.txt")), "old a");
+}
+
+#[test]
+fn a_killed_runs_staging_directory_goes_with_the_next_lock() {
+    let d = scratch("killed");
+    let s = Staged::new(&d).unwrap();
+    s.write(&d.join("a.txt"), b"half").unwrap();
+    // As after kill -9: the value is never dropped.
+    std::mem::forget(s);
+    assert_eq!(staging_dirs(&d).len(), 1);
+    let lock = RunLock::acquire(&RunDir::new(&d)).unwrap();
+    assert!(staging_dirs(&d).is_empty());
+    assert!(lock.removed().iter().any(|p| {
+        p.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with(".staging-"))
+    }));
+    assert!(!d.join("a.txt").exists());
+}
+
+/// gen-suite writes its worlds as one result, and a suite whose world file is not what its
+/// manifest generates is refused, naming the file.
+#[test]
+fn a_suite_is_written_as_one_and_a_stale_world_file_is_refused() {
+    let d = scratch("suite");
+    let manifest = d.join("manifest.toml");
+    let entry = |name: &str, seed: u64| {
+        format!("[[world]]\nname = \"{name}\"\nfamily = \"open-room\"\nseed = {seed}\n")
+    };
+    let first = format!("start_seed = 1\n{}{}", entry("a", 1), entry("b", 2));
+    put(&manifest, &first);
+    let mut lines = Vec::new();
+    let w = lab::suite::write_suite(&manifest, &mut |l| lines.push(l.to_string())).unwrap();
+    assert_eq!(w.worlds, vec![d.join("a.toml"), d.join("b.toml")]);
+    assert_eq!(lines.len(), 2);
+    assert!(lines[0].contains("a.toml"), "{lines:?}");
+    let (a, b) = (text(&d.join("a.toml")), text(&d.join("b.toml")));
+    let sheet = text(&d.join("contact-sheet.svg"));
+    assert!(
+        sheet.contains("</svg>") && sheet.contains("a"),
+        "a contact sheet"
+    );
+    lab::suite::verify(&manifest).unwrap();
+
+    // A new seed for a, but b.toml cannot be replaced: nothing changes.
+    put(
+        &manifest,
+        &format!("start_seed = 1\n{}{}", entry("a", 3), entry("b", 2)),
+    );
+    std::fs::remove_file(d.join("b.toml")).unwrap();
+    std::fs::create_dir_all(d.join("b.toml")).unwrap();
+    let e = lab::suite::write_suite(&manifest, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("b.toml"), "{e}");
+    assert_eq!(text(&d.join("a.toml")), a);
+    assert_eq!(text(&d.join("contact-sheet.svg")), sheet);
+
+    // a.toml is now stale: the manifest says seed 3.
+    std::fs::remove_dir_all(d.join("b.toml")).unwrap();
+    put(&d.join("b.toml"), &b);
+    let e = lab::suite::verify(&manifest).unwrap_err().to_string();
+    assert!(
+        e.contains("a.toml") && e.contains("not the world the manifest generates"),
+        "{e}"
+    );
+    lab::suite::write_suite(&manifest, &mut |_| {}).unwrap();
+    lab::suite::verify(&manifest).unwrap();
+    assert_ne!(text(&d.join("a.toml")), a);
+}
