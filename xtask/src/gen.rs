@@ -46,6 +46,9 @@ pub fn gen_world(args: GenWorldArgs) -> Result<()> {
         print!("{}", family.params_help());
         return Ok(());
     }
+    if let Some(svg) = &args.svg {
+        lab::refuse_overwrite(svg, &[args.out.as_path()], "world")?;
+    }
     let params = lab::suite::family_params(family, &args.params)?;
     let w = GeneratedWorld::generate(&args.out, args.name.as_deref(), &params, args.seed)?;
     w.generated.write(&w.path)?;

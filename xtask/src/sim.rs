@@ -68,6 +68,9 @@ pub fn render(args: RenderArgs) -> Result<()> {
         policy: args.policy,
         steps: args.steps,
     };
+    let mut inputs = vec![args.world.as_path()];
+    inputs.extend(options.policy.as_deref());
+    lab::refuse_overwrite(&args.out, &inputs, "file")?;
     let rendered = lab::inspect::render(&args.world, &options)?;
     if let Some(message) = &rendered.message {
         println!("{message}");

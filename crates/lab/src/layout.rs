@@ -152,6 +152,40 @@ impl RunLayout {
     }
 }
 
+/// Refuses an output `out` that is one of `inputs` (files of kind `what`, such as "policy"
+/// or "world"), however spelled (through symbolic links, `..`, a relative path): writing it
+/// would replace the input. An output that does not exist yet is compared through its
+/// directory.
+///
+/// # Errors
+/// [`crate::Error::Invalid`] naming the output and the input.
+pub fn refuse_overwrite(out: &Path, inputs: &[&Path], what: &str) -> crate::Result<()> {
+    let resolve = |p: &Path| -> Option<PathBuf> {
+        p.canonicalize().ok().or_else(|| {
+            let name = p.file_name()?;
+            let dir = match p.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d.canonicalize().ok()?,
+                _ => std::env::current_dir().ok()?,
+            };
+            Some(dir.join(name))
+        })
+    };
+    let Some(o) = resolve(out) else {
+        return Ok(());
+    };
+    match inputs.iter().find(|p| resolve(p) == Some(o.clone())) {
+        Some(input) => Err(crate::Error::Invalid {
+            what: "output",
+            message: format!(
+                "{}: writing it would replace the input {what} {}; write elsewhere",
+                out.display(),
+                input.display()
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Creates `dir` and its parents.
 pub(crate) fn create_dir(dir: &Path) -> crate::Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| crate::Error::Io {

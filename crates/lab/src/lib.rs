@@ -51,7 +51,7 @@ pub mod train;
 pub use crossval::{Combine, Row, SetResult, Table2, crossval_set, subsets};
 pub use error::{Error, Result};
 pub use eval::{Evaluation, eval};
-pub use layout::{RunDir, RunLayout};
+pub use layout::{RunDir, RunLayout, refuse_overwrite};
 pub use ownership::{
     RUN_RECORD_VERSION, RunLock, RunRecord, Staged, config_differences, content_hash,
 };

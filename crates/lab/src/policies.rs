@@ -79,31 +79,8 @@ pub fn load_all(paths: &[PathBuf]) -> Result<(Vec<PolicyFile>, Vec<String>)> {
 /// # Errors
 /// [`Error::Invalid`] naming `out` and the input it would replace; as [`load_all`].
 pub fn load_inputs(paths: &[PathBuf], out: &Path) -> Result<(Vec<PolicyFile>, Vec<String>)> {
-    // The output may not exist yet: compare through its directory.
-    let resolve = |p: &Path| -> Option<PathBuf> {
-        p.canonicalize().ok().or_else(|| {
-            let name = p.file_name()?;
-            let dir = match p.parent() {
-                Some(d) if !d.as_os_str().is_empty() => d.canonicalize().ok()?,
-                _ => std::env::current_dir().ok()?,
-            };
-            Some(dir.join(name))
-        })
-    };
-    let o = resolve(out);
-    if let Some(input) = paths
-        .iter()
-        .find(|p| o.is_some() && resolve(p.as_path()) == o)
-    {
-        return Err(Error::Invalid {
-            what: "output",
-            message: format!(
-                "{}: writing it would replace the input policy {}; write elsewhere",
-                out.display(),
-                input.display()
-            ),
-        });
-    }
+    let inputs: Vec<&Path> = paths.iter().map(PathBuf::as_path).collect();
+    crate::layout::refuse_overwrite(out, &inputs, "policy")?;
     load_all(paths)
 }
 

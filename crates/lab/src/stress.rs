@@ -711,6 +711,17 @@ fn reliability_ii_cases(r: &mut Runner, policy: &Path, maze: &str, limit: Durati
         limit,
     )?;
 
+    let world_copy = out.join("input-world.toml");
+    std::fs::copy(maze, &world_copy).map_err(io(&world_copy))?;
+    let mut args = strings(&["render", "--world"]);
+    args.extend([path(&world_copy), "--out".into(), path(&world_copy)]);
+    r.case(
+        "render --out its own --world",
+        &args,
+        Expect::Error(vec![path(&world_copy)]),
+        limit,
+    )?;
+
     // 4. Composition scales: 30 copies of one policy.
     let mut args = strings(&["compose", "--policies"]);
     args.extend((0..30).map(|_| path(policy)));

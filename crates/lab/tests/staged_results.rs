@@ -160,3 +160,27 @@ fn a_suite_is_written_as_one_and_a_stale_world_file_is_refused() {
     lab::suite::verify(&manifest).unwrap();
     assert_ne!(text(&d.join("a.toml")), a);
 }
+
+/// An output that is one of the inputs, however spelled, is refused; others pass.
+#[test]
+fn an_output_over_an_input_is_refused_however_spelled() {
+    let d = scratch("inputs");
+    put(&d.join("w/world.toml"), "a world");
+    let world = d.join("w/world.toml");
+    let spelled = d.join("w/../w/./world.toml");
+    let e = lab::refuse_overwrite(&spelled, &[&world], "world")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("would replace the input world") && e.contains("world.toml"),
+        "{e}"
+    );
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&world, d.join("link.toml")).unwrap();
+        assert!(lab::refuse_overwrite(&d.join("link.toml"), &[&world], "world").is_err());
+    }
+    lab::refuse_overwrite(&d.join("w/picture.svg"), &[&world], "world").unwrap();
+    lab::refuse_overwrite(&d.join("new/dir/x.svg"), &[&world], "world").unwrap();
+    assert_eq!(text(&world), "a world");
+}
