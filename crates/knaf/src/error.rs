@@ -111,11 +111,54 @@ fn suspect_note(s: &Option<StepSize>) -> String {
     match s {
         Some(s) => format!(
             "the step size furthest above its default is {} = {} (default {}): lower it",
-            s.name, s.value, s.default
+            s.name,
+            num(s.value),
+            num(s.default)
         ),
         None => "a step size is too large: pi's (beta), or V's (alpha) or L's (zeta), whose \
                  updates move pi"
             .into(),
+    }
+}
+
+/// "a new weight of V (step size alpha)" and so on: output `k` of the [V, pi, L] weights of a
+/// model with `q` action dimensions, and the step size that updates it.
+pub(crate) fn new_weight_of(k: usize, q: usize) -> &'static str {
+    match output_of(k, q) {
+        0 => "a new weight of V (step size alpha)",
+        1 => "a new weight of pi (step size beta)",
+        _ => "a new weight of L (step size zeta)",
+    }
+}
+
+/// [`new_weight_of`] for a weight already in the model.
+pub(crate) fn weight_of(k: usize, q: usize) -> &'static str {
+    match output_of(k, q) {
+        0 => "a weight of V (step size alpha)",
+        1 => "a weight of pi (step size beta)",
+        _ => "a weight of L (step size zeta)",
+    }
+}
+
+/// For a value that step sizes feed: which config fields to lower.
+fn step_hint(what: &str, suspect: &Option<StepSize>) -> String {
+    match suspect {
+        Some(_) => format!("; {}", suspect_note(suspect)),
+        None if what.contains("step size") => {
+            "; lower that step size in the config (its fields alpha, beta and zeta are V's, \
+             pi's and L's)"
+                .into()
+        }
+        None => String::new(),
+    }
+}
+
+/// 0 for V, 1 for pi, 2 for L.
+fn output_of(k: usize, q: usize) -> usize {
+    match k {
+        0 => 0,
+        k if k <= q => 1,
+        _ => 2,
     }
 }
 
@@ -124,12 +167,15 @@ fn suspect_note(s: &Option<StepSize>) -> String {
 #[non_exhaustive]
 pub enum Divergence {
     /// An update met a non-finite number (see [`Error::NonFinite`]).
-    #[error("{what} is not finite ({value})")]
+    #[error("{what} is not finite ({value}){}", step_hint(what, suspect))]
     NonFinite {
-        /// What was not finite.
+        /// What was not finite, and the step sizes that feed it.
         what: &'static str,
         /// Its value.
         value: f64,
+        /// For a value the step sizes feed, the one furthest above its default (by ratio), if
+        /// any is above it (`None` from [`crate::Checkpoint::health`], which knows no step).
+        suspect: Option<StepSize>,
     },
     /// A weight of the policy pi grew beyond [`crate::PI_WEIGHT_BOUND`] widths of its action
     /// bound: a step size is far too large for the task (pi's, beta, directly; V's, alpha,

@@ -539,11 +539,11 @@ impl Knaf {
         if !delta.is_finite() {
             self.scratch = sc;
             let what = if !q_sa.is_finite() {
-                "Q(s, a)"
+                "Q(s, a) (from V, pi and L: step sizes alpha, beta and zeta)"
             } else if !y.is_finite() {
-                "the target y"
+                "the target y (from V: step size alpha)"
             } else {
-                "the TD error"
+                "the TD error (from V, pi and L: step sizes alpha, beta and zeta)"
             };
             return Err(Error::NonFinite { what, value: delta });
         }
@@ -579,11 +579,11 @@ impl Knaf {
                 k += 1;
             }
         }
-        if let Some(bad) = sc.w.iter().find(|v| !v.is_finite()) {
-            let value = *bad;
+        if let Some(k) = sc.w.iter().position(|v| !v.is_finite()) {
+            let value = sc.w[k];
             self.scratch = sc;
             return Err(Error::NonFinite {
-                what: "a new weight",
+                what: crate::error::new_weight_of(k, q),
                 value,
             });
         }

@@ -31,10 +31,11 @@ fn weight_runaway(model: &Knaf) -> Option<Divergence> {
     let (low, high) = model.action_bounds();
     let m = f.outputs();
     for w in f.weights().chunks_exact(m) {
-        if let Some(&value) = w.iter().find(|v| !v.is_finite()) {
+        if let Some(k) = w.iter().position(|v| !v.is_finite()) {
             return Some(Divergence::NonFinite {
-                what: "a weight of the model",
-                value,
+                what: crate::error::weight_of(k, low.len()),
+                value: w[k],
+                suspect: None,
             });
         }
         for (i, (l, h)) in low.iter().zip(high).enumerate() {
@@ -53,34 +54,39 @@ fn weight_runaway(model: &Knaf) -> Option<Divergence> {
 }
 
 /// `d` with the step size furthest above the default config's at step `t` as its suspect, when
-/// it is a runaway pi weight and one is above.
+/// it is a runaway pi weight or a non-finite value and one is above.
 fn suspect(d: Divergence, rates: &crate::model::Rates, t: u64) -> Divergence {
+    let defaults = TrainConfig::default().rates(t);
+    let above = [
+        ("alpha", rates.alpha, defaults.alpha),
+        ("beta", rates.beta, defaults.beta),
+        ("zeta", rates.zeta, defaults.zeta),
+    ]
+    .into_iter()
+    .filter(|&(_, v, d)| d > 0.0 && v > d)
+    .max_by(|a, b| (a.1 / a.2).total_cmp(&(b.1 / b.2)))
+    .map(|(name, value, default)| StepSize {
+        name,
+        value,
+        default,
+    });
     match d {
         Divergence::PiWeight {
             action,
             value,
             bound,
             ..
-        } => {
-            let defaults = TrainConfig::default().rates(t);
-            let suspect = [
-                ("alpha", rates.alpha, defaults.alpha),
-                ("beta", rates.beta, defaults.beta),
-                ("zeta", rates.zeta, defaults.zeta),
-            ]
-            .into_iter()
-            .filter(|&(_, v, d)| d > 0.0 && v > d)
-            .max_by(|a, b| (a.1 / a.2).total_cmp(&(b.1 / b.2)))
-            .map(|(name, value, default)| StepSize {
-                name,
+        } => Divergence::PiWeight {
+            action,
+            value,
+            bound,
+            suspect: above,
+        },
+        Divergence::NonFinite { what, value, .. } if what.contains("step size") => {
+            Divergence::NonFinite {
+                what,
                 value,
-                default,
-            });
-            Divergence::PiWeight {
-                action,
-                value,
-                bound,
-                suspect,
+                suspect: above,
             }
         }
         d => d,
@@ -389,7 +395,11 @@ impl Checkpoint {
             ("the environment state", &self.env_state[..]),
         ] {
             if let Some(&value) = values.iter().find(|v| !v.is_finite()) {
-                return Err(Divergence::NonFinite { what, value });
+                return Err(Divergence::NonFinite {
+                    what,
+                    value,
+                    suspect: None,
+                });
             }
         }
         Ok(())
@@ -755,7 +765,15 @@ impl<E: Resumable + Clone> Trainer<E> {
             let diverged = |e| match e {
                 Error::NonFinite { what, value } => Error::Diverged {
                     step: t,
-                    reason: Divergence::NonFinite { what, value },
+                    reason: suspect(
+                        Divergence::NonFinite {
+                            what,
+                            value,
+                            suspect: None,
+                        },
+                        &rates,
+                        t,
+                    ),
                 },
                 e => e,
             };

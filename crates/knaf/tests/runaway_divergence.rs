@@ -80,7 +80,7 @@ fn a_runaway_pi_weight_names_the_step_size_furthest_above_its_default() {
             } => assert_eq!(s.name, name, "{msg}"),
             other => panic!("{name}: expected a runaway pi weight, got {other:?}"),
         }
-        assert!(msg.contains(&format!("{name} = 1000000")), "{msg}");
+        assert!(msg.contains(&format!("{name} = 1e6")), "{msg}");
         assert!(!msg.contains("beta ="), "{msg}");
     }
 }
@@ -245,4 +245,44 @@ fn settings_fixed_in_the_model_cannot_change_and_the_window_is_resized() {
         small.state.bellman_ring[(1_499 % 100) as usize],
         old.bellman_ring[499]
     );
+}
+
+/// A non-finite update names the value and the step size furthest above its default, with
+/// the config field to lower (before: "a new weight is not finite").
+#[test]
+fn a_non_finite_update_names_its_value_and_step_size() {
+    for (name, cfg) in [
+        (
+            "alpha",
+            TrainConfig {
+                alpha: 1e308.into(),
+                ..config(5_000)
+            },
+        ),
+        (
+            "zeta",
+            TrainConfig {
+                zeta: 1e308.into(),
+                ..config(5_000)
+            },
+        ),
+    ] {
+        let mut t = Trainer::new(cfg, round_env(), None).unwrap();
+        let e = t.run(&mut knaf::Silent).unwrap_err();
+        let msg = e.to_string();
+        match &e {
+            Error::Diverged {
+                reason:
+                    Divergence::NonFinite {
+                        suspect: Some(s), ..
+                    },
+                ..
+            } => assert_eq!(s.name, name, "{msg}"),
+            other => panic!("expected a non-finite value with a suspect, got {other:?}"),
+        }
+        assert!(
+            msg.contains("not finite") && msg.contains(&format!("{name} = 1e308")),
+            "{msg}"
+        );
+    }
 }
