@@ -58,7 +58,7 @@ pub use sim::SimSettings;
 pub use train::{
     COVERAGE_CELL, Checkpoint, Controller, EpisodeRecord, Finish, ORDER_BOUND, Observer,
     PI_WEIGHT_BOUND, Progress, Resumable, Silent, TestRecord, TestResult, Trainer, TrainerState,
-    evaluate,
+    evaluate, with_stop,
 };
 pub use trajectory::{CRASH_MARKS, TRAJECTORY_POINTS};
 pub use wrap::{ActuationNoise, Robot, Shielded};

@@ -164,15 +164,32 @@ impl PolicyFile {
     /// naming the file and the problem, and a file of an older payload version is refused
     /// with both versions named.
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = read(path)?;
+        Self::from_bytes(&read(path)?, path)
+    }
+
+    /// The bytes [`PolicyFile::save`] writes (for pickling, say).
+    ///
+    /// # Errors
+    /// A value the format cannot encode.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        Ok(rkhs::file::encode(POLICY_KIND, POLICY_VERSION, self)?)
+    }
+
+    /// Reads a policy from the bytes of a policy file, as [`PolicyFile::load`] does; `origin`
+    /// names it in errors.
+    ///
+    /// # Errors
+    /// As [`PolicyFile::load`], without the I/O part.
+    pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<Self> {
+        let path = origin;
         let is_v2 =
-            rkhs::file::split(&bytes).is_ok_and(|(h, _)| h.kind == POLICY_KIND && h.version == 2);
+            rkhs::file::split(bytes).is_ok_and(|(h, _)| h.kind == POLICY_KIND && h.version == 2);
         let p: PolicyFile = if is_v2 {
-            decode::<PolicyFileV2>(path, &bytes, POLICY_KIND, 2)?.into()
+            decode::<PolicyFileV2>(path, bytes, POLICY_KIND, 2)?.into()
         } else {
             decode_current(
                 path,
-                &bytes,
+                bytes,
                 POLICY_KIND,
                 POLICY_VERSION,
                 "policy",

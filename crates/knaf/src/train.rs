@@ -163,10 +163,42 @@ pub struct TestResult {
 /// The side of the grid cells [`TestResult::coverage`] counts, metres.
 pub const COVERAGE_CELL: f64 = 0.5;
 
+thread_local! {
+    /// The flag [`with_stop`] set for this thread.
+    static STOP: std::cell::RefCell<Option<std::sync::Arc<std::sync::atomic::AtomicBool>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Steps [`evaluate`] takes between two looks at the flag of [`with_stop`].
+const STOP_CHECK: u64 = 1024;
+
+/// Runs `f` with `flag` as this thread's stop flag: an [`evaluate`] on this thread (however
+/// deep in `f`, on this thread) that sees it set stops within [`STOP_CHECK`] steps with
+/// [`Error::Stopped`]. For a caller that must be able to interrupt a long test from another
+/// thread (a Ctrl-C in Python, say); the flag is this thread's again after `f` returns.
+pub fn with_stop<R>(
+    flag: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    f: impl FnOnce() -> R,
+) -> R {
+    let earlier = STOP.with(|s| s.replace(Some(flag)));
+    let r = f();
+    STOP.with(|s| *s.borrow_mut() = earlier);
+    r
+}
+
+fn stop_requested() -> bool {
+    STOP.with(|s| {
+        s.borrow()
+            .as_ref()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+    })
+}
+
 /// The test protocol of the paper's authors: `steps` steps with the deterministic policy
 /// pi(s) (no noise), starting from `env.reset(Some(seed))`; on a terminal state count a crash,
 /// reset and go on. Memory does not grow with `steps`: the trajectory is decimated to at most
 /// about [`TRAJECTORY_POINTS`](crate::TRAJECTORY_POINTS) positions (see [`TestResult::trajectory`]).
+/// Under [`with_stop`], a set flag stops it ([`Error::Stopped`]).
 pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
     policy: &C,
     env: &mut E,
@@ -203,7 +235,10 @@ pub fn evaluate<C: Controller + ?Sized, E: Environment + ?Sized>(
     if let Some(xy) = env.position() {
         visit(&mut drive, xy);
     }
-    for _ in 0..steps {
+    for step in 0..steps {
+        if step % STOP_CHECK == 0 && step > 0 && stop_requested() {
+            return Err(Error::Stopped { step });
+        }
         policy.act(&obs, &mut a);
         let t = env.step(&a, &mut obs);
         r.reward += t.reward;

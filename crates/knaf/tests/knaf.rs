@@ -370,6 +370,15 @@ fn bad_policy_files_are_clear_errors() {
     .unwrap();
     assert!(PolicyFile::load(&good).is_ok());
     let bytes = std::fs::read(&good).unwrap();
+    // The bytes in memory are the file's, and read back the same way.
+    let file = PolicyFile::load(&good).unwrap();
+    assert_eq!(file.to_bytes().unwrap(), bytes);
+    let again = PolicyFile::from_bytes(&bytes, std::path::Path::new("<pickle>")).unwrap();
+    assert_eq!(again.to_bytes().unwrap(), bytes);
+    let e = PolicyFile::from_bytes(&bytes[..bytes.len() / 2], std::path::Path::new("<pickle>"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("<pickle>") && e.contains("truncated"), "{e}");
     let cases: Vec<(&str, Vec<u8>)> = vec![
         ("truncated", bytes[..bytes.len() / 2].to_vec()),
         (

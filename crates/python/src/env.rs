@@ -92,6 +92,8 @@ pub struct Sim {
     /// The scan shield the commands pass, with its scan (noisy as the robot's), as
     /// `knaf::Shielded` runs it.
     shield: Option<(sim2d::Shield, sim2d::ShieldScan)>,
+    /// The world it was built from (with its text).
+    world: PyWorld,
 }
 
 #[pymethods]
@@ -124,6 +126,7 @@ impl Sim {
             env,
             started: false,
             shield,
+            world: world.clone(),
         })
     }
 
@@ -215,9 +218,7 @@ impl Sim {
     /// The world.
     #[getter]
     fn world(&self) -> PyWorld {
-        PyWorld {
-            world: self.env.world_arc().clone(),
-        }
+        self.world.clone()
     }
 
     /// The world, the robot and its lidar beams as SVG.
@@ -368,6 +369,10 @@ impl VecSim {
     }
 }
 
+/// The most copies a [`VecSim`] holds (each is a few kilobytes: 65,536 take a few hundred
+/// megabytes).
+const MAX_ENVS: usize = 1 << 16;
+
 #[pymethods]
 impl VecSim {
     /// `num_envs` copies of the environment of [`Sim`], built alike (like `num_envs`
@@ -388,6 +393,7 @@ impl VecSim {
         if num_envs == 0 {
             return Err(value_error("num_envs must be at least 1"));
         }
+        crate::error::check_size("num_envs", num_envs, MAX_ENVS)?;
         if max_episode_steps == Some(0) {
             return Err(value_error("max_episode_steps must be at least 1"));
         }

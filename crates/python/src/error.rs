@@ -31,6 +31,18 @@ pub fn value_error(message: impl Into<String>) -> PyErr {
     PyValueError::new_err(message.into())
 }
 
+/// A size given from Python, checked before anything is allocated for it: `MemoryError`
+/// naming the parameter when it is above `max` (sizes no machine could hold are refused
+/// instead of aborting the interpreter).
+pub fn check_size(name: &str, n: usize, max: usize) -> pyo3::PyResult<()> {
+    if n > max {
+        return Err(pyo3::exceptions::PyMemoryError::new_err(format!(
+            "{name} = {n} is more than can be allocated (at most {max})"
+        )));
+    }
+    Ok(())
+}
+
 /// Extension: `.py()?` on any library result.
 pub trait IntoPy<T> {
     /// The result with its error mapped by [`to_py`].

@@ -60,6 +60,48 @@ impl Policy {
         self.file.save(&path).py()
     }
 
+    /// The bytes of the policy file `save` writes.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        Ok(pyo3::types::PyBytes::new(py, &self.file.to_bytes().py()?))
+    }
+
+    /// A policy from the bytes of a policy file (`to_bytes`, or a file's contents); `label`
+    /// names it in errors and in composites' provenance.
+    #[staticmethod]
+    #[pyo3(signature = (data, label = "<bytes>"))]
+    fn from_bytes(data: &[u8], label: &str) -> PyResult<Self> {
+        Ok(Self {
+            file: PolicyFile::from_bytes(data, Path::new(label)).py()?,
+            label: label.to_string(),
+            summary: None,
+        })
+    }
+
+    /// Pickling (and `copy.deepcopy`, joblib, Ray): the policy file's bytes and the label.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (Bound<'py, pyo3::types::PyBytes>, String),
+    )> {
+        let me = slf.get();
+        let from_bytes = slf.get_type().getattr("from_bytes")?;
+        Ok((from_bytes, (me.to_bytes(slf.py())?, me.label.clone())))
+    }
+
+    /// Policies are equal when their files' bytes are (model and provenance).
+    fn __eq__(&self, other: &Self) -> PyResult<bool> {
+        Ok(self.file.to_bytes().py()? == other.file.to_bytes().py()?)
+    }
+
+    fn __hash__(&self) -> PyResult<u64> {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        self.file.to_bytes().py()?.hash(&mut h);
+        Ok(h.finish())
+    }
+
     /// The deterministic action pi(s), clipped to the action bounds: `obs` (p,) gives (q,),
     /// a batch (n, p) gives (n, q).
     fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
@@ -185,7 +227,8 @@ impl Policy {
         Ok(Some(d))
     }
 
-    /// The authors' test protocol in a world file (as `cargo xtask eval`): `steps` steps of
+    /// The authors' test protocol in a world (as `cargo xtask eval`; `world`: a world file, the
+    /// name of one of the paper's worlds, or a `World`): `steps` steps of
     /// the deterministic policy from a reset with `seed`, resetting after each crash, under the
     /// policy's own simulator settings unless `sim` (a `[sim]` dict) is given. Returns
     /// {"reward", "crashes", "steps", "coverage"} (coverage: distinct 0.5 m cells visited).
@@ -198,12 +241,14 @@ impl Policy {
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
-        world: PathBuf,
+        world: &Bound<'py, PyAny>,
         steps: u64,
         seed: u64,
         sim: Option<&Bound<'py, PyDict>>,
         shield: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let tmp = tempfile::tempdir().py()?;
+        let world = crate::world::world_file(world, tmp.path())?;
         let settings = match sim {
             Some(d) => sim_settings(Some(d))?,
             None => self.file.sim_settings().clone(),
@@ -217,8 +262,35 @@ impl Policy {
             _ => p,
         });
         let model = &self.file.model;
-        let e = py
-            .detach(|| lab::eval(model, &world, &settings, protocol, shield.as_ref()))
+        // The test runs on a thread of its own while this one, with the GIL, looks for Ctrl-C
+        // (every 50 ms at most); a KeyboardInterrupt stops the test (knaf::with_stop) and is raised.
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut interrupt = None;
+        let result = std::thread::scope(|scope| {
+            let flag = stop.clone();
+            let worker = scope.spawn(|| {
+                knaf::with_stop(flag, || {
+                    lab::eval(model, &world, &settings, protocol, shield.as_ref())
+                })
+            });
+            let mut wait = std::time::Duration::from_micros(200);
+            while !worker.is_finished() {
+                py.detach(|| std::thread::sleep(wait));
+                wait = (wait * 2).min(std::time::Duration::from_millis(50));
+                if interrupt.is_none()
+                    && let Err(e) = py.check_signals()
+                {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                    interrupt = Some(e);
+                }
+            }
+            worker.join()
+        });
+        if let Some(e) = interrupt {
+            return Err(e);
+        }
+        let e = result
+            .map_err(|_| PyRuntimeError::new_err("the evaluation thread panicked"))?
             .py()?;
         let d = PyDict::new(py);
         d.set_item("reward", e.result.reward)?;
@@ -289,7 +361,9 @@ impl Observer for PyObserver {
     }
 }
 
-/// Trains a KNAF policy in the world file `world`, exactly as `cargo xtask train --world
+/// Trains a KNAF policy in `world` (a world file, the name of one of the paper's worlds such as
+/// "maze" when no file of that name exists, or a `World`; a name or `World` is written to a
+/// temporary file, which the provenance then names), exactly as `cargo xtask train --world
 /// WORLD [--config C] [--seed S] [--max-steps M] --out OUT` does (the same library call), and
 /// returns it. `config`: None (the default config), a TOML path or a dict with its keys;
 /// `seed` and `max_steps` override the config's. `out`: the run directory for policy.knaf and
@@ -302,7 +376,7 @@ impl Observer for PyObserver {
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     py: Python<'_>,
-    world: PathBuf,
+    world: &Bound<'_, PyAny>,
     config: Option<&Bound<'_, PyAny>>,
     seed: Option<u64>,
     max_steps: Option<u64>,
@@ -311,6 +385,8 @@ pub fn train(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Policy> {
     let config = train_config(config)?;
+    let world_dir = tempfile::tempdir().py()?;
+    let world = crate::world::world_file(world, world_dir.path())?;
     let tmp;
     let dir: &Path = match &out {
         Some(d) => d,

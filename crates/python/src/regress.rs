@@ -20,6 +20,12 @@ pub struct Regressor {
     model: Polk<Gaussian>,
 }
 
+/// The largest input dimension or number of outputs (each atom holds that many numbers).
+const MAX_SIZE: usize = 1 << 20;
+
+/// The work [`Regressor::fit`] does between two checks for Ctrl-C.
+const FIT_SLICE: std::time::Duration = std::time::Duration::from_millis(20);
+
 /// The learning parameters, checked before anything else is read, with the binding's own
 /// messages ("step_size must be finite and > 0, got 0").
 fn rate(step_size: f64, eps: f64) -> PyResult<PolkParams> {
@@ -93,6 +99,10 @@ impl Regressor {
         jitter: Option<f64>,
     ) -> PyResult<Self> {
         let params = rate(step_size, eps)?;
+        crate::error::check_size("outputs", outputs, MAX_SIZE)?;
+        if let Some(d) = dim {
+            crate::error::check_size("dim", d, MAX_SIZE)?;
+        }
         let kernel = if let Ok(b) = bandwidth.extract::<f64>() {
             let d = dim.ok_or_else(|| {
                 value_error("one bandwidth for all dimensions needs dim= (the input dimension)")
@@ -179,7 +189,23 @@ impl Regressor {
         let xs: Vec<f64> = xa.iter().copied().collect();
         finite("x", &xs)?;
         finite("y", &ys)?;
-        py.detach(|| self.model.fit(&xs, &ys));
+        // Rows in order without the GIL, Ctrl-C checked every FIT_SLICE of work (the rows
+        // fitted so far stay fitted): the same calls as one `fit` over every row.
+        let d = self.f().dim();
+        let mut next = 0;
+        while next < n {
+            next = py.detach(|| {
+                let start = std::time::Instant::now();
+                let mut i = next;
+                while i < n && start.elapsed() < FIT_SLICE {
+                    self.model
+                        .fit_one(&xs[i * d..(i + 1) * d], &ys[i * m..(i + 1) * m]);
+                    i += 1;
+                }
+                i
+            });
+            py.check_signals()?;
+        }
         Ok(self.f().len())
     }
 
@@ -194,6 +220,7 @@ impl Regressor {
         check_columns(d, self.f().dim())?;
         let m = self.f().outputs();
         let xs: Vec<f64> = xa.iter().copied().collect();
+        finite("x", &xs)?;
         let mut out = vec![0.0; n * m];
         py.detach(|| self.model.predict_rows_into(&xs, &mut out));
         let arr = PyArray1::from_vec(py, out);
@@ -280,6 +307,56 @@ impl Regressor {
         Ok(Self {
             model: Polk::from_expansion(e, komp(jitter), params).py()?,
         })
+    }
+
+    /// Rebuilds a model from the bytes of an expansion file (`__reduce__`'s state) and its
+    /// learning parameters; the inverse Gram matrix is computed afresh.
+    #[staticmethod]
+    #[pyo3(signature = (data, step_size = 0.5, eps = 1e-4, jitter = None))]
+    fn from_bytes(data: &[u8], step_size: f64, eps: f64, jitter: Option<f64>) -> PyResult<Self> {
+        let params = rate(step_size, eps)?;
+        let (e, _) = rkhs::file::decode::<rkhs::Expansion<Gaussian>>(
+            data,
+            rkhs::file::EXPANSION_KIND,
+            rkhs::file::EXPANSION_VERSION,
+        )
+        .map_err(|problem| rkhs::Error::BadFile {
+            path: "<bytes>".into(),
+            problem,
+        })
+        .py()?;
+        Ok(Self {
+            model: Polk::from_expansion(e, komp(jitter), params).py()?,
+        })
+    }
+
+    /// The bytes of the expansion file `save` writes.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        let bytes = rkhs::file::encode(
+            rkhs::file::EXPANSION_KIND,
+            rkhs::file::EXPANSION_VERSION,
+            self.f().expansion(),
+        )
+        .py()?;
+        Ok(pyo3::types::PyBytes::new(py, &bytes))
+    }
+
+    /// Pickling (and `copy.deepcopy`): the expansion's bytes and the learning parameters.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (Bound<'py, pyo3::types::PyBytes>, f64, f64, f64),
+    )> {
+        let me = slf.borrow();
+        let params = *me.model.params();
+        let jitter = me.f().params().jitter;
+        let from_bytes = slf.get_type().getattr("from_bytes")?;
+        Ok((
+            from_bytes,
+            (me.to_bytes(slf.py())?, params.step_size, params.eps, jitter),
+        ))
     }
 
     fn __repr__(&self) -> String {

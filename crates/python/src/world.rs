@@ -37,11 +37,68 @@ pub fn paper_world_toml(name: &str) -> PyResult<&'static str> {
         })
 }
 
-/// A validated world (walls, cylinders, polygons, a spawn pose).
+/// A world as `train` and `Policy.evaluate` take it: a path to a world file, the name of one of
+/// the paper's worlds ("maze"; when no such file exists), or a `World`. Returns the file to
+/// read, written into `tmp` for a name or a `World`.
+pub fn world_file(arg: &Bound<'_, PyAny>, tmp: &std::path::Path) -> PyResult<PathBuf> {
+    let write = |name: &str, text: &str| -> PyResult<PathBuf> {
+        let stem: String = name
+            .chars()
+            .map(|c| {
+                if c.is_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let path = tmp.join(format!(
+            "{}.toml",
+            if stem.is_empty() { "world" } else { &stem }
+        ));
+        std::fs::write(&path, text)
+            .map_err(|source| sim2d::Error::Io {
+                path: path.display().to_string(),
+                source,
+            })
+            .py()?;
+        Ok(path)
+    };
+    if let Ok(w) = arg.cast::<PyWorld>() {
+        let w = w.get();
+        return write(w.world.name(), &w.text);
+    }
+    let path: PathBuf = arg.extract().map_err(|_| {
+        pyo3::exceptions::PyTypeError::new_err(
+            "world: expected a path, the name of one of the paper's worlds or a World",
+        )
+    })?;
+    if !path.exists()
+        && let Some(name) = path.to_str()
+        && let Ok(text) = paper_world_toml(name)
+    {
+        return write(name, text);
+    }
+    Ok(path)
+}
+
+/// A validated world (walls, cylinders, polygons, a spawn pose), with the TOML text it was
+/// read from (what pickling and `copy.deepcopy` carry).
 #[pyclass(module = "kernelnav._native", name = "World", frozen)]
 #[derive(Debug, Clone)]
 pub struct PyWorld {
     pub(crate) world: Arc<sim2d::World>,
+    pub(crate) text: Arc<str>,
+}
+
+impl PyWorld {
+    /// The world of `text`, named `origin` in errors.
+    pub(crate) fn parse(text: &str, origin: &str) -> PyResult<Self> {
+        Ok(Self {
+            world: Arc::new(sim2d::World::from_toml_str(text, origin).py()?),
+            text: text.into(),
+        })
+    }
 }
 
 #[pymethods]
@@ -49,18 +106,50 @@ impl PyWorld {
     /// Reads and validates a world file (the TOML format of docs/worlds.md).
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        Ok(Self {
-            world: Arc::new(sim2d::World::load(&path).py()?),
-        })
+        let label = path.display().to_string();
+        let text = std::fs::read_to_string(&path)
+            .map_err(|source| sim2d::Error::Io {
+                path: label.clone(),
+                source,
+            })
+            .py()?;
+        Self::parse(&text, &label)
     }
 
     /// Parses world TOML text; `origin` names it in error messages.
     #[staticmethod]
     #[pyo3(signature = (text, origin = "<string>"))]
     fn from_toml(text: &str, origin: &str) -> PyResult<Self> {
-        Ok(Self {
-            world: Arc::new(sim2d::World::from_toml_str(text, origin).py()?),
-        })
+        Self::parse(text, origin)
+    }
+
+    /// The TOML text the world was read from.
+    #[getter]
+    fn toml(&self) -> &str {
+        &self.text
+    }
+
+    /// Pickling (and `copy.deepcopy`): the world's text and origin.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+        let me = slf.get();
+        let from_toml = slf.get_type().getattr("from_toml")?;
+        Ok((
+            from_toml,
+            (me.text.to_string(), me.world.origin().to_string()),
+        ))
+    }
+
+    /// Worlds are equal when their text and origin are.
+    fn __eq__(&self, other: &Self) -> bool {
+        self.text == other.text && self.world.origin() == other.world.origin()
+    }
+
+    fn __hash__(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        self.text.hash(&mut h);
+        self.world.origin().hash(&mut h);
+        h.finish()
     }
 
     /// One of the paper's worlds ("round", "maze", "circuit2", "circuit1"), embedded.

@@ -7,6 +7,8 @@ import numpy as np
 import numpy.typing as npt
 
 _Path = Union[str, os.PathLike[str]]
+# A world file's path, the name of one of the paper's worlds ("maze"), or a World.
+_WorldArg = Union[str, os.PathLike[str], "World"]
 _Floats = Union[float, Sequence[float], npt.NDArray[np.floating[Any]]]
 
 __version__: str
@@ -43,6 +45,12 @@ class World:
         """Distance from (x, y) to the nearest obstacle surface, metres."""
     def to_svg(self) -> str:
         """An SVG drawing of the world."""
+    @property
+    def toml(self) -> str:
+        """The TOML text the world was read from."""
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]: ...
+    def __eq__(self, other: object) -> bool: ...
+    def __hash__(self) -> int: ...
 
 class Sim:
     """One environment (the core of kernelnav.KernelNavEnv)."""
@@ -154,6 +162,12 @@ class SparseExpansion:
         """Saves kernel, atoms and weights in rkhs's versioned expansion file format."""
     @staticmethod
     def load(path: _Path, step_size: float = 0.5, eps: float = 1e-4, jitter: Optional[float] = None) -> SparseExpansion: ...
+    def to_bytes(self) -> bytes:
+        """The bytes of the expansion file ``save`` writes."""
+    @staticmethod
+    def from_bytes(data: bytes, step_size: float = 0.5, eps: float = 1e-4, jitter: Optional[float] = None) -> SparseExpansion:
+        """A model from ``to_bytes``'s bytes (pickling and deepcopy go through these)."""
+    def __reduce__(self) -> tuple[Any, tuple[bytes, float, float, float]]: ...
 
 class Policy:
     """A KNAF policy and its provenance (the policy files of the ``cargo xtask`` CLI)."""
@@ -161,6 +175,16 @@ class Policy:
     @staticmethod
     def load(path: _Path) -> Policy: ...
     def save(self, path: _Path) -> None: ...
+    def to_bytes(self) -> bytes:
+        """The bytes of the policy file ``save`` writes."""
+    @staticmethod
+    def from_bytes(data: bytes, label: str = "<bytes>") -> Policy:
+        """A policy from a policy file's bytes (pickling, deepcopy, joblib and Ray go
+        through these)."""
+    def __reduce__(self) -> tuple[Any, tuple[bytes, str]]: ...
+    def __eq__(self, other: object) -> bool:
+        """Equal when the policy files' bytes are (model and provenance)."""
+    def __hash__(self) -> int: ...
     def act(self, obs: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """pi(s), clipped: (p,) -> (q,), (n, p) -> (n, q)."""
     def value(self, obs: npt.ArrayLike) -> Union[float, npt.NDArray[np.float64]]:
@@ -184,7 +208,7 @@ class Policy:
         [shielded_training] table; else 0)."""
     def evaluate(
         self,
-        world: _Path,
+        world: _WorldArg,
         steps: int = 1000,
         seed: int = 0,
         sim: Optional[dict[str, Any]] = None,
@@ -222,7 +246,7 @@ class Shield:
         """The shield's own noiseless scan of ``world`` from ``pose``."""
 
 def train(
-    world: _Path,
+    world: _WorldArg,
     config: Union[None, _Path, dict[str, Any]] = None,
     *,
     seed: Optional[int] = None,
