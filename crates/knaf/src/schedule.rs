@@ -9,7 +9,10 @@ use crate::error::{Error, Result, count, num};
 /// In a config file: `alpha = 0.25` (constant) or a table such as
 /// `alpha = { kind = "linear", initial = 0.5, final = 0.1, start = 0, stop = 100000 }`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "expected a number (a constant step size) or a schedule table such as { kind = \"linear\", initial = 0.5, final = 0.1, start = 0, stop = 100000 }"
+)]
 pub enum Schedule {
     /// The same value at every step.
     Constant(f64),

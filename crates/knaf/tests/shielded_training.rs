@@ -98,7 +98,9 @@ fn the_table_is_optional_its_penalty_checked_and_written_only_when_given() {
 #[test]
 fn a_run_whose_commands_the_shield_never_replaces_learns_as_an_unshielded_one() {
     let dir = tempfile::tempdir().unwrap();
-    let world = boxed_world(dir.path(), "open", 100.0, None);
+    // A 200 m box with a wall 19.9 m behind the spawn, so that the lidar (20 m) sees
+    // something (a spawn that sees nothing is refused).
+    let world = boxed_world(dir.path(), "open", 100.0, Some(-19.9));
     let mut plain = Trainer::new(config(2_000, None), env_of(&world), None).unwrap();
     plain.run(&mut knaf::Silent).unwrap();
     let mut shielded = Trainer::new(config(2_000, Some(-200.0)), env_of(&world), None).unwrap();

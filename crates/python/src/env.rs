@@ -25,10 +25,25 @@ fn build_env(
     sim2d::Env::new(world.world.clone(), params).py()
 }
 
+/// "NaN", "inf" or "-inf".
+pub(crate) fn not_finite(x: f64) -> String {
+    if x.is_nan() {
+        "NaN".into()
+    } else {
+        x.to_string()
+    }
+}
+
 /// Reads the action(s) of `n` envs with `q` values each from a number, a sequence or an
-/// array of any float dtype, into `out` (length n * q), rejecting NaN.
+/// array of any float dtype, into `out` (length n * q), rejecting None and values that are
+/// not finite.
 fn read_actions(a: &Bound<'_, PyAny>, n: usize, q: usize, out: &mut Vec<f64>) -> PyResult<()> {
     out.clear();
+    if a.is_none() {
+        return Err(pyo3::exceptions::PyTypeError::new_err(
+            "action: expected numbers, got None",
+        ));
+    }
     if let Ok(arr) = a.cast::<numpy::PyArrayDyn<f64>>() {
         let ro = arr.try_readonly()?;
         match ro.as_slice() {
@@ -61,8 +76,12 @@ fn read_actions(a: &Bound<'_, PyAny>, n: usize, q: usize, out: &mut Vec<f64>) ->
             )
         }));
     }
-    if let Some(i) = out.iter().position(|x| x.is_nan()) {
-        return Err(value_error(format!("action value {i} is NaN")));
+    // NaN and the infinities alike: an action that is not a number is refused, not clipped.
+    if let Some(i) = out.iter().position(|x| !x.is_finite()) {
+        return Err(value_error(format!(
+            "action value {i} is {}: actions must be finite",
+            not_finite(out[i])
+        )));
     }
     Ok(())
 }
@@ -106,9 +125,10 @@ impl Sim {
     fn new(
         world: &PyWorld,
         settings: Option<&Bound<'_, PyDict>>,
-        seed: u64,
+        seed: i128,
         shield: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let seed = crate::error::unsigned("seed", seed)?;
         let env = build_env(world, settings, seed)?;
         let shield = match shield_arg(shield)? {
             Some(p) => {
@@ -157,7 +177,14 @@ impl Sim {
     /// Starts an episode; `seed` reseeds the reset and noise generators (`None` continues
     /// them). Returns the first observation.
     #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<i128>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let seed = seed
+            .map(|s| crate::error::unsigned("seed", s))
+            .transpose()?;
         if let Some((_, scan)) = &mut self.shield {
             scan.reset();
             if let Some(s) = seed {
@@ -166,7 +193,7 @@ impl Sim {
         }
         self.env.reset_into(seed, &mut self.obs);
         self.started = true;
-        PyArray1::from_slice(py, &self.obs)
+        Ok(PyArray1::from_slice(py, &self.obs))
     }
 
     /// One step: `(observation, reward, terminated, truncated, info)`. Behind a shield, `info`
@@ -383,12 +410,17 @@ impl VecSim {
     #[pyo3(signature = (world, num_envs, settings = None, seed = 0, max_episode_steps = None, autoreset = "next-step"))]
     fn new(
         world: &PyWorld,
-        num_envs: usize,
+        num_envs: i128,
         settings: Option<&Bound<'_, PyDict>>,
-        seed: u64,
-        max_episode_steps: Option<u64>,
+        seed: i128,
+        max_episode_steps: Option<i128>,
         autoreset: &str,
     ) -> PyResult<Self> {
+        let num_envs = crate::error::unsigned_size("num_envs", num_envs)?;
+        let seed = crate::error::unsigned("seed", seed)?;
+        let max_episode_steps = max_episode_steps
+            .map(|s| crate::error::unsigned("max_episode_steps", s))
+            .transpose()?;
         let mode = Autoreset::parse(autoreset)?;
         if num_envs == 0 {
             return Err(value_error("num_envs must be at least 1"));

@@ -36,6 +36,15 @@ impl Policy {
     }
 }
 
+/// Whether `obs` is a 2-D array (a batch, even an empty one, which numpy would also read as
+/// an empty 1-D array).
+fn is_batch(obs: &Bound<'_, PyAny>) -> bool {
+    obs.getattr("ndim")
+        .ok()
+        .and_then(|n| n.extract::<usize>().ok())
+        == Some(2)
+}
+
 fn finite_rows(v: &[f64]) -> PyResult<()> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(i) => Err(value_error(format!("observation value {i} is not finite"))),
@@ -107,7 +116,10 @@ impl Policy {
     fn act<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.file.model;
         let (p, q) = (m.state_dim(), m.action_dim());
-        if let Ok(one) = obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>() {
+        if let (false, Ok(one)) = (
+            is_batch(obs),
+            obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>(),
+        ) {
             let s = one.as_array().to_vec();
             self.check_state(s.len())?;
             finite_rows(&s)?;
@@ -134,7 +146,10 @@ impl Policy {
     /// The value V(s) of one observation (p,) (a float) or a batch (n, p) (an array (n,)).
     fn value<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let m = &self.file.model;
-        if let Ok(one) = obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>() {
+        if let (false, Ok(one)) = (
+            is_batch(obs),
+            obs.extract::<PyArrayLike1<'py, f64, AllowTypeChange>>(),
+        ) {
             let s = one.as_array().to_vec();
             self.check_state(s.len())?;
             finite_rows(&s)?;
@@ -242,11 +257,13 @@ impl Policy {
         &self,
         py: Python<'py>,
         world: &Bound<'py, PyAny>,
-        steps: u64,
-        seed: u64,
+        steps: i128,
+        seed: i128,
         sim: Option<&Bound<'py, PyDict>>,
         shield: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let steps = crate::error::unsigned("steps", steps)?;
+        let seed = crate::error::unsigned("seed", seed)?;
         let tmp = tempfile::tempdir().py()?;
         let world = crate::world::world_file(world, tmp.path())?;
         let settings = match sim {
@@ -378,12 +395,18 @@ pub fn train(
     py: Python<'_>,
     world: &Bound<'_, PyAny>,
     config: Option<&Bound<'_, PyAny>>,
-    seed: Option<u64>,
-    max_steps: Option<u64>,
+    seed: Option<i128>,
+    max_steps: Option<i128>,
     out: Option<PathBuf>,
     init: Option<&Policy>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Policy> {
+    let seed = seed
+        .map(|s| crate::error::unsigned("seed", s))
+        .transpose()?;
+    let max_steps = max_steps
+        .map(|s| crate::error::unsigned("max_steps", s))
+        .transpose()?;
     let config = train_config(config)?;
     let world_dir = tempfile::tempdir().py()?;
     let world = crate::world::world_file(world, world_dir.path())?;
@@ -417,7 +440,7 @@ pub fn train(
         Err(lab::Error::Training { source, .. })
             if matches!(*source, knaf::Error::Stopped { .. }) =>
         {
-            return Err(PyRuntimeError::new_err(source.to_string()));
+            return Err(crate::error::Family::Stopped.err(source.to_string()));
         }
         Err(e) => return Err(crate::error::to_py(e)),
     };
@@ -501,9 +524,8 @@ pub fn compose(
     }
     let file = match result {
         Err(lab::Error::Compose(::compose::Error::Cancelled)) => {
-            return Err(PyRuntimeError::new_err(
-                "composition stopped: the progress callback returned False",
-            ));
+            return Err(crate::error::Family::Stopped
+                .err("composition stopped: the progress callback returned False"));
         }
         r => r.py()?,
     };

@@ -23,12 +23,24 @@ pub struct Regressor {
 /// The largest input dimension or number of outputs (each atom holds that many numbers).
 const MAX_SIZE: usize = 1 << 20;
 
+/// The largest step size: the functional gradient step on (y - f(x))^2 / 2 with k(x, x) = 1
+/// changes f(x) by step_size (y - f(x)), which converges for steps in (0, 2).
+const MAX_STEP: f64 = 2.0;
+
 /// The work [`Regressor::fit`] does between two checks for Ctrl-C.
 const FIT_SLICE: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// The learning parameters, checked before anything else is read, with the binding's own
 /// messages ("step_size must be finite and > 0, got 0").
 fn rate(step_size: f64, eps: f64) -> PyResult<PolkParams> {
+    // With the Gaussian kernel (k(x, x) = 1) a step beyond 2 overshoots every sample by more
+    // than it corrects: the weights grow without bound (1e308 gave a NaN model).
+    if step_size > MAX_STEP {
+        return Err(value_error(format!(
+            "step_size must be at most {MAX_STEP} (a larger step overshoots each sample and \
+             diverges), got {step_size:e}"
+        )));
+    }
     let params = PolkParams::default().step_size(step_size).eps(eps);
     match params.validate() {
         Ok(()) => Ok(params),
@@ -92,13 +104,17 @@ impl Regressor {
     #[pyo3(signature = (bandwidth, dim = None, outputs = 1, step_size = 0.5, eps = 1e-4, jitter = None))]
     fn new(
         bandwidth: &Bound<'_, PyAny>,
-        dim: Option<usize>,
-        outputs: usize,
+        dim: Option<i128>,
+        outputs: i128,
         step_size: f64,
         eps: f64,
         jitter: Option<f64>,
     ) -> PyResult<Self> {
         let params = rate(step_size, eps)?;
+        let outputs = crate::error::unsigned_size("outputs", outputs)?;
+        let dim = dim
+            .map(|d| crate::error::unsigned_size("dim", d))
+            .transpose()?;
         crate::error::check_size("outputs", outputs, MAX_SIZE)?;
         if let Some(d) = dim {
             crate::error::check_size("dim", d, MAX_SIZE)?;

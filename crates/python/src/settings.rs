@@ -6,7 +6,7 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
-use crate::error::{IntoPy, value_error};
+use crate::error::{Family, IntoPy, value_error};
 
 /// A Python value (dict, list, str, int, float, bool) as TOML; `at` names it in errors.
 fn to_toml(v: &Bound<'_, PyAny>, at: &str) -> PyResult<toml::Value> {
@@ -69,7 +69,7 @@ pub fn sim_settings(d: Option<&Bound<'_, PyDict>>) -> PyResult<SimSettings> {
         return Ok(SimSettings::default());
     };
     let text = dict_to_toml_text(d, "sim")?;
-    toml::from_str(&text).map_err(|e| value_error(format!("sim settings: {}", e.message())))
+    toml::from_str(&text).map_err(|e| Family::Config.err(format!("sim settings: {}", e.message())))
 }
 
 /// A training config: `None` (the default config), a path to a TOML file, or a dict with the
@@ -80,8 +80,8 @@ pub fn train_config(config: Option<&Bound<'_, PyAny>>) -> PyResult<TrainConfig> 
     };
     if let Ok(d) = c.cast::<PyDict>() {
         let text = dict_to_toml_text(d, "config")?;
-        let cfg: TrainConfig =
-            toml::from_str(&text).map_err(|e| value_error(format!("config: {}", e.message())))?;
+        let cfg: TrainConfig = toml::from_str(&text)
+            .map_err(|e| Family::Config.err(format!("config: {}", e.message())))?;
         cfg.validate().py()?;
         return Ok(cfg);
     }

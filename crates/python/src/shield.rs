@@ -165,8 +165,11 @@ impl PyShield {
                 scan[i]
             )));
         }
-        if action.is_nan() {
-            return Err(value_error("action is NaN"));
+        if !action.is_finite() {
+            return Err(value_error(format!(
+                "action is {}: actions must be finite",
+                crate::env::not_finite(action)
+            )));
         }
         let v = self.shield.filter(&scan, action, &mut self.state);
         Ok((v.action, v.overridden, v.survival))

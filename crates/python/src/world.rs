@@ -107,12 +107,13 @@ impl PyWorld {
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
         let label = path.display().to_string();
-        let text = std::fs::read_to_string(&path)
+        let bytes = std::fs::read(&path)
             .map_err(|source| sim2d::Error::Io {
                 path: label.clone(),
                 source,
             })
             .py()?;
+        let text = sim2d::world_text(bytes, &label).py()?;
         Self::parse(&text, &label)
     }
 

@@ -107,3 +107,63 @@ def test_ctrl_c_stops_a_long_evaluation_and_fit(policy):
         f.fit(x, x[:, 0])
     t.join()
     assert f.model_order > 0  # what was fitted before the interrupt stays
+
+
+def test_inputs_are_treated_alike(policy, tmp_path):
+    env = kernelnav.KernelNavEnv("maze")
+    env.reset(seed=0)
+    for bad in (np.inf, -np.inf, np.nan):
+        with pytest.raises(ValueError, match="must be finite"):
+            env.step(np.array([bad]))
+    with pytest.raises(TypeError, match="None"):
+        env.step(None)
+    with pytest.raises(ValueError, match="must be finite"):
+        kernelnav.Shield().filter([1.0] * 360, float("inf"))
+    with pytest.raises(ValueError, match="step_size"):
+        SparseExpansion(0.3, dim=1, step_size=1e308)
+    latin1 = tmp_path / "latin1.toml"
+    latin1.write_bytes(b'name = "caf\xe9"\n')
+    with pytest.raises(ValueError, match="not UTF-8"):
+        World.load(latin1)
+    far = World.from_toml(
+        'name = "far"\n[spawn]\nx = 0.0\ny = 0.0\nyaw = 0.0\n'
+        "[[segment]]\nx0 = 25.0\ny0 = -1.0\nx1 = 25.0\ny1 = 1.0\nthickness = 0.1\n",
+        "far.toml",
+    )
+    with pytest.raises(ValueError, match="sees no obstacle"):
+        kernelnav.KernelNavEnv(far)
+    empty = policy.act(np.zeros((0, 5)))
+    assert empty.shape == (0, 1)
+
+
+def test_each_family_of_error_has_its_class_and_its_builtin(policy, tmp_path):
+    from kernelnav import errors
+
+    def check(fn, cls, builtin, match):
+        with pytest.raises(cls, match=match) as info:
+            fn()
+        assert isinstance(info.value, kernelnav.Error) and isinstance(info.value, builtin)
+
+    check(lambda: Policy.from_bytes(b"not a policy file at all, no"), errors.FormatError, ValueError, "<bytes>")
+    check(lambda: World.from_toml("name = 3", "w.toml"), errors.WorldError, ValueError, "w.toml")
+    check(lambda: kernelnav.train("round", config={"gamma": 2.0}, max_steps=100), errors.ConfigError, ValueError, "gamma")
+    check(lambda: kernelnav.train("round", config={"alpha": "x"}, max_steps=100), errors.ConfigError, ValueError, "expected a number")
+    check(lambda: kernelnav.train("round", config={"alpha": 1e308}, max_steps=2000), errors.DivergenceError, RuntimeError, "alpha")
+    check(lambda: kernelnav.train("round", max_steps=6000, progress=lambda p: False), errors.StoppedError, RuntimeError, "stopped")
+    check(lambda: kernelnav.compose([policy], eps=-1.0), errors.ComposeError, ValueError, "eps")
+    check(lambda: Policy.load(tmp_path / "none.knaf"), errors.FileMissingError, FileNotFoundError, "none.knaf")
+    check(lambda: SparseExpansion(0.3, dim=10**12), errors.SizeError, MemoryError, "dim")
+    check(lambda: policy.act(np.zeros(3)), errors.ParameterError, ValueError, "state dimension")
+
+
+def test_negative_counts_and_seeds_name_their_parameter(policy):
+    for call, name in [
+        (lambda: policy.evaluate("maze", steps=-1), "steps"),
+        (lambda: policy.evaluate("maze", seed=-3), "seed"),
+        (lambda: kernelnav.train("round", max_steps=-5), "max_steps"),
+        (lambda: kernelnav.train("round", seed=-1), "seed"),
+        (lambda: SparseExpansion(0.3, dim=-2), "dim"),
+        (lambda: gym.make_vec("kernelnav/Maze-v0", num_envs=-1, vectorization_mode="vector_entry_point"), "num_envs"),
+    ]:
+        with pytest.raises(ValueError, match=f"{name} must be >= 0"):
+            call()

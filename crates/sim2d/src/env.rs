@@ -447,6 +447,9 @@ fn noise_rng(noise_seed: u64, stream: u64) -> ChaCha8Rng {
     rng
 }
 
+/// The rays of the full scan [`Env::new`] casts from the spawn pose.
+pub const SPAWN_SCAN_RAYS: usize = 360;
+
 impl Env {
     /// An environment in `world`, placed at the spawn pose (call [`Env::reset`] to start).
     ///
@@ -465,6 +468,23 @@ impl Env {
         world
             .check_clearance(params.crash.distance())
             .map_err(invalid)?;
+        // A full scan from the spawn must see something: a robot outside every wall reads its
+        // maximum range on every beam and can never crash.
+        let range = params.lidar().params().max_range;
+        let spawn = world.spawn();
+        let sees = (0..SPAWN_SCAN_RAYS).any(|k| {
+            let a = std::f64::consts::TAU * k as f64 / SPAWN_SCAN_RAYS as f64;
+            world
+                .cast_ray(spawn.x, spawn.y, a.cos(), a.sin(), range)
+                .is_some()
+        });
+        if !sees {
+            return Err(invalid(WorldProblem::SpawnSeesNothing {
+                x: spawn.x,
+                y: spawn.y,
+                range,
+            }));
+        }
         let viable = if params.reset == ResetMode::Viable {
             let lattice = crate::LatticeParams {
                 robot: params.robot,

@@ -254,6 +254,22 @@ pub enum WorldProblem {
         /// The obstacle that is too close.
         nearest: ObstacleId,
     },
+    /// No ray of a full scan from the spawn pose ([`crate::env::SPAWN_SCAN_RAYS`] directions,
+    /// out to the lidar's range) meets an obstacle: the robot would stand outside every wall,
+    /// every beam reading its maximum range, and nothing could crash it.
+    #[error(
+        "spawn pose ({}, {}) sees no obstacle within the lidar's range ({} m) in any direction: \
+         it is outside every wall or too far from them",
+        num(.x), num(.y), num(.range)
+    )]
+    SpawnSeesNothing {
+        /// Spawn x.
+        x: f64,
+        /// Spawn y.
+        y: f64,
+        /// The lidar's range, m.
+        range: f64,
+    },
     /// `[spawn_region]` has neither or both of `rect` and `disc`.
     #[error("spawn_region: give exactly one of `rect` or `disc`")]
     SpawnRegionShape,

@@ -168,4 +168,4 @@ pub use pose::Pose;
 pub use robot::RobotParams;
 pub use shield::{Shield, ShieldParams, ShieldScan, Verdict};
 pub use svg::Picture;
-pub use world::{World, WorldSpec};
+pub use world::{World, WorldSpec, world_text};

@@ -367,6 +367,21 @@ pub struct World {
     bounds: [f64; 4],
 }
 
+/// A world file's bytes as text: not UTF-8 is a parse error naming the file and the offset
+/// (not an I/O error: the file was read).
+///
+/// # Errors
+/// [`Error::Parse`] naming `label`.
+pub fn world_text(bytes: Vec<u8>, label: &str) -> Result<String> {
+    String::from_utf8(bytes).map_err(|e| Error::Parse {
+        path: label.to_owned(),
+        message: format!(
+            "not UTF-8 text (invalid byte at offset {}); world files are TOML",
+            e.utf8_error().valid_up_to()
+        ),
+    })
+}
+
 impl World {
     /// Reads, parses and validates a world file (crash distance [`DEFAULT_CRASH_DISTANCE`]).
     ///
@@ -376,11 +391,11 @@ impl World {
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let label = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
             path: label.clone(),
             source,
         })?;
-        Self::from_toml_str(&text, &label)
+        Self::from_toml_str(&world_text(bytes, &label)?, &label)
     }
 
     /// Parses and validates world TOML; `origin` labels error messages (e.g. the file name).

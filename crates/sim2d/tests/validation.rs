@@ -312,3 +312,44 @@ fn the_four_worlds_and_the_examples_load() {
     }
     assert!(n >= 1);
 }
+
+/// A spawn from which a full scan sees nothing (the robot outside every wall, or farther than
+/// the lidar's range from them) is refused by `Env::new`, naming the pose and the range; a
+/// wall within range passes.
+#[test]
+fn a_spawn_that_sees_nothing_is_refused() {
+    let world = |x: f64| {
+        sim2d::World::from_toml_str(
+            &format!(
+                "name = \"far\"\n[spawn]\nx = 0.0\ny = 0.0\nyaw = 0.0\n[[segment]]\nx0 = {x}\ny0 = -1.0\nx1 = {x}\ny1 = 1.0\nthickness = 0.1\n"
+            ),
+            "far.toml",
+        )
+        .unwrap()
+    };
+    let e = sim2d::Env::new(world(25.0), sim2d::EnvParams::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("far.toml") && e.contains("sees no obstacle") && e.contains("20 m"),
+        "{e}"
+    );
+    assert!(sim2d::Env::new(world(10.0), sim2d::EnvParams::default()).is_ok());
+}
+
+/// A world file that is not UTF-8 is a parse error naming the file, not an I/O error.
+#[test]
+fn a_world_file_that_is_not_utf8_is_a_parse_error() {
+    let dir = std::env::temp_dir().join(format!("sim2d-utf8-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("latin1.toml");
+    std::fs::write(&path, b"name = \"caf\xe9\"\n").unwrap();
+    let e = sim2d::World::load(&path).unwrap_err();
+    assert!(matches!(e, sim2d::Error::Parse { .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("latin1.toml") && msg.contains("not UTF-8") && msg.contains("offset 11"),
+        "{msg}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

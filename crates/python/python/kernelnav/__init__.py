@@ -7,6 +7,9 @@
 - :class:`SparseExpansion`: online sparse kernel regression (Gaussian kernel, KOMP pruning).
 - :class:`Policy`, :func:`train`, :func:`compose`: KNAF policies and their files, the same
   files as the ``cargo xtask`` CLI.
+- :mod:`kernelnav.errors`: one exception class per family of error under
+  :class:`kernelnav.Error`, each also the builtin (``ValueError``, ``RuntimeError``,
+  ``OSError``, ``MemoryError``) that code written before them catches.
 - :class:`Shield`: the scan shield, a safety filter for any controller's turn rate given a
   360-ray scan; the environments take ``shield=True`` to put it in front of the robot.
 
@@ -26,17 +29,43 @@ from kernelnav._native import (
     train,
 )
 from kernelnav.envs import PAPER_ENV_IDS, KernelNavEnv, KernelNavVectorEnv, register_envs
+from kernelnav.errors import (
+    ComposeError,
+    ConfigError,
+    DivergenceError,
+    Error,
+    FileIOError,
+    FileMissingError,
+    FilePermissionError,
+    FormatError,
+    ParameterError,
+    SizeError,
+    StoppedError,
+    WorldError,
+)
 
 register_envs()
 
 __all__ = [
+    "ComposeError",
+    "ConfigError",
+    "DivergenceError",
+    "Error",
+    "FileIOError",
+    "FileMissingError",
+    "FilePermissionError",
+    "FormatError",
     "KernelNavEnv",
     "KernelNavVectorEnv",
     "PAPER_ENV_IDS",
+    "ParameterError",
     "Policy",
     "Shield",
+    "SizeError",
     "SparseExpansion",
+    "StoppedError",
     "World",
+    "WorldError",
     "__version__",
     "compose",
     "paper_world_toml",
