@@ -1,10 +1,24 @@
 """Type stubs of the native core ``kernelnav._native`` (the Rust extension)."""
 
 import os
-from typing import Any, Callable, Optional, Sequence, Union
+from typing import Any, Callable, Optional, Sequence, Union, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "Policy",
+    "Shield",
+    "Sim",
+    "SparseExpansion",
+    "VecSim",
+    "World",
+    "__version__",
+    "compose",
+    "paper_world_toml",
+    "paper_worlds",
+    "train",
+]
 
 _Path = Union[str, os.PathLike[str]]
 # A world file's path, the name of one of the paper's worlds ("maze"), or a World.
@@ -19,6 +33,7 @@ def paper_worlds() -> list[str]:
 def paper_world_toml(name: str) -> str:
     """The TOML text of one of the paper's worlds (embedded in the package)."""
 
+@final
 class World:
     """A validated world: walls, cylinders, polygons and a spawn pose."""
 
@@ -49,19 +64,20 @@ class World:
     def toml(self) -> str:
         """The TOML text the world was read from."""
     def __reduce__(self) -> tuple[Any, tuple[str, str]]: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, value: object, /) -> bool: ...
     def __hash__(self) -> int: ...
 
+@final
 class Sim:
     """One environment (the core of kernelnav.KernelNavEnv)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         world: World,
         settings: Optional[dict[str, Any]] = None,
         seed: int = 0,
         shield: Union[None, bool, dict[str, Any]] = None,
-    ) -> None:
+    ) -> Sim:
         """``settings``: the keys of a config file's ``[sim]`` table (None values: defaults).
         ``shield``: True or a dict of Shield settings to pass every command through a scan
         shield (``info`` then holds ``shield_replaced`` and ``shield_action``)."""
@@ -85,19 +101,20 @@ class Sim:
     def render_rgb(self, px_per_m: float = 60.0) -> npt.NDArray[np.uint8]:
         """An H x W x 3 uint8 image of the world, the robot and its beams."""
 
+@final
 class VecSim:
     """``num_envs`` environments stepped in parallel without the GIL; ``autoreset`` is
     ``"next-step"``, ``"same-step"`` or ``"disabled"``."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         world: World,
         num_envs: int,
         settings: Optional[dict[str, Any]] = None,
         seed: int = 0,
         max_episode_steps: Optional[int] = None,
         autoreset: str = "next-step",
-    ) -> None: ...
+    ) -> VecSim: ...
     @property
     def num_envs(self) -> int: ...
     @property
@@ -122,20 +139,21 @@ class VecSim:
     def poses(self) -> npt.NDArray[np.float64]:
         """(num_envs, 3): x, y, yaw of every copy."""
 
+@final
 class SparseExpansion:
     """Online sparse kernel regression: a Gaussian-kernel expansion f(x) = sum_n w_n k(d_n, x),
     one functional gradient step per sample, f <- f + step_size (y - f(x)) k(x, .), then KOMP
     pruning within the budget ``eps`` (squared RKHS norm)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         bandwidth: Union[float, Sequence[float]],
         dim: Optional[int] = None,
         outputs: int = 1,
         step_size: float = 0.5,
         eps: float = 1e-4,
         jitter: Optional[float] = None,
-    ) -> None: ...
+    ) -> SparseExpansion: ...
     def partial_fit(self, x: _Floats, y: _Floats) -> int:
         """One sample x (dim,), y (outputs,) or a number; returns the atoms pruned."""
     def fit(self, x: npt.ArrayLike, y: npt.ArrayLike) -> int:
@@ -169,6 +187,7 @@ class SparseExpansion:
         """A model from ``to_bytes``'s bytes (pickling and deepcopy go through these)."""
     def __reduce__(self) -> tuple[Any, tuple[bytes, float, float, float]]: ...
 
+@final
 class Policy:
     """A KNAF policy and its provenance (the policy files of the ``cargo xtask`` CLI)."""
 
@@ -182,7 +201,7 @@ class Policy:
         """A policy from a policy file's bytes (pickling, deepcopy, joblib and Ray go
         through these)."""
     def __reduce__(self) -> tuple[Any, tuple[bytes, str]]: ...
-    def __eq__(self, other: object) -> bool:
+    def __eq__(self, value: object, /) -> bool:
         """Equal when the policy files' bytes are (model and provenance)."""
     def __hash__(self) -> int: ...
     def act(self, obs: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -219,13 +238,14 @@ class Policy:
         ``[shield]`` table or the defaults; or a dict of settings) also shield_replaced and
         shield_replaced_share (of the steps)."""
 
+@final
 class Shield:
     """The scan shield (sim2d::Shield) for scans from anywhere: replaces a turn rate when no
     manoeuvre from where it leads stays clear of the scan's hits for the look-ahead."""
 
-    def __init__(
-        self, settings: Optional[dict[str, Any]] = None, sim: Optional[dict[str, Any]] = None
-    ) -> None:
+    def __new__(
+        cls, settings: Optional[dict[str, Any]] = None, sim: Optional[dict[str, Any]] = None
+    ) -> Shield:
         """``settings``: horizon (steps), margin (m), cell (m), rays, candidates, max_range (m),
         unseen_is_free, pass_fraction (of the horizon), fine, corners; ``sim``: the ``[sim]`` keys of the robot and
         crash distance."""
@@ -238,7 +258,7 @@ class Shield:
     def settings(self) -> dict[str, Any]: ...
     def reset(self) -> None:
         """Forgets the manoeuvre under way (a new episode, or the robot was moved)."""
-    def filter(self, scan: Sequence[float], action: float) -> tuple[float, bool, int]:
+    def filter(self, scan: Union[Sequence[float], npt.NDArray[np.float64]], action: float) -> tuple[float, bool, int]:
         """(turn rate to apply, whether it differs from ``action`` clipped to the turn limit,
         steps its manoeuvre stays clear: 0 when the last resort chose). ``inf``/``nan`` ranges
         are no return; a range of 0 is a hit at the robot."""
