@@ -324,8 +324,12 @@ type Slot<'a> = (
     ((&'a mut Outcome, &'a mut bool), &'a f64),
 );
 
-/// Below this many copies a step runs on the calling thread (rayon costs more than it saves).
-const PARALLEL_FROM: usize = 8;
+/// Below this many copies a step runs on the calling thread: a copy's step takes about 0.5 us,
+/// and handing the work to rayon's threads costs about 20 us per call on the 2-core machine
+/// this was measured on, so parallel steps only pay for thousands of copies (raw `VecSim.step`,
+/// env-steps/s, sequential / parallel: 64 copies 1.99M / 0.72M, 1,024 copies 1.96M / 2.02M,
+/// 4,096 copies 2.08M / 2.39M; `crates/python/bench/vector.py` for the whole env).
+const PARALLEL_FROM: usize = 1024;
 
 impl VecSim {
     fn run(&mut self) {
@@ -363,7 +367,7 @@ impl VecSim {
         } else {
             empty.iter_mut().map(|e| &mut e[..]).collect()
         };
-        if n < PARALLEL_FROM {
+        if n < PARALLEL_FROM || rayon::current_num_threads() < 2 {
             self.envs
                 .iter_mut()
                 .zip(self.obs.chunks_mut(p))
@@ -386,7 +390,7 @@ impl VecSim {
                         .zip(self.autoreset.par_iter_mut())
                         .zip(self.actions.par_iter()),
                 )
-                .with_min_len(4)
+                .with_min_len(n.div_ceil(rayon::current_num_threads().max(1)))
                 .for_each(one);
         }
     }
