@@ -23,12 +23,26 @@ pub struct SuiteArgs {
     /// Leave out the paper's four worlds (the control).
     #[arg(long)]
     pub no_control: bool,
+    /// World files to test on instead of the suite (your own maps), each from its spawn and
+    /// --starts poses of its viability kernel.
+    #[arg(long, num_args = 1.., conflicts_with = "suite")]
+    pub worlds: Vec<PathBuf>,
+    /// Random start poses per world of --worlds (beside the spawn).
+    #[arg(long, default_value_t = lab::heldout::RANDOM_STARTS)]
+    pub starts: usize,
 }
 
 impl SuiteArgs {
     fn benchmark(&self) -> Result<Benchmark> {
-        lab::suite::verify(&self.suite)?;
         let control = (!self.no_control).then(worlds_dir);
+        if !self.worlds.is_empty() {
+            return Ok(Benchmark::from_worlds(
+                &self.worlds,
+                self.starts,
+                control.as_deref(),
+            )?);
+        }
+        lab::suite::verify(&self.suite)?;
         Ok(Benchmark::load(&self.suite, control.as_deref())?)
     }
 }

@@ -207,17 +207,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let job = TrainJob::for_world(&args.world, RunDir::new(&args.out), config, overrides)?;
     let out = run_jobs(vec![job])?.remove(0);
     let s = &out.summary;
-    println!(
-        "{}: {} steps ({:?}), model order {}, loss {:.2}, test reward {:.0}, {:.1} s; files in {}",
-        s.world,
-        s.steps,
-        s.finish,
-        s.model_order,
-        s.loss,
-        s.test_reward,
-        s.wall_s,
-        args.out.display()
-    );
+    println!("{}", lab::report::train_line(s, &args.out));
     if let Some(line) = lab::report::intervention_line(s, &out.tests) {
         println!("{line}");
     }

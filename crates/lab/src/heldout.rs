@@ -81,6 +81,24 @@ impl Benchmark {
         })
     }
 
+    /// The benchmark on world files of the user's ([`crate::suite::from_files`]: each
+    /// world's spawn plus `starts` poses of its viability kernel, drawn with seed 0), and with
+    /// `control` the paper's four worlds; the held-out protocol and conditions.
+    ///
+    /// # Errors
+    /// As [`crate::suite::from_files`] and [`crate::suite::paper_worlds`].
+    pub fn from_worlds(paths: &[PathBuf], starts: usize, control: Option<&Path>) -> Result<Self> {
+        let mut worlds = crate::suite::from_files(paths, starts, 0)?;
+        if let Some(dir) = control {
+            worlds.extend(crate::suite::paper_worlds(dir, starts, 0)?);
+        }
+        Ok(Benchmark {
+            worlds,
+            conditions: CONDITIONS.to_vec(),
+            protocol: Protocol::default(),
+        })
+    }
+
     /// Tests every entry on every world from every start under every condition ([`run`]).
     ///
     /// # Errors

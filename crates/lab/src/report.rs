@@ -10,6 +10,22 @@ use crate::crossval::{Table2, label};
 use crate::paper;
 use crate::train::RunSummary;
 
+/// What `cargo xtask train` prints when a run is done: steps, finish, model order, loss, the
+/// final test's reward, wall time and where the files are.
+pub fn train_line(s: &crate::RunSummary, dir: &std::path::Path) -> String {
+    format!(
+        "{}: {} steps ({:?}), model order {}, loss {:.2}, test reward {:.0}, {:.1} s; files in {}",
+        s.world,
+        s.steps,
+        s.finish,
+        s.model_order,
+        s.loss,
+        s.test_reward,
+        s.wall_s,
+        dir.display()
+    )
+}
+
 /// An error and its causes, one per line, leaving out a cause whose text an earlier line
 /// already holds: the library errors put their cause in their own message ("FILE: No such file
 /// or directory") and also expose it as their source, which a plain report would print a

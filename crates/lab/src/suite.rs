@@ -231,6 +231,47 @@ pub fn verify(path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Any world files as a suite (family `file`, named by their stems): each with its spawn and
+/// `random` start poses of its viability kernel, drawn with `seed` (as [`load`] draws a
+/// manifest's with its `start_seed`), so that the held-out protocol runs on a user's own maps.
+///
+/// # Errors
+/// A world that does not load or validate, or whose viability kernel has too few poses;
+/// [`Error::Invalid`] for two files of one stem (their rows would be mixed up) or no files.
+pub fn from_files(paths: &[PathBuf], random: usize, seed: u64) -> Result<Vec<SuiteWorld>> {
+    if paths.is_empty() {
+        return Err(Error::Invalid {
+            what: "worlds",
+            message: "no world files given".into(),
+        });
+    }
+    let names: Vec<String> = paths.iter().map(|p| crate::policies::stem(p)).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(Error::Invalid {
+                what: "worlds",
+                message: format!(
+                    "two world files named {n:?} ({} and another): rename one",
+                    paths[i].display()
+                ),
+            });
+        }
+    }
+    paths
+        .par_iter()
+        .zip(names)
+        .map(|(file, name)| {
+            let w = World::load(file)?;
+            Ok(SuiteWorld {
+                name,
+                family: "file".into(),
+                starts: starts(&w, random, seed)?,
+                path: file.clone(),
+            })
+        })
+        .collect()
+}
+
 /// The paper's four worlds as a control (family `paper`), each with its spawn and `random`
 /// start poses drawn with `seed`.
 pub fn paper_worlds(worlds_dir: &Path, random: usize, seed: u64) -> Result<Vec<SuiteWorld>> {

@@ -131,3 +131,29 @@ fn a_world_named_after_the_manifest_is_refused() {
     assert!(lab::suite::generate_suite(&path).is_ok());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Any world files make a suite: each from its spawn and the asked number of viable starts,
+/// the same ones every time; two files of one name, or none, are refused.
+#[test]
+fn world_files_make_a_suite_with_their_own_starts() {
+    let files = vec![
+        worlds().join("examples/room.toml"),
+        worlds().join("validation/val-loop.toml"),
+    ];
+    let suite = lab::suite::from_files(&files, 2, 0).unwrap();
+    assert_eq!(suite.len(), 2);
+    assert_eq!(suite[0].name, "room");
+    assert!(
+        suite
+            .iter()
+            .all(|w| w.family == "file" && w.starts.len() == 3)
+    );
+    let again = lab::suite::from_files(&files, 2, 0).unwrap();
+    assert_eq!(suite[1].starts, again[1].starts);
+    let twice = vec![files[0].clone(), files[0].clone()];
+    let e = lab::suite::from_files(&twice, 2, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("two world files named \"room\""), "{e}");
+    assert!(lab::suite::from_files(&[], 2, 0).is_err());
+}
