@@ -60,6 +60,8 @@ enum Command {
     /// Replay the reliability cases (concurrent runs, resume mismatches, kill -9, invalid
     /// configs, worlds, files and flags, a huge eval) and print their outcomes and peak memory.
     Stress(stress::StressArgs),
+    /// Turn a ROS map_server occupancy map (YAML + PGM or PNG) into a world file and picture.
+    ImportMap(lab::inspect::ImportMap),
     /// Draw the KOMP scaling figure (time per step against model order) from criterion's
     /// estimates.
     PerfFigure(perf::PerfFigureArgs),
@@ -102,6 +104,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::GenSuite(args) => r#gen::gen_suite(args),
         Command::Stress(args) => stress::stress(args),
         Command::PerfFigure(args) => perf::perf_figure(args),
+        Command::ImportMap(a) => Ok(lab::inspect::import_map(&a).map(|l| println!("{l}"))?),
         Command::Ci => ci(),
     }
 }

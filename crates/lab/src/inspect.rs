@@ -260,3 +260,79 @@ mod tests {
         assert!(e.to_string().contains("no/such.toml"), "{e}");
     }
 }
+
+/// What `cargo xtask import-map` takes: a ROS `map_server` map and how to turn it into a world
+/// ([`import_map`]). With the `clap` feature, these are its flags.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
+pub struct ImportMap {
+    /// The map's YAML file (image, resolution, origin, negate, occupied_thresh, free_thresh).
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub yaml: PathBuf,
+    /// The world file to write (TOML); its picture goes beside it (`.svg`).
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub out: PathBuf,
+    /// Multiply the map's resolution (a finite number > 0).
+    #[cfg_attr(feature = "clap", arg(long, value_parser = crate::domain::positive_f64,
+        allow_hyphen_values = true))]
+    pub scale: Option<f64>,
+    /// The spawn pose X,Y,YAW in the world's metres [default: the free cell farthest from
+    /// any obstacle].
+    #[cfg_attr(feature = "clap", arg(long, value_parser = clap::value_parser!(Pose),
+        allow_hyphen_values = true))]
+    pub spawn: Option<Pose>,
+    /// What unknown cells become: obstacle or free.
+    #[cfg_attr(feature = "clap", arg(long, default_value = "obstacle"))]
+    pub unknown: String,
+}
+
+/// Imports a ROS map ([`sim2d::import::import_ros_map`]), validates the world as any world
+/// file is validated (and that a robot can start at its spawn), and writes it to `out` with
+/// its picture beside it (atomically, never over the map's own files); returns a summary line.
+///
+/// # Errors
+/// The map's ([`sim2d::import::import_ros_map`]); the world's validation, naming the map;
+/// `out` over the map's YAML or image; a file that cannot be written.
+pub fn import_map(args: &ImportMap) -> Result<String> {
+    let opts = sim2d::import::MapOptions {
+        scale: args.scale,
+        spawn: args.spawn.map(|p| (p.x, p.y, p.yaw)),
+        unknown: args.unknown.parse().map_err(|message| Error::Invalid {
+            what: "--unknown",
+            message,
+        })?,
+    };
+    let start = std::time::Instant::now();
+    let map = sim2d::import::import_ros_map(&args.yaml, &opts)?;
+    let origin = args.yaml.display().to_string();
+    let world = World::from_spec(map.spec.clone(), &origin)?;
+    Env::new(world.clone(), EnvParams::default())?;
+    let svg_path = args.out.with_extension("svg");
+    crate::layout::refuse_overwrite(&args.out, &[args.yaml.as_path()], "map")?;
+    crate::layout::refuse_overwrite(&svg_path, &[args.yaml.as_path()], "map")?;
+    let body = toml::to_string(&map.spec).map_err(|e| Error::Invalid {
+        what: "world",
+        message: format!("cannot write the imported world as TOML: {e}"),
+    })?;
+    let text = format!(
+        "# Imported from a ROS map by `cargo xtask import-map`; import again rather than edit.\n{body}"
+    );
+    sim2d::fsio::write_atomic(&args.out, text.as_bytes())?;
+    sim2d::fsio::write_atomic(&svg_path, Picture::new(&world).to_svg().as_bytes())?;
+    let s = world.spawn();
+    Ok(format!(
+        "wrote {} ({} x {} cells of {} m, {} obstacle cells in {} boxes, spawn ({:.2}, {:.2}, \
+         {:.2}); {:.2} s) and {}",
+        args.out.display(),
+        map.cells.0,
+        map.cells.1,
+        map.resolution,
+        map.obstacle_cells,
+        map.spec.boxes.len(),
+        s.x,
+        s.y,
+        s.yaw,
+        start.elapsed().as_secs_f64(),
+        svg_path.display()
+    ))
+}

@@ -184,3 +184,60 @@ fn an_output_over_an_input_is_refused_however_spelled() {
     lab::refuse_overwrite(&d.join("new/dir/x.svg"), &[&world], "world").unwrap();
     assert_eq!(text(&world), "a world");
 }
+
+/// `cargo xtask import-map`'s library call: the world and its picture written, the world
+/// loading as any world file; never over the map's own YAML.
+#[test]
+fn an_imported_map_is_written_as_a_world_and_a_picture() {
+    let d = scratch("import");
+    std::fs::create_dir_all(&d).unwrap();
+    let (w, h) = (10usize, 8usize);
+    let mut px = vec![254u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            if x == 0 || y == 0 || x == w - 1 || y == h - 1 {
+                px[y * w + x] = 0;
+            }
+        }
+    }
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    pgm.extend(&px);
+    std::fs::write(d.join("room.pgm"), pgm).unwrap();
+    let yaml = d.join("room.yaml");
+    put(
+        &yaml,
+        "image: room.pgm\nresolution: 0.2\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.2\n",
+    );
+    let args = lab::inspect::ImportMap {
+        yaml: yaml.clone(),
+        out: d.join("room.toml"),
+        scale: None,
+        spawn: None,
+        unknown: "obstacle".into(),
+    };
+    let line = lab::inspect::import_map(&args).unwrap();
+    assert!(
+        line.contains("10 x 8 cells") && line.contains("room.svg"),
+        "{line}"
+    );
+    let world = sim2d::World::load(d.join("room.toml")).unwrap();
+    assert_eq!(world.name(), "room");
+    assert!(text(&d.join("room.svg")).contains("<svg"));
+    let over = lab::inspect::ImportMap {
+        out: yaml.clone(),
+        ..args.clone()
+    };
+    let e = lab::inspect::import_map(&over).unwrap_err().to_string();
+    assert!(e.contains("would replace the input map"), "{e}");
+    assert!(text(&yaml).starts_with("image: room.pgm"));
+    let bad = lab::inspect::ImportMap {
+        unknown: "maybe".into(),
+        ..args
+    };
+    assert!(
+        lab::inspect::import_map(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("--unknown")
+    );
+}

@@ -153,6 +153,30 @@ impl PyWorld {
         h.finish()
     }
 
+    /// A ROS map_server occupancy map as a world (as `cargo xtask import-map`): `yaml` names
+    /// the map's YAML file (image, resolution, origin, negate, occupied_thresh, free_thresh;
+    /// PGM or PNG image); `scale` multiplies its resolution; `spawn` (x, y, yaw) defaults to
+    /// the free cell farthest from any obstacle; `unknown` cells are "obstacle" (default) or
+    /// "free". Occupied cells are merged into rectangles.
+    #[staticmethod]
+    #[pyo3(signature = (yaml, scale = None, spawn = None, unknown = "obstacle"))]
+    fn from_ros_map(
+        yaml: PathBuf,
+        scale: Option<f64>,
+        spawn: Option<(f64, f64, f64)>,
+        unknown: &str,
+    ) -> PyResult<Self> {
+        let opts = sim2d::import::MapOptions {
+            scale,
+            spawn,
+            unknown: unknown.parse().map_err(value_error)?,
+        };
+        let map = sim2d::import::import_ros_map(&yaml, &opts).py()?;
+        let text = toml::to_string(&map.spec)
+            .map_err(|e| value_error(format!("{}: {e}", yaml.display())))?;
+        Self::parse(&text, &yaml.display().to_string())
+    }
+
     /// One of the paper's worlds ("round", "maze", "circuit2", "circuit1"), embedded.
     #[staticmethod]
     fn paper(name: &str) -> PyResult<Self> {

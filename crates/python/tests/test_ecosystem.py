@@ -167,3 +167,30 @@ def test_negative_counts_and_seeds_name_their_parameter(policy):
     ]:
         with pytest.raises(ValueError, match=f"{name} must be >= 0"):
             call()
+
+
+def test_a_ros_map_is_a_world(tmp_path):
+    w, h = 12, 9
+    pixels = bytearray([254] * (w * h))
+    for y in range(h):
+        for x in range(w):
+            if x in (0, w - 1) or y in (0, h - 1):
+                pixels[y * w + x] = 0
+    (tmp_path / "lab.pgm").write_bytes(f"P5\n{w} {h}\n255\n".encode() + bytes(pixels))
+    (tmp_path / "lab.yaml").write_text(
+        "image: lab.pgm\nresolution: 0.25\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    world = World.from_ros_map(tmp_path / "lab.yaml")
+    assert world.name == "lab"
+    env = kernelnav.KernelNavEnv(world)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (5,) and (obs < 3.0).all()
+    assert pickle.loads(pickle.dumps(world)) == world
+    bigger = World.from_ros_map(tmp_path / "lab.yaml", scale=2.0, spawn=(1.0, 1.0, 0.0))
+    assert bigger.spawn == (1.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="unknown cells"):
+        World.from_ros_map(tmp_path / "lab.yaml", unknown="maybe")
+    (tmp_path / "lab.yaml").write_text("image: lab.pgm\nresolution: -1\n")
+    with pytest.raises(kernelnav.WorldError, match="resolution"):
+        World.from_ros_map(tmp_path / "lab.yaml")

@@ -135,6 +135,7 @@ pub mod env;
 pub mod error;
 pub mod fsio;
 pub mod generate;
+pub mod import;
 pub mod lidar;
 mod polygon;
 pub mod pose;

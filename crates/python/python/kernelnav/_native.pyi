@@ -44,6 +44,15 @@ class World:
     def from_toml(text: str, origin: str = "<string>") -> World:
         """Parses world TOML text; ``origin`` names it in error messages."""
     @staticmethod
+    def from_ros_map(
+        yaml: _Path,
+        scale: Optional[float] = None,
+        spawn: Optional[tuple[float, float, float]] = None,
+        unknown: str = "obstacle",
+    ) -> World:
+        """A ROS map_server occupancy map (YAML + PGM or PNG) as a world, occupied cells merged
+        into rectangles; ``unknown`` cells are "obstacle" (default) or "free"."""
+    @staticmethod
     def paper(name: str) -> World:
         """One of the paper's worlds ("round", "maze", "circuit2", "circuit1")."""
     @property
