@@ -182,6 +182,21 @@ pub fn load(path: &Path, random: usize) -> Result<Vec<SuiteWorld>> {
         .collect()
 }
 
+/// The manifest at `path`, the directory its world files lie in, and each world's parameters.
+fn open_manifest(path: &Path) -> Result<(Manifest, PathBuf, Vec<FamilyParams>)> {
+    let m = Manifest::load(path)?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let params = m
+        .world
+        .iter()
+        .map(ManifestEntry::family_params)
+        .collect::<Result<_>>()?;
+    Ok((m, dir, params))
+}
+
 /// Checks that every world file of the manifest at `path` is what the manifest generates: each
 /// world is generated again (in parallel) and its file text compared, so that a stale file
 /// (from an edited manifest, or edited by hand) is never scored as the suite's world.
@@ -190,16 +205,7 @@ pub fn load(path: &Path, random: usize) -> Result<Vec<SuiteWorld>> {
 /// [`Error::BadFile`] naming the first file that differs, or one that cannot be read; as
 /// [`generate_suite`] for a manifest that does not load or a world that cannot be generated.
 pub fn verify(path: &Path) -> Result<()> {
-    let m = Manifest::load(path)?;
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-    let params: Vec<FamilyParams> = m
-        .world
-        .iter()
-        .map(ManifestEntry::family_params)
-        .collect::<Result<_>>()?;
+    let (m, dir, params) = open_manifest(path)?;
     let regenerate = format!(
         "regenerate it with `cargo xtask gen-suite --manifest {}`",
         path.display()
@@ -365,15 +371,7 @@ pub struct GeneratedSuite {
 /// # Errors
 /// The manifest does not load or names bad parameters, or a world cannot be generated.
 pub fn generate_suite(manifest: &Path) -> Result<GeneratedSuite> {
-    let m = Manifest::load(manifest)?;
-    let dir = manifest
-        .parent()
-        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-    let params: Vec<FamilyParams> = m
-        .world
-        .iter()
-        .map(ManifestEntry::family_params)
-        .collect::<Result<_>>()?;
+    let (m, dir, params) = open_manifest(manifest)?;
     let worlds: Vec<GeneratedWorld> = m
         .world
         .par_iter()
@@ -419,16 +417,7 @@ pub struct WrittenSuite {
 /// As [`generate_suite`], or a file that could not be written.
 pub fn write_suite(manifest: &Path, report: &mut dyn FnMut(&str)) -> Result<WrittenSuite> {
     use std::io::Write as _;
-    let m = Manifest::load(manifest)?;
-    let dir = manifest
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-    let params: Vec<FamilyParams> = m
-        .world
-        .iter()
-        .map(ManifestEntry::family_params)
-        .collect::<Result<_>>()?;
+    let (m, dir, params) = open_manifest(manifest)?;
     let staged = crate::Staged::new(&dir)?;
     let sheet_path = dir.join("contact-sheet.svg");
     let sheet_file = staged.path(&sheet_path)?;
