@@ -77,6 +77,8 @@ pub fn build(params: &sim2d::ShieldParams, env: &sim2d::EnvParams) -> PyResult<s
 pub struct PyShield {
     shield: sim2d::Shield,
     state: sim2d::shield::ShieldState,
+    /// The `sim` dict it was built with (a copy), for pickling.
+    sim: Option<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -98,7 +100,23 @@ impl PyShield {
         Ok(Self {
             state: shield.state(),
             shield,
+            sim: sim.map(|d| d.copy()).transpose()?.map(Bound::unbind),
         })
+    }
+
+    /// Pickling (and `copy.deepcopy`): the settings and the `sim` dict. The copy starts as
+    /// after `reset()`: the manoeuvre under way is not carried.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (Bound<'py, PyDict>, Option<Bound<'py, PyDict>>),
+    )> {
+        let py = slf.py();
+        let me = slf.borrow();
+        let sim = me.sim.as_ref().map(|d| d.bind(py).copy()).transpose()?;
+        Ok((slf.get_type().into_any(), (me.settings(py)?, sim)))
     }
 
     /// The angle of each ray of the scan `filter` takes, radians in the robot's frame (0 ahead,

@@ -194,3 +194,15 @@ def test_a_ros_map_is_a_world(tmp_path):
     (tmp_path / "lab.yaml").write_text("image: lab.pgm\nresolution: -1\n")
     with pytest.raises(kernelnav.WorldError, match="resolution"):
         World.from_ros_map(tmp_path / "lab.yaml")
+
+
+def test_shields_pickle_and_deepcopy_with_their_settings():
+    shield = kernelnav.Shield({"horizon": 150, "corners": True}, sim={"range_noise": 0.01})
+    scan = shield.scan(World.paper("maze"), (0.0, 0.0, 0.0))
+    for again in (pickle.loads(pickle.dumps(shield)), copy.deepcopy(shield)):
+        assert again.settings == shield.settings
+        assert np.array_equal(again.angles, shield.angles)
+        shield.reset()
+        assert again.filter(scan, 0.3) == shield.filter(scan, 0.3)
+    plain = pickle.loads(pickle.dumps(kernelnav.Shield()))
+    assert plain.settings == kernelnav.Shield().settings

@@ -273,6 +273,8 @@ class Shield:
         are no return; a range of 0 is a hit at the robot."""
     def scan(self, world: World, pose: tuple[float, float, float]) -> npt.NDArray[np.float64]:
         """The shield's own noiseless scan of ``world`` from ``pose``."""
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any], Optional[dict[str, Any]]]]:
+        """Pickling and deepcopy: the settings and sim dict; the copy starts as after reset()."""
 
 def train(
     world: _WorldArg,
