@@ -366,6 +366,16 @@ pub struct GeneratedSuite {
     pub contact_sheet: String,
 }
 
+/// The manifest entry `e`'s world (parameters `p`), for its file `<name>.toml` in `dir`; an
+/// error names the world.
+fn generate_entry(dir: &Path, e: &ManifestEntry, p: &FamilyParams) -> Result<GeneratedWorld> {
+    let path = dir.join(format!("{}.toml", e.name));
+    GeneratedWorld::generate(&path, Some(&e.name), p, e.seed).map_err(|err| Error::Invalid {
+        what: "manifest",
+        message: format!("world {:?}: {err}", e.name),
+    })
+}
+
 /// Generates every world of the manifest at `manifest` in parallel; nothing is written.
 ///
 /// # Errors
@@ -376,15 +386,7 @@ pub fn generate_suite(manifest: &Path) -> Result<GeneratedSuite> {
         .world
         .par_iter()
         .zip(&params)
-        .map(|(e, p)| {
-            let path = dir.join(format!("{}.toml", e.name));
-            GeneratedWorld::generate(&path, Some(&e.name), p, e.seed).map_err(|err| {
-                Error::Invalid {
-                    what: "manifest",
-                    message: format!("world {:?}: {err}", e.name),
-                }
-            })
-        })
+        .map(|(e, p)| generate_entry(&dir, e, p))
         .collect::<Result<_>>()?;
     let pictures: Vec<Picture<'_>> = worlds
         .iter()
@@ -432,15 +434,7 @@ pub fn write_suite(manifest: &Path, report: &mut dyn FnMut(&str)) -> Result<Writ
         let generated: Vec<GeneratedWorld> = entries
             .par_iter()
             .zip(params)
-            .map(|(e, p)| {
-                let path = dir.join(format!("{}.toml", e.name));
-                GeneratedWorld::generate(&path, Some(&e.name), p, e.seed).map_err(|err| {
-                    Error::Invalid {
-                        what: "manifest",
-                        message: format!("world {:?}: {err}", e.name),
-                    }
-                })
-            })
+            .map(|(e, p)| generate_entry(&dir, e, p))
             .collect::<Result<_>>()?;
         for w in generated {
             w.generated.write(staged.path(&w.path)?)?;
